@@ -1,0 +1,197 @@
+"""Simulate the vehicle over a rail profile: the public entry of the VTI."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+
+from .integrate import reference_vti
+from .model import RunLayout, VTIModel
+from .params import ContactParams, SimulationParams, TrackParams, VehicleParams
+
+METHODS = ("fast", "reference")
+
+
+def _check_params(name, value, cls):
+    if value is None:
+        return cls()
+    if not isinstance(value, cls):
+        raise TypeError(f"{name} must be a {cls.__name__} or None, got {type(value).__name__}")
+    return value
+
+
+def resolve_params(vehicle=None, track=None, contact=None, sim=None):
+    """Defaults for missing parameter sets, and a type check of the given ones."""
+    return (_check_params("vehicle", vehicle, VehicleParams), _check_params("track", track, TrackParams),
+            _check_params("contact", contact, ContactParams), _check_params("sim", sim, SimulationParams))
+
+
+def as_profile(profile, spacing: float | None = None) -> xr.DataArray:
+    """Validate a user profile (DataArray over ``x`` in m, or a 1-D array with ``spacing``)."""
+    if isinstance(profile, xr.DataArray):
+        if profile.ndim != 1 or "x" not in profile.dims:
+            raise ValueError(f"profile must be 1-D over dim 'x', got dims {profile.dims}")
+        if spacing is not None:
+            raise ValueError("spacing is only for plain arrays; a DataArray carries its x coordinate")
+        if "x" not in profile.coords:
+            raise ValueError("profile has no 'x' coordinate (m)")
+        x = np.asarray(profile["x"].values, dtype=float)
+        values = np.asarray(profile.values)
+    elif isinstance(profile, (np.ndarray, list, tuple)):
+        values = np.asarray(profile)
+        if values.ndim != 1:
+            raise ValueError(f"profile must be 1-D, got shape {values.shape}")
+        if spacing is None:
+            raise ValueError("a plain-array profile needs spacing= (m between samples)")
+        if not (np.isfinite(spacing) and spacing > 0):
+            raise ValueError(f"spacing must be > 0 m, got {spacing!r}")
+        x = spacing * np.arange(values.size)
+    else:
+        raise TypeError(f"profile must be an xarray.DataArray or a 1-D array, got {type(profile).__name__}")
+    if not np.issubdtype(values.dtype, np.number):
+        raise TypeError(f"profile values must be numbers, got dtype {values.dtype}")
+    values = values.astype(float)
+    if values.size < 2:
+        raise ValueError("profile needs at least two samples")
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"profile has {np.count_nonzero(~np.isfinite(values))} non-finite value(s)")
+    if not (np.all(np.isfinite(x)) and np.all(np.diff(x) > 0)):
+        raise ValueError("profile x coordinate must be finite and strictly increasing")
+    return xr.DataArray(values, dims="x", coords={"x": x}, name="profile", attrs={"units": "m"})
+
+
+def taper_window(xi: np.ndarray, length: float, taper: float) -> np.ndarray:
+    """Raised-cosine weights bringing the profile in over ``taper`` m at both ends."""
+    w = np.ones_like(xi)
+    if taper > 0:
+        t = min(taper, length / 2)
+        for d in (xi, length - xi):
+            ramp = d < t
+            w[ramp] *= 0.5 * (1 - np.cos(np.pi * np.clip(d[ramp], 0, None) / t))
+    return w
+
+
+@dataclass
+class PreparedRun:
+    """A profile laid on the scan grid of a run, with the model that runs it."""
+
+    layout: RunLayout
+    model: VTIModel
+    elevations: np.ndarray  # (n_scans,) m at the scan grid
+    x_start: float  # profile-frame x of the profiled section's start
+
+    @property
+    def scan_x(self) -> np.ndarray:
+        return self.x_start + self.layout.scan_x
+
+
+def prepare_run(profile: xr.DataArray, vehicle, track, contact, sim, duration=None) -> PreparedRun:
+    x = profile["x"].values
+    x_start, length = float(x[0]), float(x[-1] - x[0])
+    layout = RunLayout.build(length, vehicle, track, sim, duration)
+    xi = layout.scan_x
+    inside = (xi >= -1e-12) & (xi <= length + 1e-12)
+    elev = np.zeros(layout.n_scans)
+    tapered = profile.values * taper_window(x - x_start, length, sim.taper_length)
+    elev[inside] = np.interp(xi[inside], x - x_start, tapered)
+    return PreparedRun(layout, VTIModel(layout, vehicle, track, contact, sim), elev, x_start)
+
+
+def simulate(profile, *, vehicle: VehicleParams | None = None, track: TrackParams | None = None,
+             contact: ContactParams | None = None, sim: SimulationParams | None = None,
+             method: str = "fast", spacing: float | None = None,
+             duration: float | None = None) -> xr.Dataset:
+    """Run the vehicle over a rail profile and return its responses scan by scan.
+
+    The profile is laid between flat lead-in and lead-out track, tapered in and out over
+    ``sim.taper_length``, sampled at the leading wheel's scan positions (linear between
+    them); the run starts from the static equilibrium of the coupled system.
+
+    Parameters
+    ----------
+    profile : xarray.DataArray or array_like
+        Elevations (m) over dim ``x`` (m); a plain array needs ``spacing`` (m).
+    vehicle, track, contact, sim : parameter sets, optional
+        Defaults of :mod:`railmc.params` when None.
+    method : {"fast", "reference"}
+        The Numba kernel, or the per-step sparse assembly (slow; the oracle).
+    duration : float, optional
+        Simulated time (s); default: until the vehicle reaches the lead-out's end.
+
+    Returns
+    -------
+    xarray.Dataset
+        Over dim ``scan`` (coords ``x``: leading wheel position in the profile's frame, m;
+        ``time``, s) and ``wheel``: ``bogie_acceleration`` and ``body_acceleration``
+        (m/s^2), ``profile`` (m, under the leading wheel), ``contact_force`` (N).
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    vehicle, track, contact, sim = resolve_params(vehicle, track, contact, sim)
+    prof = as_profile(profile, spacing)
+    run = prepare_run(prof, vehicle, track, contact, sim, duration)
+    model, n = run.model, run.layout.n_scans
+    u0 = model.static_state()
+    acc = np.zeros((n, 2))
+    force = np.zeros((n, 4))
+    force[0] = model.k_hertz * (model.coupling(0).T @ u0)
+    if method == "fast":
+        U = u0[None, :].copy()
+        V, A = np.zeros_like(U), np.zeros_like(U)
+        a_run, f_run = model.run(U, V, A, run.elevations[None, :], 0, n - 1)
+        acc[1:], force[1:] = a_run[0], f_run[0]
+    else:
+        acc[1:], force[1:], _ = reference_vti(model, run.elevations, u0, n - 1)
+    return simulation_dataset(run, acc, force, method)
+
+
+def params_attrs(vehicle, track, contact, sim) -> dict:
+    """Parameter sets as JSON strings, the form every railmc dataset stores them in."""
+    return {name: json.dumps(p.to_dict()) for name, p in
+            (("vehicle", vehicle), ("track", track), ("contact", contact), ("sim", sim))}
+
+
+def params_from_attrs(attrs) -> tuple:
+    """Parameter sets back from a railmc dataset's attributes."""
+    try:
+        return tuple(cls.from_dict(json.loads(attrs[name])) for name, cls in
+                     (("vehicle", VehicleParams), ("track", TrackParams),
+                      ("contact", ContactParams), ("sim", SimulationParams)))
+    except KeyError as exc:
+        raise ValueError(f"dataset has no {exc.args[0]!r} attribute: not a railmc simulation") from None
+
+
+def simulation_dataset(run: PreparedRun, acc, force, method: str) -> xr.Dataset:
+    from . import __version__
+
+    model, lay = run.model, run.layout
+    n = lay.n_scans
+    first = lay.profile_scans
+    ds = xr.Dataset(
+        {
+            "bogie_acceleration": ("scan", acc[:, 0], {"units": "m s-2", "long_name": "leading bogie vertical acceleration"}),
+            "body_acceleration": ("scan", acc[:, 1], {"units": "m s-2", "long_name": "car body vertical acceleration"}),
+            "profile": ("scan", run.elevations, {"units": "m", "long_name": "rail elevation under the leading wheel"}),
+            "contact_force": (("scan", "wheel"), force, {"units": "N", "long_name": "wheel-rail contact force (compression positive)"}),
+        },
+        coords={
+            "scan": ("scan", np.arange(n)),
+            "x": ("scan", run.scan_x, {"units": "m", "long_name": "leading wheel position"}),
+            "time": ("scan", model.sim.dt * np.arange(n), {"units": "s", "long_name": "time"}),
+            "wheel": ("wheel", np.arange(1, 5)),
+            "wheel_offset": ("wheel", np.asarray(lay.wheel_offsets), {"units": "m", "long_name": "distance behind the leading wheel"}),
+        },
+        attrs={
+            **params_attrs(model.vehicle, model.track, model.contact, model.sim),
+            "method": method,
+            "k_hertz": model.k_hertz,
+            "profile_length": lay.profile_length,
+            "profile_start": run.x_start,
+            "first_profile_scan": int(first[0]) if first.size else -1,
+            "last_profile_scan": int(first[-1]) if first.size else -1,
+            "railmc_version": __version__,
+        },
+    )
+    return ds
