@@ -25,11 +25,13 @@ def _sim_params(args):
 
 
 def cmd_simulate(args) -> int:
-    from .io import write_dataset
+    from .io import check_output_path, write_dataset
     from .irregularity import fra_profile
     from .simulate import simulate
 
     try:
+        if args.out:
+            check_output_path(args.out)
         sim = _sim_params(args)
         profile = fra_profile(args.length, track_class=args.track_class, seed=args.seed)
         t0 = time.perf_counter()
@@ -55,6 +57,65 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _phase_progress(description: str):
+    """A rich progress bar over phases, as a context manager yielding a (done, total) callback."""
+    from contextlib import contextmanager
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    @contextmanager
+    def bar():
+        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TimeRemainingColumn(), transient=True, disable=not sys.stderr.isatty()) as prog:
+            task = prog.add_task(description, total=None)
+            yield lambda done, total: prog.update(task, completed=done, total=total)
+
+    return bar()
+
+
+def cmd_infer(args) -> int:
+    from .inference import infer
+    from .io import check_output_path, read_dataset, write_dataset
+    from .measurement import add_noise
+    from .simulate import params_from_attrs
+    from .uncertainty import DEFAULT_PROPERTIES, perturb
+
+    try:
+        if args.out:
+            check_output_path(args.out)
+        sim_ds = read_dataset(args.simulation)
+        vehicle, track, contact, sim = params_from_attrs(sim_ds.attrs)
+        root = np.random.SeedSequence(args.seed)
+        noise_seed, property_seed, ce_seed = root.spawn(3)
+        measured = add_noise(sim_ds, level=args.noise, seed=noise_seed) if args.noise > 0 else sim_ds
+        properties = tuple(args.properties.split(",")) if args.properties else DEFAULT_PROPERTIES
+        believed_vehicle, believed_track, drawn = perturb(vehicle, track, args.uncertainty, properties,
+                                                          seed=property_seed)
+        with _phase_progress("CE phases") as progress:
+            result = infer(measured, vehicle=believed_vehicle, track=believed_track, contact=contact,
+                           evaluator=args.evaluator, seed=ce_seed, progress=progress)
+    except (ValueError, TypeError, KeyError) as exc:
+        raise UsageError(str(exc)) from None
+    result["property_value"] = drawn
+    result.attrs.update(noise_level=args.noise, uncertainty_level=args.uncertainty, seed=args.seed)
+    if args.out:
+        write_dataset(result, args.out)
+    it = result["phase_iterations"].values
+    print(f"railmc infer: {args.simulation}, noise {100 * args.noise:g} %, uncertainty "
+          f"{100 * args.uncertainty:g} %, seed {args.seed}, evaluator {args.evaluator}")
+    if "ssd_error" in result:
+        print(f"  SSD error        {float(result['ssd_error']):.4g} mm^2/m")
+        print(f"  RMS error        {float(result['rms_error']):.4g} mm (drift {float(result['drift']):.3g} mm/m, "
+              f"detrended RMS {float(result['rms_detrended']):.4g} mm)")
+    print(f"  phases           {result.sizes['phase']} ({int(result['phase_converged'].sum())} converged, "
+          f"{int((~result['phase_converged']).sum())} capped)")
+    print(f"  iterations       {it.sum()} in all, {it.mean():.1f} per phase (min {it.min()}, max {it.max()})")
+    print(f"  wall time        {result.attrs['wall_time']:.2f} s")
+    if args.out:
+        print(f"  written          {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="railmc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -66,6 +127,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output file, .nc (NetCDF) or .zarr")
     _add_params(p)
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("infer", help="infer the profile from a simulation's bogie acceleration")
+    p.add_argument("simulation", help="output of 'railmc simulate' (.nc or .zarr)")
+    p.add_argument("--noise", type=float, default=0.03, help="noise level (fraction of the signal's std, default 0.03)")
+    p.add_argument("--uncertainty", type=float, default=0.0, help="relative std of the drawn properties (default 0)")
+    p.add_argument("--properties", default=None, help="comma-separated properties to draw (default the eight of the paper)")
+    p.add_argument("--evaluator", choices=("superposition", "brute"), default="superposition")
+    p.add_argument("--seed", type=int, default=0, help="root seed of noise, property draws and CE (default 0)")
+    p.add_argument("--out", default=None, help="output file, .nc or .zarr")
+    p.set_defaults(func=cmd_infer)
     return parser
 
 

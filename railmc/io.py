@@ -11,7 +11,9 @@ import xarray as xr
 SUFFIXES = (".nc", ".zarr")
 
 
-def _format(path: Path) -> str:
+def check_output_path(path) -> str:
+    """The format of an output path by its suffix; refuses any other suffix."""
+    path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
         raise ValueError(f"output path must end in one of {SUFFIXES}, got {str(path)!r}")
@@ -21,15 +23,15 @@ def _format(path: Path) -> str:
 def write_dataset(ds: xr.Dataset, path) -> Path:
     """Write ``ds`` to ``path`` atomically: a failed write leaves nothing at ``path``."""
     path = Path(path)
-    suffix = _format(path)
+    suffix = check_output_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     try:
         target = tmp / path.name
         if suffix == ".nc":
-            ds.to_netcdf(target, engine="h5netcdf")
+            ds.to_netcdf(target, engine="netcdf4")
         else:
-            ds.to_zarr(target, mode="w", consolidated=True)
+            ds.to_zarr(target, mode="w")
         if path.exists():
             shutil.rmtree(path) if path.is_dir() else path.unlink()
         os.replace(target, path)
@@ -41,11 +43,11 @@ def write_dataset(ds: xr.Dataset, path) -> Path:
 def read_dataset(path) -> xr.Dataset:
     """Open a dataset written by :func:`write_dataset` (loaded into memory)."""
     path = Path(path)
-    suffix = _format(path)
+    suffix = check_output_path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {str(path)!r}")
     if suffix == ".nc":
-        with xr.open_dataset(path, engine="h5netcdf") as ds:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
             return ds.load()
     with xr.open_zarr(path) as ds:
         return ds.load()

@@ -6,6 +6,7 @@ effective stiffness, the static equilibrium) and runs the Numba kernel on arrays
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -84,6 +85,19 @@ class RunLayout:
         n_elements = math.ceil(track_length / track.Ls - 1e-9)
         return cls(float(profile_length), sim.lead_in, sim.lead_out, dx, first_x, int(n_scans),
                    int(n_elements), track.Ls, vehicle.wheel_offsets)
+
+    def with_grid(self, first_x: float, n_scans: int) -> "RunLayout":
+        """The same track with another scan grid (e.g. a measurement's), checked to fit."""
+        lay = dataclasses.replace(self, first_x=float(first_x), n_scans=int(n_scans))
+        track_length = lay.n_elements * lay.element_length
+        rear = lay.x0_track - lay.wheel_offsets[-1]
+        front = lay.x0_track + (lay.n_scans - 1) * lay.dx
+        if rear < 0 or front > track_length:
+            raise ValueError(
+                f"the scan grid puts wheels off the track ({rear:.2f} m to {front:.2f} m on a "
+                f"{track_length:.2f} m track)"
+            )
+        return lay
 
     @property
     def scan_x(self) -> np.ndarray:

@@ -205,3 +205,49 @@ class SimulationParams(_Params):
                 f"SimulationParams.theta must be >= {THETA_STABLE} for unconditional "
                 f"stability of Wilson-theta, got {self.theta!r}"
             )
+
+
+@dataclass(frozen=True)
+class CEParams(_Params):
+    """Cross Entropy inference settings (paper Table 1 and the model specification, section 7).
+
+    Sigmas and the threshold are in mm, as the paper states them.
+    """
+
+    population: int = 100  #: candidates per iteration k (-)
+    elite_fraction: float = 0.10  #: share of the population kept as elite (-)
+    window: int = 10  #: elevations per phase m (-)
+    stride: int = 5  #: scans between consecutive phase windows (-)
+    initial_mean_mm: float = 0.0  #: initial mean of the first phase (mm)
+    initial_sigma_mm: float = 1.0  #: initial standard deviation sigma_0 (mm)
+    threshold_mm: float = 1e-13  #: a phase converges when max sigma falls below this (mm)
+    max_iterations: int = 100  #: iteration cap per phase (-)
+    lag: int = 0  #: scans between an elevation and the acceleration that judges it (-)
+
+    _positive = ("population", "elite_fraction", "window", "stride", "initial_sigma_mm",
+                 "threshold_mm", "max_iterations")
+    _non_negative = ("lag",)
+    _integers: ClassVar[tuple[str, ...]] = ("population", "window", "stride", "max_iterations", "lag")
+
+    def _check(self) -> None:
+        for name in self._integers:
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise TypeError(f"CEParams.{name} must be an integer, got {value!r}")
+        if self.elite_fraction > 1:
+            raise ValueError(f"CEParams.elite_fraction must be in (0, 1], got {self.elite_fraction!r}")
+        if self.n_elite < 2:
+            raise ValueError(
+                f"CEParams: population {self.population} x elite_fraction {self.elite_fraction} "
+                f"leaves {self.n_elite} elite candidate(s); at least 2 are needed for a sigma"
+            )
+        if self.stride > self.window:
+            raise ValueError(
+                f"CEParams.stride ({self.stride}) must not exceed the window ({self.window}): "
+                "windows would leave elevations out"
+            )
+
+    @property
+    def n_elite(self) -> int:
+        """Number of elite candidates per iteration."""
+        return int(round(self.population * self.elite_fraction))

@@ -1,0 +1,82 @@
+"""Uncertainty in vehicle and track properties: the model the optimiser believes."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import xarray as xr
+
+from .params import TrackParams, VehicleParams
+
+#: Properties drawn by default (model specification, section 8).
+DEFAULT_PROPERTIES = ("kpw", "cpw", "ks", "cs", "kp", "kba", "ksb", "mba")
+#: Every property that can be drawn, and the parameter set it belongs to.
+PROPERTY_OWNER = {
+    **{name: "vehicle" for name in VehicleParams.field_names() if name != "side_fraction"},
+    **{name: "track" for name in TrackParams.field_names()},
+}
+
+
+def check_properties(properties) -> tuple[str, ...]:
+    """Validate property names against :data:`PROPERTY_OWNER`; returns them as a tuple."""
+    if isinstance(properties, str):
+        properties = (properties,)
+    properties = tuple(properties)
+    unknown = [p for p in properties if p not in PROPERTY_OWNER]
+    if unknown:
+        raise ValueError(f"unknown property name(s) {unknown}; allowed: {sorted(PROPERTY_OWNER)}")
+    if len(set(properties)) != len(properties):
+        raise ValueError(f"property names repeat: {list(properties)}")
+    return properties
+
+
+def perturb(vehicle: VehicleParams | None = None, track: TrackParams | None = None, level: float = 0.0,
+            properties=DEFAULT_PROPERTIES, seed=0):
+    """Draw the selected properties from N(p, (level p)^2), truncated to positive values.
+
+    Parameters
+    ----------
+    vehicle, track : parameter sets holding the nominal values (defaults when None)
+    level : float
+        Relative standard deviation (0.05 = 5 %).
+    properties : sequence of str
+        Names of the properties to draw (see :data:`PROPERTY_OWNER`).
+    seed : int, SeedSequence or Generator
+
+    Returns
+    -------
+    vehicle, track : the perturbed parameter sets
+    drawn : xarray.DataArray
+        Every drawn value over dim ``property``, with coords ``nominal`` and ``owner``.
+    """
+    vehicle = vehicle or VehicleParams()
+    track = track or TrackParams()
+    if isinstance(level, bool) or not isinstance(level, (int, float)) or not (np.isfinite(level) and level >= 0):
+        raise ValueError(f"uncertainty level must be a finite number >= 0, got {level!r}")
+    properties = check_properties(properties)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    sets = {"vehicle": vehicle, "track": track}
+    changes = {"vehicle": {}, "track": {}}
+    nominal, drawn = [], []
+    for name in properties:
+        owner = PROPERTY_OWNER[name]
+        p = getattr(sets[owner], name)
+        value = p
+        if level > 0:
+            for _ in range(1000):  # truncation to positive values by rejection
+                value = p + level * p * rng.standard_normal()
+                if value > 0:
+                    break
+            else:
+                raise ValueError(f"could not draw a positive value of {name} at level {level}")
+        changes[owner][name] = float(value)
+        nominal.append(p)
+        drawn.append(value)
+    record = xr.DataArray(
+        np.asarray(drawn, dtype=float), dims="property", name="property_value",
+        coords={"property": list(properties), "nominal": ("property", np.asarray(nominal, dtype=float)),
+                "owner": ("property", [PROPERTY_OWNER[n] for n in properties])},
+        attrs={"long_name": "property value drawn for the optimiser's model", "uncertainty_level": float(level)},
+    )
+    return (dataclasses.replace(vehicle, **changes["vehicle"]),
+            dataclasses.replace(track, **changes["track"]), record)
