@@ -31,7 +31,7 @@ def write_dataset(ds: xr.Dataset, path) -> Path:
         if suffix == ".nc":
             ds.to_netcdf(target, engine="netcdf4")
         else:
-            ds.to_zarr(target, mode="w")
+            ds.to_zarr(target, mode="w", consolidated=False)
         if path.exists():
             shutil.rmtree(path) if path.is_dir() else path.unlink()
         os.replace(target, path)
@@ -49,5 +49,5 @@ def read_dataset(path) -> xr.Dataset:
     if suffix == ".nc":
         with xr.open_dataset(path, engine="netcdf4") as ds:
             return ds.load()
-    with xr.open_zarr(path) as ds:
+    with xr.open_zarr(path, consolidated=False) as ds:
         return ds.load()
