@@ -116,6 +116,35 @@ def cmd_infer(args) -> int:
     return 0
 
 
+def cmd_run(args) -> int:
+    from .runner import describe, run_study
+    from .store import StoreError
+    from .study import StudyError, load_study
+
+    try:
+        study = load_study(args.study)
+    except StudyError as exc:
+        raise UsageError(str(exc)) from None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[failed]} failed"), TimeRemainingColumn(),
+                  disable=not sys.stderr.isatty()) as prog:
+        task = prog.add_task(f"{study.name}", total=None, failed=0)
+
+        def progress(done, failed, total):
+            prog.update(task, completed=done, total=total, failed=failed)
+
+        try:
+            run = run_study(study, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+                            out=args.out, progress=progress, overwrite=args.overwrite,
+                            on_start=lambda link: prog.console.print(f"Dask dashboard: {link}"))
+        except (StoreError, StudyError, ValueError, TypeError) as exc:
+            raise UsageError(str(exc)) from None
+    print(describe(run, study))
+    return 0 if run.ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="railmc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -137,6 +166,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="root seed of noise, property draws and CE (default 0)")
     p.add_argument("--out", default=None, help="output file, .nc or .zarr")
     p.set_defaults(func=cmd_infer)
+
+    p = sub.add_parser("run", help="run a Monte Carlo study file on Dask")
+    p.add_argument("study", help="study definition (.toml), e.g. studies/quick.toml")
+    p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (default: a local cluster)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes of the local cluster (default: cores)")
+    p.add_argument("--resume", action="store_true", help="run only the cases of the store that are not ok")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing store")
+    p.add_argument("--out", default=None, help="the store (.zarr); default the study's output")
+    p.set_defaults(func=cmd_run)
     return parser
 
 
