@@ -33,7 +33,9 @@ class StudyRun:
     path: Path
     ran: list = field(default_factory=list)
     failed: dict = field(default_factory=dict)  # (level index, test index) -> message
-    wall_time: float = 0.0
+    wall_time: float = 0.0  #: the whole run (s)
+    startup_time: float = 0.0  #: cluster start, worker set-up and data scatter (s)
+    compute_time: float = 0.0  #: first submission to last result written (s)
     dashboard: str | None = None
 
     @property
@@ -192,6 +194,7 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
 
     from .workers import RailmcWorkerPlugin
 
+    t_cluster = time.perf_counter()
     with _client_for(client, scheduler, workers) as c:
         run.dashboard = getattr(c, "dashboard_link", None)
         if on_start is not None:
@@ -199,6 +202,8 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
         c.register_plugin(RailmcWorkerPlugin())
         [clean_f] = c.scatter([clean], broadcast=True)
         [study_f] = c.scatter([study], broadcast=True)
+        t_submit = time.perf_counter()
+        run.startup_time = t_submit - t_cluster
         futures = {c.submit(run_case_guarded, study_f, clean_f, i, j, key=f"railmc-case-{i}-{j}-{study.fingerprint()}",
                             pure=False, retries=0): (i, j) for i, j in cases}
         done = 0
@@ -216,6 +221,7 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
             if progress is not None:
                 progress(done, len(run.failed), len(cases))
             fut.release()
+        run.compute_time = time.perf_counter() - t_submit
     run.wall_time = time.perf_counter() - t0
     return run
 
