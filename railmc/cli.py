@@ -145,6 +145,41 @@ def cmd_run(args) -> int:
     return 0 if run.ok else 1
 
 
+def cmd_sensitivity(args) -> int:
+    from .sensitivity import run_sensitivity
+    from .store import StoreError
+    from .study import StudyError, load_study
+
+    try:
+        study = load_study(args.study)
+    except StudyError as exc:
+        raise UsageError(str(exc)) from None
+    t0 = time.perf_counter()
+    with _phase_progress("sensitivity tasks") as progress:
+        try:
+            path = run_sensitivity(study, scheduler=args.scheduler, workers=args.workers, out=args.out,
+                                   progress=progress, overwrite=args.overwrite)
+        except (StoreError, ValueError, TypeError) as exc:
+            raise UsageError(str(exc)) from None
+    from .sensitivity import open_sensitivity
+
+    ds = open_sensitivity(path)
+    order = np.argsort(ds["oat_rank"].values)
+    print(f"railmc sensitivity {study.name}: {time.perf_counter() - t0:.1f} s -> {path}")
+    print(f"  one-at-a-time, +/-{100 * ds.attrs['step']:g} % (normalised RMS change of the bogie acceleration):")
+    for k in order[:10]:
+        p = ds["property"].values[k]
+        print(f"    {int(ds['oat_rank'].values[k]):2d}. {p:6s} ({ds['owner'].values[k]:7s}) "
+              f"{ds['oat_rms_difference'].sel(property=p).mean().item():.4f}  elasticity "
+              f"{ds['oat_elasticity'].sel(property=p).item():+.3f}")
+    print(f"  Sobol indices within +/-{100 * ds.attrs['level']:g} % (N = {ds.attrs['n_samples']}):")
+    for p in ds["sobol_property"].values:
+        sp = ds.sel(sobol_property=p)
+        print(f"    {p:6s} S1 {sp['sobol_S1'].item():+.3f} +/- {sp['sobol_S1_conf'].item():.3f}   "
+              f"ST {sp['sobol_ST'].item():.3f} +/- {sp['sobol_ST_conf'].item():.3f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="railmc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -175,6 +210,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing store")
     p.add_argument("--out", default=None, help="the store (.zarr); default the study's output")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("sensitivity", help="sensitivity of the bogie signal to every property (one-at-a-time and Sobol)")
+    p.add_argument("study", help="study definition (.toml) with an optional [sensitivity] table")
+    p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    p.add_argument("--workers", type=int, default=None, help="worker processes of the local cluster")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing store")
+    p.add_argument("--out", default=None, help="the store (.zarr); default <study output>_sensitivity.zarr")
+    p.set_defaults(func=cmd_sensitivity)
     return parser
 
 

@@ -9,6 +9,8 @@ from pathlib import Path
 import xarray as xr
 
 SUFFIXES = (".nc", ".zarr")
+#: Zarr format written: version 2 has a stable specification for fixed-width strings.
+ZARR_FORMAT = 2
 
 
 def check_output_path(path) -> str:
@@ -31,7 +33,7 @@ def write_dataset(ds: xr.Dataset, path) -> Path:
         if suffix == ".nc":
             ds.to_netcdf(target, engine="netcdf4")
         else:
-            ds.to_zarr(target, mode="w", consolidated=False)
+            ds.to_zarr(target, mode="w", consolidated=False, zarr_format=ZARR_FORMAT)
         if path.exists():
             shutil.rmtree(path) if path.is_dir() else path.unlink()
         os.replace(target, path)

@@ -17,12 +17,12 @@ from importlib import metadata
 from pathlib import Path
 
 import dask.array as da
+
+from .io import ZARR_FORMAT
 import numpy as np
 import xarray as xr
 
 STORE_VERSION = 1
-#: Zarr format of the store: version 2 has a stable specification for fixed-width strings.
-ZARR_FORMAT = 2
 STATUS = ("unused", "pending", "ok", "failed")
 _STATUS_DTYPE = "<U8"
 

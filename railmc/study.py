@@ -74,6 +74,42 @@ def _override_model(cls):
     return check
 
 
+class SensitivitySpec(_Strict):
+    """The ``[sensitivity]`` table: one-at-a-time steps and Sobol indices (railmc.sensitivity)."""
+
+    step: float = Field(0.10, gt=0, lt=1, description="relative step of the one-at-a-time moves")
+    properties: list[str] | Literal["all"] = Field("all", description="properties moved one at a time")
+    level: float | None = Field(None, gt=0, lt=1, description="Sobol bounds: nominal +/- level (default the study's largest)")
+    sobol_samples: int = Field(64, ge=4, le=65536, description="Saltelli base samples N (a power of 2)")
+    sobol_ssd: bool = Field(False, description="also Sobol indices of the inference's SSD error (slow)")
+    seed: int = Field(0, ge=0)
+    chunk: int = Field(16, ge=1, le=10_000, description="simulations per Dask task")
+    output: str | None = Field(None, description="store (.zarr); default <study output>_sensitivity.zarr")
+
+    @field_validator("sobol_samples")
+    @classmethod
+    def _power_of_two(cls, v):
+        if v & (v - 1):
+            raise ValueError(f"sobol_samples must be a power of 2, got {v}")
+        return v
+
+    @field_validator("properties")
+    @classmethod
+    def _known(cls, v):
+        if v != "all":
+            unknown = [p for p in v if p not in PROPERTY_OWNER]
+            if unknown:
+                raise ValueError(f"unknown property name(s) {unknown}; allowed: {sorted(PROPERTY_OWNER)} or \"all\"")
+        return v
+
+    @field_validator("output")
+    @classmethod
+    def _output(cls, v):
+        if v is not None and not v.endswith(".zarr"):
+            raise ValueError(f"output must be a .zarr store path, got {v!r}")
+        return v
+
+
 class Study(_Strict):
     """A Monte Carlo uncertainty study (the paper's: ``studies/paper.toml``)."""
 
@@ -91,7 +127,7 @@ class Study(_Strict):
     contact: dict[str, Any] = Field(default_factory=dict)
     simulation: dict[str, Any] = Field(default_factory=dict)
     output: str | None = Field(None, description="output store (.zarr); default results/<name>.zarr")
-    sensitivity: dict[str, Any] = Field(default_factory=dict)
+    sensitivity: SensitivitySpec = SensitivitySpec()
 
     @field_validator("levels", mode="before")
     @classmethod
@@ -191,6 +227,13 @@ class Study(_Strict):
     @property
     def output_path(self) -> Path:
         return Path(self.output) if self.output else Path("results") / f"{self.name}.zarr"
+
+    @property
+    def sensitivity_path(self) -> Path:
+        if self.sensitivity.output:
+            return Path(self.sensitivity.output)
+        out = self.output_path
+        return out.with_name(f"{out.stem}_sensitivity.zarr")
 
     def cases(self) -> list[tuple[int, int]]:
         """Every (level index, test index) of the study."""
