@@ -16,7 +16,7 @@ import railmc
 from railmc import CEParams, add_noise, infer
 from railmc.inference import Phase, _Superposition, _WindowSimulator
 from railmc.model import RunLayout, VTIModel
-from railmc.simulate import params_from_attrs
+from railmc.simulation import params_from_attrs
 
 
 def timed(fn, repeat):

@@ -14,7 +14,7 @@ import numpy as np
 import railmc
 from railmc.integrate import reference_vti
 from railmc.params import ContactParams, SimulationParams, TrackParams, VehicleParams
-from railmc.simulate import as_profile, prepare_run
+from railmc.simulation import as_profile, prepare_run
 
 
 def timed(fn, repeat):

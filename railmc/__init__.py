@@ -16,7 +16,7 @@ _PUBLIC = {
     "add_noise": "measurement", "fra_profile": "irregularity", "fra_psd": "irregularity",
     "hertz_stiffness": "contact", "infer": "inference", "load_study": "study",
     "open_results": "store", "perturb": "uncertainty", "profile_errors": "metrics",
-    "run_study": "runner", "simulate": "simulate", "ssd_error": "metrics",
+    "run_study": "runner", "simulate": "simulation", "ssd_error": "metrics",
     "track_matrices": "track", "vehicle_matrices": "vehicle",
 }
 

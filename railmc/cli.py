@@ -27,7 +27,7 @@ def _sim_params(args):
 def cmd_simulate(args) -> int:
     from .io import check_output_path, write_dataset
     from .irregularity import fra_profile
-    from .simulate import simulate
+    from .simulation import simulate
 
     try:
         if args.out:
@@ -77,7 +77,7 @@ def cmd_infer(args) -> int:
     from .inference import infer
     from .io import check_output_path, read_dataset, write_dataset
     from .measurement import add_noise
-    from .simulate import params_from_attrs
+    from .simulation import params_from_attrs
     from .uncertainty import DEFAULT_PROPERTIES, perturb
 
     try:

@@ -27,7 +27,7 @@ import xarray as xr
 from .metrics import profile_errors
 from .model import RunLayout, VTIModel
 from .params import CEParams, SimulationParams
-from .simulate import params_attrs, params_from_attrs, resolve_params
+from .simulation import params_attrs, params_from_attrs, resolve_params
 
 EVALUATORS = ("superposition", "brute")
 #: Elevation step (m) of the superposition's unit responses; the response is exactly affine,

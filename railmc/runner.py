@@ -68,7 +68,7 @@ def actual_profile(study: Study) -> xr.DataArray:
 
 def clean_simulation(study: Study) -> xr.Dataset:
     """The noise-free measurement of the actual profile with the nominal model."""
-    from .simulate import simulate
+    from .simulation import simulate
 
     return simulate(actual_profile(study), vehicle=study.vehicle_params, track=study.track_params,
                     contact=study.contact_params, sim=study.simulation_params)

@@ -119,7 +119,7 @@ def _section(ds: xr.Dataset) -> np.ndarray:
 
 def signal_response(study, profile: xr.DataArray, nominal: np.ndarray, factors_list: list[dict]) -> np.ndarray:
     """(normalised RMS difference, RMS ratio) of the bogie acceleration for each change."""
-    from .simulate import simulate
+    from .simulation import simulate
 
     rms0 = np.sqrt(np.mean(nominal**2))
     out = np.empty((len(factors_list), 2))

@@ -27,7 +27,7 @@ def warm_up() -> None:
 
     from .irregularity import fra_profile
     from .params import SimulationParams
-    from .simulate import simulate
+    from .simulation import simulate
 
     fra_profile(2.0, seed=0)
     simulate(np.zeros(3), spacing=0.5, sim=SimulationParams(speed=10.0), duration=0.01)

@@ -9,7 +9,7 @@ import railmc
 from railmc import CEParams, add_noise, infer, perturb, profile_errors, simulate, ssd_error
 from railmc.inference import Phase, _Superposition, _WindowSimulator, phase_windows
 from railmc.model import RunLayout, VTIModel
-from railmc.simulate import params_from_attrs
+from railmc.simulation import params_from_attrs
 
 
 @pytest.fixture(scope="module")

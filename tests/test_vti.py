@@ -6,7 +6,7 @@ import xarray as xr
 import railmc
 from railmc import SimulationParams, TrackParams, VehicleParams, simulate
 from railmc.integrate import reference_vti
-from railmc.simulate import as_profile, prepare_run, resolve_params
+from railmc.simulation import as_profile, prepare_run, resolve_params
 
 G = 9.81
 
