@@ -196,27 +196,24 @@ class VTIModel:
         ab = to_upper_banded(A_t, HALF_BANDWIDTH)
         chol = sla.cholesky_banded(ab, lower=False)
         diag_inv = 1.0 / chol[-1]
-        offsets, m_diag = self._diagonals(self.Mt)
-        offsets_c, c_diag = self._diagonals(self.Ct)
-        offsets = np.union1d(offsets, offsets_c)
-        _, m_diag = self._diagonals(self.Mt, offsets)
-        _, c_diag = self._diagonals(self.Ct, offsets)
+        m_offsets, m_diag = self._diagonals(self.Mt)
+        c_offsets, c_diag = self._diagonals(self.Ct)
         av0 = self.Kv + c1 * self.Mv + c3 * self.Cv
         # the cache must hold every rail DOF the wheels span at once, with room to spare
         span = 2 * (int(math.ceil(self.vehicle.length / self.layout.element_length)) + 3)
         n_slots = 1 << int(math.ceil(math.log2(span)))
-        return dict(band_offsets=offsets.astype(np.int64), m_diagonals=m_diag, c_diagonals=c_diag, chol_ab=chol, chol_diag_inv=diag_inv,
+        return dict(m_offsets=m_offsets.astype(np.int64), m_diagonals=m_diag,
+                    c_offsets=c_offsets.astype(np.int64), c_diagonals=c_diag, chol_ab=chol, chol_diag_inv=diag_inv,
                     n_slots=n_slots, mv=np.ascontiguousarray(self.Mv),
                     cv=np.ascontiguousarray(self.Cv), av0_inv=np.linalg.inv(av0))
 
     @staticmethod
-    def _diagonals(A, offsets=None):
+    def _diagonals(A):
         """Non-zero diagonals of A: ``A[i, i + k] = diags[d, i]`` for ``k = offsets[d]``."""
         A = sp.csr_matrix(A)
         n = A.shape[0]
-        if offsets is None:
-            coo = A.tocoo()
-            offsets = np.unique((coo.col - coo.row)[coo.data != 0])
+        coo = A.tocoo()
+        offsets = np.unique((coo.col - coo.row)[coo.data != 0])
         diags = np.zeros((len(offsets), n))
         for d, k in enumerate(offsets):
             vals = A.diagonal(k)
@@ -249,7 +246,7 @@ class VTIModel:
             u, v, a, np.ascontiguousarray(elevations, dtype=np.float64), int(grid_offset),
             int(start_scan), int(n_steps), lay.x0_track, lay.dx,
             np.asarray(lay.wheel_offsets, dtype=np.float64), oi, of, lay.element_length,
-            lay.n_elements, f["band_offsets"], f["m_diagonals"], f["c_diagonals"],
+            lay.n_elements, f["m_offsets"], f["m_diagonals"], f["c_offsets"], f["c_diagonals"],
             f["chol_ab"], f["chol_diag_inv"], cache, owner, f["mv"], f["cv"],
             f["av0_inv"], self.gravity, self.k_hertz, self.sim.dt, self.sim.theta, self.record_dofs)
 

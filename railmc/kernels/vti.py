@@ -98,7 +98,8 @@ def _inverse_column(dof, ab, diag_inv, cache, cache_owner):
 @njit(cache=True, nogil=True)
 def wilson_theta_vti(u, v, a, elev, grid_offset, start_scan, n_steps,
                      x0_track, dx, wheel_offsets, wheel_offset_int, wheel_offset_frac,
-                     element_length, n_elements, band_offsets, m_diagonals, c_diagonals, chol_ab, chol_diag_inv,
+                     element_length, n_elements, m_offsets, m_diagonals, c_offsets, c_diagonals,
+                     chol_ab, chol_diag_inv,
                      column_cache, cache_owner, mv, cv, av0_inv, gravity, k_hertz, dt, theta,
                      record_dofs):
     """Advance a batch of coupled states ``n_steps`` scans by Wilson-theta.
@@ -116,9 +117,9 @@ def wilson_theta_vti(u, v, a, elev, grid_offset, start_scan, n_steps,
         Distance (m) of each wheel behind the leading wheel.
     wheel_offset_int, wheel_offset_frac : (4,) int64, float64
         Wheel j reads the profile at fractional scan ``s - int_j - frac_j``.
-    band_offsets, m_diagonals, c_diagonals : (n_diag,) int64, (n_diag, n_track) float64
-        Track mass and damping by diagonals: ``M[i, i + k] = m_diagonals[d, i]`` for
-        ``k = band_offsets[d]`` (zero where ``i + k`` is off the matrix).
+    m_offsets, m_diagonals, c_offsets, c_diagonals : (n_diag,) int64, (n_diag, n_track) float64
+        Track mass and damping by their non-zero diagonals: ``M[i, i + k] = m_diagonals[d, i]``
+        for ``k = m_offsets[d]`` (zero where ``i + k`` is off the matrix), C likewise.
     chol_ab, chol_diag_inv
         Banded Cholesky factor of the track's effective stiffness and its diagonal reciprocals.
     column_cache, cache_owner : (n_slots, n_track) float64, (n_slots,) int64
@@ -223,16 +224,21 @@ def wilson_theta_vti(u, v, a, elev, grid_offset, start_scan, n_steps,
                 q[i] = c3 * uc[i] + 2.0 * vc[i] + 0.5 * tau * ac[i]
             for i in range(nt):
                 yc[i] = gravity[i]
-            for d in range(band_offsets.shape[0]):
-                k = band_offsets[d]
+            for d in range(m_offsets.shape[0]):
+                k = m_offsets[d]
                 md = m_diagonals[d]
-                cd = c_diagonals[d]
                 lo = max(0, -k)
                 for i in range(min(nt, nt - k) - lo):
                     # unsigned indices spare numba's negative-index check, so the loop vectorises
                     ii = np.uintp(lo + i)
-                    jj = np.uintp(lo + k + i)
-                    yc[ii] += md[ii] * p[jj] + cd[ii] * q[jj]
+                    yc[ii] += md[ii] * p[np.uintp(lo + k + i)]
+            for d in range(c_offsets.shape[0]):
+                k = c_offsets[d]
+                cd = c_diagonals[d]
+                lo = max(0, -k)
+                for i in range(min(nt, nt - k) - lo):
+                    ii = np.uintp(lo + i)
+                    yc[ii] += cd[ii] * q[np.uintp(lo + k + i)]
             for i in range(10):
                 acc_v = gravity[nt + i]
                 for k in range(10):
