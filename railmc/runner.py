@@ -85,9 +85,12 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int)
     measured = add_noise(clean, study.noise, seed=study.case_seed(level_index, test_index, "noise"))
     vehicle, track, drawn = perturb(study.vehicle_params, study.track_params, level, study.properties,
                                     seed=study.case_seed(level_index, test_index, "properties"))
-    result = infer(measured, vehicle=vehicle, track=track, contact=study.contact_params,
-                   ce=study.ce_params, evaluator=study.evaluator,
-                   seed=study.case_seed(level_index, test_index, "ce"))
+    try:
+        result = infer(measured, vehicle=vehicle, track=track, contact=study.contact_params,
+                       ce=study.ce_params, evaluator=study.evaluator,
+                       seed=study.case_seed(level_index, test_index, "ce"))
+    except Exception as exc:  # keep the drawn values: they are often why the case failed
+        return {**_failure(exc), "property_value": drawn.values, "wall_time": time.perf_counter() - t0}
     out = {name: float(result[name]) for name in ("ssd_error", "mse", "rms_error", "drift",
                                                   "rms_detrended", "correlation")}
     out.update(

@@ -142,22 +142,28 @@ def create_store(path, study, clean: xr.Dataset) -> Path:
 
 
 def write_case(path, level_index: int, test_index: int, result: dict) -> None:
-    """Write one case's result (or failure) into its own region of the store."""
+    """Write one case's result (or failure) into its own region of the store.
+
+    The status is written last, in a write of its own: a run killed in the middle of a
+    case's write leaves that case pending, never "ok" with half its data.
+    """
     region = {"level": slice(level_index, level_index + 1), "test": slice(test_index, test_index + 1)}
-    data = {
-        "status": (("level", "test"), np.array([[result["status"]]], dtype=_STATUS_DTYPE)),
-        "error": (("level", "test"), np.array([[result.get("error", "")]], dtype=object)),
-    }
-    for name in CASE_SCALARS:
-        data[name] = (("level", "test"), np.array([[result.get(name, np.nan)]], dtype=float))
+    data = {name: (("level", "test"), np.array([[result.get(name, np.nan)]], dtype=float)) for name in CASE_SCALARS}
+    data_region = dict(region)
     if result["status"] == "ok":
         for name in CASE_SERIES:
             data[name] = (("level", "test", "scan"), np.asarray(result[name], dtype=float)[None, None])
+        data_region["scan"] = slice(None)
+    if "property_value" in result:
         data["property_value"] = (("level", "test", "property"),
                                   np.asarray(result["property_value"], dtype=float)[None, None])
-        region["scan"] = slice(None)
-        region["property"] = slice(None)
-    xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
+        data_region["property"] = slice(None)
+    xr.Dataset(data).to_zarr(path, region=data_region, consolidated=False)
+    status = {
+        "error": (("level", "test"), np.array([[result.get("error", "")]], dtype=object)),
+        "status": (("level", "test"), np.array([[result["status"]]], dtype=_STATUS_DTYPE)),
+    }
+    xr.Dataset(status).to_zarr(path, region=region, consolidated=False)
 
 
 def open_results(path) -> xr.Dataset:

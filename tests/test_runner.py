@@ -129,6 +129,10 @@ def test_failed_cases_are_recorded_and_the_rest_finish(tmp_path, capsys):
     assert all("lead_in" in e for e in errors)
     assert np.isfinite(ds["ssd_error"].values[status == "ok"]).all()
     assert np.isnan(ds["ssd_error"].values[status == "failed"]).all()
+    # a failed case keeps its drawn values: a car fits only while Lv + Lb + 5 m < lead_in
+    lv = ds["property_value"].sel(property="Lv").values
+    assert (lv[status == "failed"] >= 20.0 - 5.0 - 3.0).all()
+    assert (lv[status == "ok"] < 20.0 - 5.0 - 3.0).all()
 
 
 def free_port():
