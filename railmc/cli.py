@@ -180,6 +180,19 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from .report import write_report
+    from .store import StoreError
+
+    t0 = time.perf_counter()
+    try:
+        path = write_report(args.store, args.out, sensitivity=args.sensitivity)
+    except (StoreError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    print(f"railmc report: {args.store} -> {path} ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="railmc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -218,6 +231,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing store")
     p.add_argument("--out", default=None, help="the store (.zarr); default <study output>_sensitivity.zarr")
     p.set_defaults(func=cmd_sensitivity)
+
+    p = sub.add_parser("report", help="figures, tables and report.md/report.html from a study's store")
+    p.add_argument("store", help="a study's store (.zarr), as written by 'railmc run'")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--sensitivity", default=None,
+                   help="sensitivity store (default: <store stem>_sensitivity.zarr beside the store, if any)")
+    p.set_defaults(func=cmd_report)
     return parser
 
 
