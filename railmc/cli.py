@@ -193,6 +193,28 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_reproduce(args) -> int:
+    """Run a study, its sensitivity and its report, replacing earlier stores and report."""
+    from .study import StudyError, load_study
+
+    try:
+        study = load_study(args.study)
+    except StudyError as exc:
+        raise UsageError(str(exc)) from None
+    common = ["--workers", str(args.workers)] if args.workers else []
+    if args.scheduler:
+        common = ["--scheduler", args.scheduler]
+    status = main(["run", args.study, "--overwrite", *common])
+    if status == EXIT_USAGE:
+        return status
+    for step in (["sensitivity", args.study, "--overwrite", *common],
+                 ["report", str(study.output_path), "--out", args.out or str(study.output_path.parent)]):
+        code = main(step)
+        if code:
+            return code
+    return status
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="railmc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -238,6 +260,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sensitivity", default=None,
                    help="sensitivity store (default: <store stem>_sensitivity.zarr beside the store, if any)")
     p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("reproduce", help="run a study, its sensitivity and its report in one go")
+    p.add_argument("study", help="study definition (.toml), e.g. studies/paper.toml")
+    p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    p.add_argument("--workers", type=int, default=None, help="worker processes of the local cluster")
+    p.add_argument("--out", default=None, help="report directory (default: the study store's directory)")
+    p.set_defaults(func=cmd_reproduce)
     return parser
 
 

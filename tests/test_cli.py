@@ -54,3 +54,11 @@ def test_infer_errors_exit_2(tmp_path, capsys):
     assert main(["infer", str(sim), "--properties", "kpw,bogus", "--uncertainty", "0.1", "--out", str(out)]) == 2
     assert "allowed" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_report_refuses_what_is_not_a_store(tmp_path, capsys):
+    (tmp_path / "fake.zarr").mkdir()
+    assert main(["report", str(tmp_path / "fake.zarr"), "--out", str(tmp_path / "rep")]) == 2
+    assert "not a railmc store" in capsys.readouterr().err
+    assert not (tmp_path / "rep").exists()
+    assert main(["report", str(tmp_path / "none.zarr"), "--out", str(tmp_path / "rep")]) == 2
