@@ -7,25 +7,16 @@ scaled to 50 m by its number of phases (said in the output). Medians of repeated
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
 import numpy as np
+from _timing import timed
 
 import railmc
 from railmc import CEParams, add_noise, infer
 from railmc.inference import Phase, _Superposition, _WindowSimulator
 from railmc.model import RunLayout, VTIModel
 from railmc.simulation import params_from_attrs
-
-
-def timed(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def one_phase(measured, n_iterations=20):

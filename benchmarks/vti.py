@@ -6,24 +6,15 @@ measured in the same run, since the machine is shared and noisy.
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
 import numpy as np
+from _timing import timed
 
 import railmc
 from railmc.integrate import reference_vti
 from railmc.params import ContactParams, SimulationParams, TrackParams, VehicleParams
 from railmc.simulation import as_profile, prepare_run
-
-
-def timed(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> None:

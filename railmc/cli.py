@@ -18,6 +18,13 @@ def _add_params(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed-kmh", type=float, default=None, help="vehicle speed (km/h), default 150")
 
 
+def _add_cluster_args(p: argparse.ArgumentParser, store: str) -> None:
+    p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (default: a local cluster)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes of the local cluster (default: cores)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing store")
+    p.add_argument("--out", default=None, help=f"the store (.zarr); default {store}")
+
+
 def _sim_params(args):
     from .params import SimulationParams
 
@@ -239,19 +246,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a Monte Carlo study file on Dask")
     p.add_argument("study", help="study definition (.toml), e.g. studies/quick.toml")
-    p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (default: a local cluster)")
-    p.add_argument("--workers", type=int, default=None, help="worker processes of the local cluster (default: cores)")
     p.add_argument("--resume", action="store_true", help="run only the cases of the store that are not ok")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing store")
-    p.add_argument("--out", default=None, help="the store (.zarr); default the study's output")
+    _add_cluster_args(p, "the study's output")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("sensitivity", help="sensitivity of the bogie signal to every property (one-at-a-time and Sobol)")
     p.add_argument("study", help="study definition (.toml) with an optional [sensitivity] table")
-    p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
-    p.add_argument("--workers", type=int, default=None, help="worker processes of the local cluster")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing store")
-    p.add_argument("--out", default=None, help="the store (.zarr); default <study output>_sensitivity.zarr")
+    _add_cluster_args(p, "<study output>_sensitivity.zarr")
     p.set_defaults(func=cmd_sensitivity)
 
     p = sub.add_parser("report", help="figures, tables and report.md/report.html from a study's store")

@@ -16,7 +16,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .params import CEParams, ContactParams, SimulationParams, TrackParams, VehicleParams
-from .uncertainty import DEFAULT_PROPERTIES, PROPERTY_OWNER
+from .uncertainty import DEFAULT_PROPERTIES, check_properties
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -74,6 +74,12 @@ def _override_model(cls):
     return check
 
 
+def _zarr_path(v: str | None) -> str | None:
+    if v is not None and not v.endswith(".zarr"):
+        raise ValueError(f"output must be a .zarr store path, got {v!r}")
+    return v
+
+
 class SensitivitySpec(_Strict):
     """The ``[sensitivity]`` table: one-at-a-time steps and Sobol indices (railmc.sensitivity)."""
 
@@ -96,18 +102,9 @@ class SensitivitySpec(_Strict):
     @field_validator("properties")
     @classmethod
     def _known(cls, v):
-        if v != "all":
-            unknown = [p for p in v if p not in PROPERTY_OWNER]
-            if unknown:
-                raise ValueError(f"unknown property name(s) {unknown}; allowed: {sorted(PROPERTY_OWNER)} or \"all\"")
-        return v
+        return v if v == "all" else list(check_properties(v))
 
-    @field_validator("output")
-    @classmethod
-    def _output(cls, v):
-        if v is not None and not v.endswith(".zarr"):
-            raise ValueError(f"output must be a .zarr store path, got {v!r}")
-        return v
+    _output = field_validator("output")(lambda cls, v: _zarr_path(v))
 
 
 class Study(_Strict):
@@ -157,12 +154,7 @@ class Study(_Strict):
     @field_validator("properties")
     @classmethod
     def _properties(cls, v):
-        unknown = [p for p in v if p not in PROPERTY_OWNER]
-        if unknown:
-            raise ValueError(f"unknown property name(s) {unknown}; allowed: {sorted(PROPERTY_OWNER)}")
-        if len(set(v)) != len(v):
-            raise ValueError(f"property names repeat: {v}")
-        return v
+        return list(check_properties(v))
 
     _vehicle = field_validator("vehicle")(lambda cls, v: _override_model(VehicleParams)(v))
     _track = field_validator("track")(lambda cls, v: _override_model(TrackParams)(v))
@@ -176,12 +168,7 @@ class Study(_Strict):
             raise ValueError("give the speed as the study's speed_kmh, not simulation.speed")
         return _override_model(SimulationParams)(v)
 
-    @field_validator("output")
-    @classmethod
-    def _output(cls, v):
-        if v is not None and not v.endswith(".zarr"):
-            raise ValueError(f"output must be a .zarr store path, got {v!r}")
-        return v
+    _output = field_validator("output")(lambda cls, v: _zarr_path(v))
 
     @model_validator(mode="after")
     def _consistent(self):

@@ -7,38 +7,10 @@ import pytest
 import xarray as xr
 from matplotlib.figure import Figure
 
-from railmc import open_results, run_study
+from railmc import open_results
 from railmc import report as R
 from railmc.store import StoreError
-from railmc.study import study_from_dict
 from railmc.uncertainty import PROPERTY_OWNER
-
-SMALL = {"name": "small", "seed": 5, "profile": {"length": 10.0, "seed": 2},
-         "levels": {"0.0": 4, "0.05": 4, "0.10": 4}}
-FAILING = {"name": "failing", "seed": 3, "properties": ["Lv", "kpw"], "profile": {"length": 6.0},
-           "simulation": {"lead_in": 20.0}, "levels": {"0.0": 1, "0.1": 4}}
-TABLES = ("ssd_statistics", "error_statistics", "kruskal_wallis", "property_correlations", "band_errors",
-          "failed_cases", "cases")
-
-
-def study_store(tmp_path_factory, spec):
-    """A real store of a study, made once per test session (shared with test_analysis.py)."""
-    path = tmp_path_factory.getbasetemp() / "railmc_stores" / f"{spec['name']}.zarr"
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        run_study(study_from_dict(spec), workers=2, out=path)
-    return path
-
-
-@pytest.fixture(scope="session")
-def small_store(tmp_path_factory):
-    return study_store(tmp_path_factory, SMALL)
-
-
-@pytest.fixture(scope="session")
-def failing_store(tmp_path_factory):
-    return study_store(tmp_path_factory, FAILING)
-
 
 def sensitivity_dataset(selected, sobol_ssd=True):
     """A sensitivity Dataset as railmc.sensitivity writes it, with made-up numbers."""

@@ -82,6 +82,20 @@ def _band_solve_vector(ab, diag_inv, x):
 
 
 @njit(cache=True, nogil=True)
+def _diagonal_matvec_add(offsets, diagonals, x, y):
+    """``y += A x`` for A stored by diagonals, ``A[i, i + k] = diagonals[d, i]``, ``k = offsets[d]``."""
+    n = y.shape[0]
+    for d in range(offsets.shape[0]):
+        k = offsets[d]
+        diag = diagonals[d]
+        lo = max(0, -k)
+        for i in range(min(n, n - k) - lo):
+            # unsigned indices spare numba's negative-index check, so the loop vectorises
+            ii = np.uintp(lo + i)
+            y[ii] += diag[ii] * x[np.uintp(lo + k + i)]
+
+
+@njit(cache=True, nogil=True)
 def _inverse_column(dof, ab, diag_inv, cache, cache_owner):
     """Row of ``cache`` holding column ``dof`` (a rail DOF) of the inverse track matrix."""
     rail_index = 2 * (dof // 4) + dof % 4
@@ -224,21 +238,8 @@ def wilson_theta_vti(u, v, a, elev, grid_offset, start_scan, n_steps,
                 q[i] = c3 * uc[i] + 2.0 * vc[i] + 0.5 * tau * ac[i]
             for i in range(nt):
                 yc[i] = gravity[i]
-            for d in range(m_offsets.shape[0]):
-                k = m_offsets[d]
-                md = m_diagonals[d]
-                lo = max(0, -k)
-                for i in range(min(nt, nt - k) - lo):
-                    # unsigned indices spare numba's negative-index check, so the loop vectorises
-                    ii = np.uintp(lo + i)
-                    yc[ii] += md[ii] * p[np.uintp(lo + k + i)]
-            for d in range(c_offsets.shape[0]):
-                k = c_offsets[d]
-                cd = c_diagonals[d]
-                lo = max(0, -k)
-                for i in range(min(nt, nt - k) - lo):
-                    ii = np.uintp(lo + i)
-                    yc[ii] += cd[ii] * q[np.uintp(lo + k + i)]
+            _diagonal_matvec_add(m_offsets, m_diagonals, p, yc)
+            _diagonal_matvec_add(c_offsets, c_diagonals, q, yc)
             for i in range(10):
                 acc_v = gravity[nt + i]
                 for k in range(10):

@@ -1,0 +1,15 @@
+"""Timing helper shared by the benchmarks: medians of repeated runs."""
+from __future__ import annotations
+
+import statistics
+import time
+
+
+def timed(fn, repeat: int) -> float:
+    """Median wall time (s) of ``repeat`` calls of ``fn``."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
