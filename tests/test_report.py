@@ -12,6 +12,10 @@ from railmc import report as R
 from railmc.store import StoreError
 from railmc.uncertainty import PROPERTY_OWNER
 
+TABLES = ("ssd_statistics", "error_statistics", "kruskal_wallis", "property_correlations", "band_errors",
+          "failed_cases", "cases")
+
+
 def sensitivity_dataset(selected, sobol_ssd=True):
     """A sensitivity Dataset as railmc.sensitivity writes it, with made-up numbers."""
     names = list(PROPERTY_OWNER)
