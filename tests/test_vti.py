@@ -23,6 +23,18 @@ def test_static_equilibrium_stays_at_rest():
     np.testing.assert_allclose(total, car_weight_on_rail(), rtol=1e-9)
 
 
+def test_start_is_static_under_an_elevated_first_scan():
+    # scan 0 exactly on a 1 mm plateau: the static start must include the elevation, or the
+    # leading wheel's force jumps at the first step
+    need = VehicleParams().length + SimulationParams().end_clearance
+    sim = SimulationParams(taper_length=0.0, lead_in=need + 1e-7)
+    ds = simulate(np.full(41, 1e-3), spacing=0.25, sim=sim)
+    assert float(ds["profile"][0]) == pytest.approx(1e-3)
+    force = ds["contact_force"].sel(wheel=1).values[:10]
+    np.testing.assert_allclose(force, force[0], rtol=0.1)
+    assert force[0] == pytest.approx(VehicleParams().static_wheel_load, rel=0.01)
+
+
 def test_side_fraction_halves_wheel_loads():
     sim = SimulationParams(speed=0.0)
     half = simulate(np.zeros(40), spacing=0.5, sim=sim, duration=0.01)

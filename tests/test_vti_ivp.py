@@ -1,0 +1,347 @@
+"""railmc's coupled VTI against scipy's solve_ivp on the same ODE (MODEL.md sections 1-4).
+
+The ODE is written here from the model specification, sharing no code with railmc beyond
+the uncoupled matrices (``track_matrices``, ``vehicle_matrices``, validated elsewhere):
+
+    M u'' + C u' + K(t) u = F(t),   K(t) = K0 + kH sum_j g_j g_j^T,
+    F(t) = gravity - kH sum_j r(x_j(t)) g_j,
+
+with g_j = (cubic Hermite N(x_j) on the (w, theta) DOFs of both nodes of the element under
+wheel j, -1 on z_wj), kH = 1.5 P0^(1/3) / G, x_j(t) the wheel positions moving at constant
+speed and r the (tapered) harmonic rail profile. It starts from its own static equilibrium at
+railmc's first leading-wheel position and is integrated by an explicit Runge-Kutta method,
+4000 times more accurately than the smallest gap it measures.
+
+Wilson-theta as specified evaluates the moving coupling at t + dt (not t + theta dt), an O(dt)
+term, and reads the profile linearly between scans, an O(dx^2) = O(dt^2) term; so railmc's
+gap to the ODE must shrink with an order between 1 and 2 as dt falls.
+
+Configuration (chosen so that the oracle costs a few seconds; see the comments below):
+72 km/h for 1 s, profile 2 mm x sin(2 pi x / 3 m) over 16 m tapered over 3 m, track of
+71 elements (the whole car 2 m clear of both free ends), dt = 2, 1, 0.5, 0.25 ms.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.sparse as sp
+import xarray as xr
+from scipy.integrate import solve_ivp
+from scipy.linalg import lapack
+
+import railmc
+from railmc import SimulationParams, TrackParams, VehicleParams
+
+GRAVITY = 9.81  # m/s^2 (MODEL.md: gravity acts on every mass)
+
+# -- configuration --------------------------------------------------------------------
+SPEED = 72.0 / 3.6  # m/s; 1 s covers 20 m of track, so the track stays short (n = 298 DOFs)
+DURATION = 1.0  # s
+DT_COARSE = 0.002  # s, the specification's scan interval
+REFINEMENTS = (1, 2, 4, 8)  # dt = DT_COARSE / q
+END_CLEARANCE = 2.0  # m between the outer wheels and the free track ends (railmc default 5)
+SCANS_BEFORE = 2  # coarse scans of flat track before the profile starts
+WAVELENGTH = 3.0  # m: 6.7 Hz at 72 km/h, near the bogie bounce on the primary suspension,
+AMPLITUDE = 2e-3  # m    and equal to the axle spacing, so both axles of a bogie move in phase
+PROFILE_LENGTH = 16.0  # m: the leading bogie passes all of it within DURATION
+TAPER = 3.0  # m, sim.taper_length (railmc's raised cosine, reproduced in the ODE's r(x))
+PROFILE_SPACING = 0.005  # m: every scan (40 mm apart at 2 ms, 5 mm at 0.25 ms) falls on a
+#                          sample, so railmc's elevations at the scans are r(x) to round-off and
+#                          its linear interpolation between scans is the only one
+
+# Oracle: RK23. The coupled system's largest eigenvalue is |lambda| = 6.45e4 rad/s
+# (undamped 10.6 kHz: the rail rotation DOFs under the 1.3e9 N/m contact springs), so every
+# explicit method is held at h ~ 1.7 / |lambda| = 2.7e-5 s by stability, far below what
+# accuracy needs; RK23 is the cheapest per unit time there (3 evaluations per step, about
+# 1.25e5 per simulated second; DOP853 needs 2e5, RK45 3.5e5). Measured over the whole 1 s
+# against DOP853 at rtol 1e-7 (8.1e5 evaluations): max |error| of the bogie acceleration
+# 4.1e-7 m/s^2 at rtol 1e-3 (DOP853 at rtol 1e-3: 4.4e-8), i.e. 1/4000 of the smallest gap
+# asserted below (1.7e-3 m/s^2). Implicit methods lose here: the moving wheels keep exciting
+# the 10 kHz rail modes, so even with the analytic Jacobian Radau / BDF / LSODA needed 1.6e4 to
+# 1.3e5 evaluations and 800 to 6500 dense LU factorisations (596 x 596) for the first 0.05 s
+# at rtol 1e-4 .. 1e-8, i.e. 15-165 s, against 0.6 s for RK23.
+# Integrating piecewise between element crossings (where the forcing is only C1 in time)
+# changed nothing measurable for these stability-limited steps, so the ODE runs in one go.
+ORACLE = dict(method="RK23", rtol=1e-3, atol=1e-8)
+
+# -- measured gaps (railmc minus ODE), bogie vertical acceleration over the whole 1 s ----
+# max |a| = 4.28 m/s^2. Largest gaps: in the first 50 ms (the start from static equilibrium
+# excites track modes Wilson-theta cannot follow) and at the largest accelerations; elsewhere
+# the gap at 0.25 ms stays below 7.5e-4 m/s^2. railmc's reference path gives the same numbers.
+# (max |gap| / max |a|, RMS(gap) / RMS(a)), and max |gap| in m/s^2:
+MEASURED = {  # keyed by the refinement q, dt = DT_COARSE / q
+    1: (6.22e-3, 4.87e-3),  # dt 0.002: 0.02664
+    2: (2.59e-3, 1.41e-3),  # dt 0.001: 0.01108
+    4: (9.75e-4, 4.33e-4),  # dt 0.0005: 0.004172
+    8: (3.90e-4, 1.56e-4),  # dt 0.00025: 0.00167
+}
+# Both implementations are deterministic and the oracle's error is < 1/4000 of every gap, so a
+# spec-conforming railmc reproduces these numbers to ~1e-6 relative; the bounds are 1.25 x the
+# measured values. That fails (measured with mutated copies of railmc) for: wheels coupled at
+# t instead of t + dt (max gap 1.47 x measured at 2 ms, 2.9 x at 0.25 ms); F_t carried by the
+# shape functions of t (2.8 x .. 5 x); the profile read one scan late (20 x .. 40 x); the
+# trailing wheels' profile one scan off (7.7 x .. 15 x); the rotation shape function's sign
+# flipped (3.5 x .. 60 x); the integrator's dt 1 % off the scan interval (diverges); a 0.1 %
+# error in the distance per scan (RMS gap at 0.25 ms 2.9 x).
+GAP_TOLERANCE = 1.25
+# Orders log2(gap(dt) / gap(dt / 2)) measured: max gap 1.27, 1.41, 1.32; RMS gap 1.79, 1.70,
+# 1.47. Theory allows 1 (the coupling at t + dt) to 2 (Wilson-theta on a fixed system, the
+# profile linear between scans) for error terms of equal sign: every pair must lie in [1, 2]
+# (0.21 to spare at least). The least-squares order of the max gap (1.34 measured) must lie in
+# [1.1, 1.6]: below, an extra O(dt) error dominates (every one-scan mutation above: 1.0-1.05);
+# above, the O(dt) term of the t + dt coupling has gone (coupling at t + theta dt: 1.94).
+PAIR_ORDERS = (1.0, 2.0)
+FITTED_ORDER = (1.1, 1.6)
+
+X_FIRST = -SCANS_BEFORE * SPEED * DT_COARSE  # m, leading wheel at t = 0 (profile frame)
+BOGIE_BOUNCE = 2  # MODEL.md section 1: z_c, phi_c, z_b1, phi_b1, z_b2, phi_b2, z_w1..z_w4
+FIRST_WHEEL = 6
+
+
+def simulation_params(dt: float) -> SimulationParams:
+    """Run settings whose first scan lies at the same place for every dt = DT_COARSE / q.
+
+    railmc puts scan 0 a whole number of scans before x = 0, as many as fit in
+    lead_in - (vehicle length + end clearance); with SCANS_BEFORE coarse scans (+ 0.1 um
+    against round-off) there, every refinement starts at x = -SCANS_BEFORE * SPEED * DT_COARSE.
+    """
+    vehicle = VehicleParams()
+    lead_in = vehicle.Lv + vehicle.Lb + END_CLEARANCE + SCANS_BEFORE * SPEED * DT_COARSE + 1e-7
+    # the last scan (at DURATION) needs lead_out - clearance >= SPEED * DURATION - profile
+    lead_out = SPEED * DURATION + END_CLEARANCE - PROFILE_LENGTH + 0.05
+    return SimulationParams(speed=SPEED, dt=dt, lead_in=lead_in, lead_out=lead_out,
+                            taper_length=TAPER, end_clearance=END_CLEARANCE)
+
+
+def profile_samples() -> xr.DataArray:
+    """The untapered harmonic profile as given to railmc (which tapers it itself)."""
+    x = np.linspace(0.0, PROFILE_LENGTH, int(round(PROFILE_LENGTH / PROFILE_SPACING)) + 1)
+    return xr.DataArray(AMPLITUDE * np.sin(2 * np.pi * x / WAVELENGTH), dims="x", coords={"x": x})
+
+
+def elevation(x: float) -> float:
+    """r(x) (m) at profile-frame position x: the harmonic with railmc's raised-cosine taper.
+
+    Weight 0.5 (1 - cos(pi d / TAPER)) at distance d < TAPER from either end of the profiled
+    section (PROFILE_LENGTH >= 2 TAPER, so at most one end tapers), zero off the section.
+    """
+    if x < 0.0 or x > PROFILE_LENGTH:
+        return 0.0
+    d = min(x, PROFILE_LENGTH - x)
+    weight = 0.5 * (1.0 - math.cos(math.pi * d / TAPER)) if d < TAPER else 1.0
+    return AMPLITUDE * math.sin(2.0 * math.pi * x / WAVELENGTH) * weight
+
+
+def hermite(s: float, L: float) -> tuple[float, float, float, float]:
+    """Cubic Hermite shape functions of a beam element of length L at s = xi / L."""
+    s2, s3 = s * s, s * s * s
+    return 1 - 3 * s2 + 2 * s3, L * (s - 2 * s2 + s3), 3 * s2 - 2 * s3, L * (s3 - s2)
+
+
+class CoupledODE:
+    """The coupled vehicle-track ODE in first-order form y = (u, u'), u = (track, vehicle).
+
+    Track DOFs node by node (w, theta, z_s, z_ba), then the 10 vehicle DOFs. The right-hand
+    side is one sparse product (K0 | C) y, the four contact forces added onto their element
+    and wheel DOFs, and one banded Cholesky solve with M (bandwidth 5).
+    """
+
+    def __init__(self, sim: SimulationParams, x_first: float,
+                 vehicle: VehicleParams | None = None, track: TrackParams | None = None):
+        self.vehicle = vehicle = vehicle or VehicleParams()
+        self.track = track = track or TrackParams()
+        self.speed = sim.speed
+        self.lead_in = sim.lead_in  # the track starts lead_in before the profile
+        Ls = self.Ls = track.Ls
+        # one element per sleeper spacing over lead-in + profile + lead-out (MODEL.md 2)
+        self.n_elements = n_el = math.ceil((sim.lead_in + PROFILE_LENGTH + sim.lead_out) / Ls - 1e-9)
+        Mt, Ct, Kt = railmc.track_matrices(track, n_el)
+        Mv, Cv, Kv = railmc.vehicle_matrices(vehicle)
+        self.nt = nt = Mt.shape[0]
+        self.n = n = nt + Mv.shape[0]
+        M = sp.block_diag([Mt, sp.csr_matrix(Mv)], format="csr")
+        C = sp.block_diag([Ct, sp.csr_matrix(Cv)], format="csr")
+        self.K0 = sp.block_diag([Kt, sp.csr_matrix(Kv)], format="csr")
+        self.KC = sp.hstack([self.K0, C], format="csr")
+        # M in upper banded storage for LAPACK's dpbtrs
+        coo = M.tocoo()
+        bw = int(np.abs(coo.col - coo.row).max())
+        upper = coo.col >= coo.row
+        ab = np.zeros((bw + 1, n))
+        ab[bw + coo.row[upper] - coo.col[upper], coo.col[upper]] = coo.data[upper]
+        self.M_chol = sla.cholesky_banded(ab, lower=False)
+        # gravity: consistent rail self-weight, sleeper and ballast masses, vehicle bounce DOFs
+        q = -track.mu_r * GRAVITY
+        g = np.zeros(n)
+        for e in range(n_el):
+            g[[4 * e, 4 * e + 1, 4 * e + 4, 4 * e + 5]] += q * np.array([Ls / 2, Ls**2 / 12, Ls / 2, -Ls**2 / 12])
+        g[2:nt:4] -= track.ms * GRAVITY
+        g[3:nt:4] -= track.mba * GRAVITY
+        s = vehicle.side_fraction
+        masses = s * np.array([vehicle.mv, vehicle.mb, vehicle.mb, vehicle.mw, vehicle.mw, vehicle.mw, vehicle.mw])
+        g[nt + np.array([0, 2, 4, 6, 7, 8, 9])] -= masses * GRAVITY
+        self.gravity = g
+        # linear Hertz spring about the static wheel load (MODEL.md 3)
+        self.P0 = s * (vehicle.mv + 2 * vehicle.mb + 4 * vehicle.mw) * GRAVITY / 4
+        self.kH = 1.5 * self.P0 ** (1 / 3) / (4.57e-8 * 0.43 ** -0.149)
+        offsets = np.array([0.0, vehicle.Lb, vehicle.Lv, vehicle.Lv + vehicle.Lb])
+        self.xw0 = sim.lead_in + x_first - offsets  # track positions (m from its start) at t = 0
+        self.wheel_dofs = (nt + FIRST_WHEEL + np.arange(4)).tolist()
+        # the wheels stay on the track and clear of its ends over the run
+        x_end = self.xw0 + self.speed * DURATION
+        assert self.xw0.min() >= END_CLEARANCE - 1e-9 and x_end.max() <= n_el * Ls - END_CLEARANCE
+        self.xw0 = self.xw0.tolist()
+
+    def wheels(self, t: float):
+        """Per wheel at time t: first DOF of its element, the 4 shape functions, profile-frame x."""
+        Ls = self.Ls
+        out = []
+        for x0 in self.xw0:
+            x = x0 + self.speed * t
+            e = math.floor(x / Ls)
+            out.append((4 * e, hermite(x / Ls - e, Ls), x - self.lead_in))
+        return out
+
+    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        # scalar Python for the four wheels: 33 us a call against 80 us for small numpy arrays
+        F = self.gravity - self.KC @ y
+        for (i, (N1, N2, N3, N4), x), w in zip(self.wheels(t), self.wheel_dofs):
+            # element DOFs i, i + 1, i + 4, i + 5: w_a, theta_a, w_b, theta_b
+            P = self.kH * (N1 * y.item(i) + N2 * y.item(i + 1) + N3 * y.item(i + 4) + N4 * y.item(i + 5)
+                           - y.item(w) + elevation(x))
+            F[i] -= P * N1  # the wheel pushes the rail down ...
+            F[i + 1] -= P * N2
+            F[i + 4] -= P * N3
+            F[i + 5] -= P * N4
+            F[w] += P  # ... and the rail pushes the wheel up
+        a, _ = lapack.dpbtrs(self.M_chol, F)
+        return np.concatenate([y[self.n:], a])
+
+    def coupling(self, t: float):
+        """G (n x 4), column j = g_j, and the elevations r_j under the wheels at time t."""
+        G = np.zeros((self.n, 4))
+        r = np.zeros(4)
+        for j, ((i, N, x), w) in enumerate(zip(self.wheels(t), self.wheel_dofs)):
+            G[[i, i + 1, i + 4, i + 5], j] = N
+            G[w, j] = -1.0
+            r[j] = elevation(x)
+        return G, r
+
+    def contact_forces(self, t: float, u: np.ndarray) -> np.ndarray:
+        """P_j = kH (w_r(x_j) + r(x_j) - z_wj) = kH (g_j^T u + r_j) (N, compression positive)."""
+        G, r = self.coupling(t)
+        return self.kH * (G.T @ u + r)
+
+    def static_state(self) -> np.ndarray:
+        """Static equilibrium of the coupled system at t = 0: K(0) u = F(0)."""
+        G, r = self.coupling(0.0)
+        K = self.K0.toarray() + self.kH * G @ G.T
+        return np.linalg.solve(K, self.gravity - self.kH * G @ r)
+
+    def bogie_acceleration(self, t: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        return np.array([self.rhs(ti, yi)[self.n + self.nt + BOGIE_BOUNCE] for ti, yi in zip(t, Y.T)])
+
+    def solve(self, t_eval: np.ndarray, **oracle):
+        y0 = np.concatenate([self.static_state(), np.zeros(self.n)])
+        sol = solve_ivp(self.rhs, (0.0, float(t_eval[-1])), y0, t_eval=t_eval, **oracle)
+        assert sol.status == 0, sol.message
+        return sol
+
+
+def railmc_run(dt: float) -> xr.Dataset:
+    return railmc.simulate(profile_samples(), sim=simulation_params(dt), duration=DURATION)
+
+
+@pytest.fixture(scope="module")
+def coarse():
+    return railmc_run(DT_COARSE)
+
+
+@pytest.fixture(scope="module")
+def ode(coarse):
+    x_first = float(coarse["x"][0])
+    return CoupledODE(simulation_params(DT_COARSE), x_first)
+
+
+@pytest.fixture(scope="module")
+def oracle(ode):
+    """Bogie acceleration of the ODE at every scan of the finest dt (a superset of the others)."""
+    dt_fine = DT_COARSE / REFINEMENTS[-1]
+    t = dt_fine * np.arange(int(round(DURATION / dt_fine)) + 1)
+    sol = ode.solve(t, **ORACLE)
+    return t, ode.bogie_acceleration(sol.t, sol.y), sol
+
+
+def test_layout_profile_and_static_state(coarse, ode):
+    """Same first position for every dt; railmc's profile under the wheel is the ODE's r(x);
+    the ODE's static state is an equilibrium carrying the car as railmc's does."""
+    assert float(coarse["x"][0]) == pytest.approx(X_FIRST, abs=1e-9)
+    for q in REFINEMENTS[1:]:
+        ds = railmc.simulate(profile_samples(), sim=simulation_params(DT_COARSE / q), duration=0.01)
+        assert float(ds["x"][0]) == pytest.approx(X_FIRST, abs=1e-9)
+    # the taper reproduced: railmc's elevations at the scans, which fall on the samples, are
+    # r(x) to round-off (measured 6e-18 m; 2 mm amplitude)
+    r = np.array([elevation(x) for x in coarse["x"].values])
+    assert np.abs(r).max() > 0.99 * AMPLITUDE
+    np.testing.assert_allclose(coarse["profile"], r, rtol=0, atol=1e-12)
+    u0 = ode.static_state()
+    P0 = ode.contact_forces(0.0, u0)
+    # the wheel loads are fixed by the car's statics: each carries a quarter of its weight
+    # (this checks gravity and the sign of the contact terms, not the track)
+    np.testing.assert_allclose(P0, ode.P0, rtol=1e-9)
+    np.testing.assert_allclose(coarse["contact_force"].isel(scan=0), P0, rtol=1e-9)
+    assert float(coarse.attrs["k_hertz"]) == pytest.approx(ode.kH, rel=1e-12)
+    # at rest in equilibrium, the ODE starts with zero acceleration (round-off: 5e-9 m/s^2)
+    a0 = ode.rhs(0.0, np.concatenate([u0, np.zeros(ode.n)]))[ode.n:]
+    assert np.abs(a0).max() < 1e-6
+
+
+def test_oracle_accuracy(ode, oracle):
+    """The RK23 oracle against DOP853 at a 1000 x tighter tolerance over the first 50 ms.
+
+    The start from static equilibrium is where RK23's error peaked over the whole second
+    (4.1e-7 m/s^2 at t = 24 ms, against DOP853 at rtol 1e-7; DOP853 at rtol 1e-6 agrees with
+    that to 1.4e-11). The bound 1e-5 m/s^2 is 1/170 of the smallest gap asserted (1.7e-3
+    m/s^2, also found in this window).
+    """
+    t, a, _ = oracle
+    window = t <= 0.05
+    sol = ode.solve(t[window], method="DOP853", rtol=1e-6, atol=1e-11)
+    a_ref = ode.bogie_acceleration(sol.t, sol.y)
+    assert np.abs(a[window] - a_ref).max() < 1e-5
+
+
+def test_bogie_acceleration_converges_to_the_ode(oracle):
+    t, a_ode, _ = oracle
+    max_a = np.abs(a_ode).max()
+    rms_a = np.sqrt(np.mean(a_ode**2))
+    assert max_a > 3.0  # the profile drives the bogie (4.28 m/s^2 measured)
+    dts, max_gap, rms_gap = [], [], []
+    for q in REFINEMENTS:
+        dt = DT_COARSE / q
+        ds = railmc_run(dt)
+        step = REFINEMENTS[-1] // q
+        a_ref = a_ode[::step]
+        assert ds.sizes["scan"] == a_ref.size
+        np.testing.assert_allclose(ds["time"], t[::step], rtol=0, atol=1e-12)
+        # the leading wheel where the ODE has it: same start for every dt, same speed
+        np.testing.assert_allclose(ds["x"], X_FIRST + SPEED * ds["time"], rtol=0, atol=1e-9)
+        gap = ds["bogie_acceleration"].values - a_ref
+        dts.append(dt)
+        max_gap.append(np.abs(gap).max())
+        rms_gap.append(np.sqrt(np.mean(gap**2)))
+    max_rel = np.array(max_gap) / max_a
+    rms_rel = np.array(rms_gap) / rms_a
+    report = "\n".join(f"dt {dt:.5f}: max gap {m:.4g} m/s^2 ({100 * mr:.3g} %), RMS {100 * rr:.3g} %"
+                       for dt, m, mr, rr in zip(dts, max_gap, max_rel, rms_rel))
+    for q, mr, rr in zip(REFINEMENTS, max_rel, rms_rel):
+        assert mr <= GAP_TOLERANCE * MEASURED[q][0], report
+        assert rr <= GAP_TOLERANCE * MEASURED[q][1], report
+    for name, gaps in (("max", max_rel), ("RMS", rms_rel)):
+        orders = np.log2(gaps[:-1] / gaps[1:])
+        assert np.all((orders >= PAIR_ORDERS[0]) & (orders <= PAIR_ORDERS[1])), f"{name} orders {orders}\n{report}"
+    fitted = np.polyfit(np.log(dts), np.log(max_rel), 1)[0]
+    assert FITTED_ORDER[0] <= fitted <= FITTED_ORDER[1], f"fitted order {fitted}\n{report}"
