@@ -209,6 +209,7 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
         run.startup_time = t_submit - t_cluster
         futures = {c.submit(run_case_guarded, study_f, clean_f, i, j, key=f"railmc-case-{i}-{j}-{study.fingerprint()}",
                             pure=False, retries=0): (i, j) for i, j in cases}
+        writer = _store.CaseWriter(path)
         done = 0
         for fut in as_completed(futures):
             i, j = futures[fut]
@@ -218,7 +219,7 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
                 result = _failure(exc)
             if result["status"] != "ok":
                 run.failed[(i, j)] = result["error"]
-            _store.write_case(path, i, j, result)
+            writer.write(i, j, result)
             run.ran.append((i, j))
             done += 1
             if progress is not None:

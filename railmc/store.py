@@ -141,29 +141,38 @@ def create_store(path, study, clean: xr.Dataset) -> Path:
     return path
 
 
-def write_case(path, level_index: int, test_index: int, result: dict) -> None:
-    """Write one case's result (or failure) into its own region of the store.
+class CaseWriter:
+    """Writes cases into a store's chunks through zarr directly (the arrays xarray laid out).
 
-    The status is written last, in a write of its own: a run killed in the middle of a
-    case's write leaves that case pending, never "ok" with half its data.
+    A case is a handful of chunk writes, and the one writer must keep up with every worker,
+    so the arrays are opened once. The status is written last: a run killed in the middle
+    of a case's write leaves that case pending, never "ok" with half its data.
     """
-    region = {"level": slice(level_index, level_index + 1), "test": slice(test_index, test_index + 1)}
-    data = {name: (("level", "test"), np.array([[result.get(name, np.nan)]], dtype=float)) for name in CASE_SCALARS}
-    data_region = dict(region)
-    if result["status"] == "ok":
-        for name in CASE_SERIES:
-            data[name] = (("level", "test", "scan"), np.asarray(result[name], dtype=float)[None, None])
-        data_region["scan"] = slice(None)
-    if "property_value" in result:
-        data["property_value"] = (("level", "test", "property"),
-                                  np.asarray(result["property_value"], dtype=float)[None, None])
-        data_region["property"] = slice(None)
-    xr.Dataset(data).to_zarr(path, region=data_region, consolidated=False)
-    status = {
-        "error": (("level", "test"), np.array([[result.get("error", "")]], dtype=object)),
-        "status": (("level", "test"), np.array([[result["status"]]], dtype=_STATUS_DTYPE)),
-    }
-    xr.Dataset(status).to_zarr(path, region=region, consolidated=False)
+
+    def __init__(self, path):
+        import zarr
+
+        group = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
+        names = (*CASE_SCALARS, *CASE_SERIES, "property_value", "error", "status")
+        self._arrays = {name: group[name] for name in names}
+
+    def write(self, level_index: int, test_index: int, result: dict) -> None:
+        i, j = level_index, test_index
+        arrays = self._arrays
+        for name in CASE_SCALARS:
+            arrays[name][i, j] = float(result.get(name, np.nan))
+        if result["status"] == "ok":
+            for name in CASE_SERIES:
+                arrays[name][i, j, :] = np.asarray(result[name], dtype=float)
+        if "property_value" in result:
+            arrays["property_value"][i, j, :] = np.asarray(result["property_value"], dtype=float)
+        arrays["error"][i, j] = str(result.get("error", ""))
+        arrays["status"][i, j] = result["status"]
+
+
+def write_case(path, level_index: int, test_index: int, result: dict) -> None:
+    """Write one case's result (or failure) into its own chunks of the store."""
+    CaseWriter(path).write(level_index, test_index, result)
 
 
 def open_results(path) -> xr.Dataset:
