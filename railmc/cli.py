@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -64,20 +65,27 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-def _phase_progress(description: str):
-    """A rich progress bar over phases, as a context manager yielding a (done, total) callback."""
-    from contextlib import contextmanager
-
+@contextmanager
+def _progress(description: str, failed: bool = False):
+    """A rich progress bar on stderr (off when stderr is not a terminal): yields (progress, task)."""
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    @contextmanager
-    def bar():
-        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeRemainingColumn(), transient=True, disable=not sys.stderr.isatty()) as prog:
-            task = prog.add_task(description, total=None)
-            yield lambda done, total: prog.update(task, completed=done, total=total)
+    columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn()]
+    if failed:
+        columns.append(TextColumn("{task.fields[failed]} failed"))
+    with Progress(*columns, TimeRemainingColumn(), console=Console(stderr=True), transient=True,
+                  disable=not sys.stderr.isatty()) as prog:
+        yield prog, prog.add_task(description, total=None, failed=0)
 
-    return bar()
+
+def _load_study(path):
+    from .study import StudyError, load_study
+
+    try:
+        return load_study(path)
+    except StudyError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def cmd_infer(args) -> int:
@@ -98,9 +106,10 @@ def cmd_infer(args) -> int:
         properties = tuple(args.properties.split(",")) if args.properties else DEFAULT_PROPERTIES
         believed_vehicle, believed_track, drawn = perturb(vehicle, track, args.uncertainty, properties,
                                                           seed=property_seed)
-        with _phase_progress("CE phases") as progress:
+        with _progress("CE phases") as (prog, task):
             result = infer(measured, vehicle=believed_vehicle, track=believed_track, contact=contact,
-                           evaluator=args.evaluator, seed=ce_seed, progress=progress)
+                           evaluator=args.evaluator, seed=ce_seed,
+                           progress=lambda done, total: prog.update(task, completed=done, total=total))
     except (ValueError, TypeError, KeyError) as exc:
         raise UsageError(str(exc)) from None
     result["property_value"] = drawn
@@ -126,26 +135,16 @@ def cmd_infer(args) -> int:
 def cmd_run(args) -> int:
     from .runner import describe, run_study
     from .store import StoreError
-    from .study import StudyError, load_study
+    from .study import StudyError
 
-    try:
-        study = load_study(args.study)
-    except StudyError as exc:
-        raise UsageError(str(exc)) from None
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("{task.fields[failed]} failed"), TimeRemainingColumn(),
-                  disable=not sys.stderr.isatty()) as prog:
-        task = prog.add_task(f"{study.name}", total=None, failed=0)
-
-        def progress(done, failed, total):
-            prog.update(task, completed=done, total=total, failed=failed)
-
+    study = _load_study(args.study)
+    with _progress(study.name, failed=True) as (prog, task):
         try:
             run = run_study(study, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
-                            out=args.out, progress=progress, overwrite=args.overwrite,
-                            on_start=lambda link: prog.console.print(f"Dask dashboard: {link}"))
+                            out=args.out, overwrite=args.overwrite,
+                            progress=lambda done, failed, total: prog.update(task, completed=done, total=total,
+                                                                             failed=failed),
+                            on_start=lambda link: print(f"Dask dashboard: {link}", flush=True))
         except (StoreError, StudyError, ValueError, TypeError) as exc:
             raise UsageError(str(exc)) from None
     print(describe(run, study))
@@ -155,17 +154,14 @@ def cmd_run(args) -> int:
 def cmd_sensitivity(args) -> int:
     from .sensitivity import run_sensitivity
     from .store import StoreError
-    from .study import StudyError, load_study
 
-    try:
-        study = load_study(args.study)
-    except StudyError as exc:
-        raise UsageError(str(exc)) from None
+    study = _load_study(args.study)
     t0 = time.perf_counter()
-    with _phase_progress("sensitivity tasks") as progress:
+    with _progress("sensitivity tasks") as (prog, task):
         try:
             path = run_sensitivity(study, scheduler=args.scheduler, workers=args.workers, out=args.out,
-                                   progress=progress, overwrite=args.overwrite)
+                                   progress=lambda done, total: prog.update(task, completed=done, total=total),
+                                   overwrite=args.overwrite)
         except (StoreError, ValueError, TypeError) as exc:
             raise UsageError(str(exc)) from None
     from .sensitivity import open_sensitivity
@@ -202,12 +198,7 @@ def cmd_report(args) -> int:
 
 def cmd_reproduce(args) -> int:
     """Run a study, its sensitivity and its report, replacing earlier stores and report."""
-    from .study import StudyError, load_study
-
-    try:
-        study = load_study(args.study)
-    except StudyError as exc:
-        raise UsageError(str(exc)) from None
+    study = _load_study(args.study)
     common = ["--workers", str(args.workers)] if args.workers else []
     if args.scheduler:
         common = ["--scheduler", args.scheduler]
