@@ -27,6 +27,7 @@ import xarray as xr
 from .metrics import profile_errors
 from .model import RunLayout, VTIModel
 from .params import CEParams, SimulationParams
+from .seeding import as_generator
 from .simulation import params_attrs, params_from_attrs, resolve_params
 
 EVALUATORS = ("superposition", "brute")
@@ -58,14 +59,6 @@ def phase_windows(first: int, last: int, ce: CEParams) -> list[Phase]:
         if w + m - 1 >= last:
             return phases
         w += ce.stride
-
-
-def _generator(seed) -> np.random.Generator:
-    if isinstance(seed, np.random.Generator):
-        return seed
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer, np.random.SeedSequence)):
-        raise TypeError(f"seed must be an int, a numpy SeedSequence or Generator, got {type(seed).__name__}")
-    return np.random.default_rng(seed)
 
 
 class _WindowSimulator:
@@ -168,7 +161,7 @@ def infer(measured: xr.Dataset, *, vehicle=None, track=None, contact=None, sim: 
     ce = ce if ce is not None else CEParams()
     if not isinstance(ce, CEParams):
         raise TypeError(f"ce must be a CEParams or None, got {type(ce).__name__}")
-    rng = _generator(seed)
+    rng = as_generator(seed)
     m_vehicle, m_track, m_contact, m_sim = params_from_attrs(measured.attrs)
     vehicle, track, contact, sim = resolve_params(vehicle or m_vehicle, track or m_track,
                                                   contact or m_contact, sim or m_sim)

@@ -4,13 +4,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-
-def _generator(seed) -> np.random.Generator:
-    if isinstance(seed, np.random.Generator):
-        return seed
-    if isinstance(seed, (np.random.SeedSequence, int, np.integer)) and not isinstance(seed, bool):
-        return np.random.default_rng(seed)
-    raise TypeError(f"seed must be an int, a numpy SeedSequence or Generator, got {type(seed).__name__}")
+from .seeding import as_generator
 
 
 def add_noise(simulation: xr.Dataset, level: float = 0.03, seed=0) -> xr.Dataset:
@@ -39,7 +33,7 @@ def add_noise(simulation: xr.Dataset, level: float = 0.03, seed=0) -> xr.Dataset
         raise ValueError("simulation already carries noise (it has 'bogie_acceleration_clean')")
     if isinstance(level, bool) or not isinstance(level, (int, float)) or not (np.isfinite(level) and level >= 0):
         raise ValueError(f"noise level must be a finite number >= 0, got {level!r}")
-    rng = _generator(seed)
+    rng = as_generator(seed)
     clean = simulation["bogie_acceleration"]
     a = clean.values
     if not np.all(np.isfinite(a)):

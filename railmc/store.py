@@ -190,9 +190,3 @@ def open_results(path) -> xr.Dataset:
     if version != STORE_VERSION:
         raise StoreError(f"{path} is a railmc store of version {version}; this railmc reads version {STORE_VERSION}")
     return ds
-
-
-def case_status(path) -> np.ndarray:
-    """The status array (level x test) of a store, read afresh."""
-    with xr.open_zarr(path, consolidated=False) as ds:
-        return ds["status"].values.astype(str)

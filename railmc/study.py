@@ -5,7 +5,6 @@ and unknown property names are refused with a message naming the field and what 
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import sys
@@ -243,8 +242,6 @@ class Study(_Strict):
         """The seed of one random draw of one case, independent of where and when it runs."""
         return np.random.SeedSequence(self.seed, spawn_key=(level_index, test_index, PURPOSES[purpose]))
 
-    def with_changes(self, **changes) -> "Study":
-        return Study.model_validate({**self.model_dump(), **changes})
 
 
 def _format_errors(exc: ValidationError, source: str) -> str:
@@ -292,8 +289,3 @@ def load_study(path) -> Study:
     except tomllib.TOMLDecodeError as exc:
         raise StudyError(f"{path}: not valid TOML: {exc}") from None
     return study_from_dict(data, str(path))
-
-
-def replace_params(params, **changes):
-    """``dataclasses.replace`` that keeps the frozen parameter sets validated."""
-    return dataclasses.replace(params, **changes)

@@ -7,6 +7,7 @@ import numpy as np
 import xarray as xr
 
 from .params import TrackParams, VehicleParams
+from .seeding import as_generator
 
 #: Properties drawn by default (model specification, section 8).
 DEFAULT_PROPERTIES = ("kpw", "cpw", "ks", "cs", "kp", "kba", "ksb", "mba")
@@ -54,7 +55,7 @@ def perturb(vehicle: VehicleParams | None = None, track: TrackParams | None = No
     if isinstance(level, bool) or not isinstance(level, (int, float)) or not (np.isfinite(level) and level >= 0):
         raise ValueError(f"uncertainty level must be a finite number >= 0, got {level!r}")
     properties = check_properties(properties)
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    rng = as_generator(seed)
     sets = {"vehicle": vehicle, "track": track}
     changes = {"vehicle": {}, "track": {}}
     nominal, drawn = [], []
