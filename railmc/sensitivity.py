@@ -89,7 +89,9 @@ def sobol(names: Sequence[str], response: Callable[[list[dict]], np.ndarray], le
     Y = np.asarray(response([dict(zip(names, row)) for row in X]), dtype=float)
     if Y.ndim > 1:
         Y = Y[:, 0]
-    Si = sobol_analyze.analyze(problem, Y, calc_second_order=False, seed=seed)
+    # SALib seeds its bootstrap only for a truthy seed (0 would leave it to global state)
+    resample_seed = int(np.random.SeedSequence(seed).generate_state(1)[0]) or 1
+    Si = sobol_analyze.analyze(problem, Y, calc_second_order=False, seed=resample_seed)
     attrs = {"units": "1"}
     return xr.Dataset(
         {

@@ -21,6 +21,18 @@ def test_sobol_single_active_property():
         assert abs(S1[name]) < 0.05 and ST[name] < 0.05
 
 
+def test_sobol_is_reproducible_from_its_seed():
+    def response(factors):
+        return np.array([f["kpw"] * f["cs"] ** 2 for f in factors])
+
+    a, b = (sobol(["kpw", "cs"], response, level=0.1, n_samples=64, seed=0) for _ in range(2))
+    np.random.seed(123)  # global state must not matter
+    c = sobol(["kpw", "cs"], response, level=0.1, n_samples=64, seed=0)
+    for name in ("sobol_S1_conf", "sobol_ST_conf", "sobol_ST"):
+        np.testing.assert_array_equal(a[name], b[name])
+        np.testing.assert_array_equal(a[name], c[name])
+
+
 def test_sobol_additive_model_matches_analytic_indices():
     # y = 3 x_kpw + x_cs with both uniform on the same interval: S1 = ST = a^2 / sum a^2
     def response(factors):
