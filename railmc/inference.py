@@ -186,7 +186,7 @@ def infer(measured: xr.Dataset, *, vehicle=None, track=None, contact=None, sim: 
 
     t_start = time.perf_counter()
     estimate = np.zeros(n_scans)
-    U = model.static_state()[None].copy()
+    U = model.static_state(estimate)[None].copy()
     state = (U, np.zeros_like(U), np.zeros_like(U))
     simulator = _WindowSimulator(model, estimate, state, ce)
     if first > 1:

@@ -177,14 +177,18 @@ class VTIModel:
         K = sp.block_diag([self.Kt, sp.csr_matrix(self.Kv)], format="csr")
         return M, C, K
 
-    def static_state(self, elevations_at_scan=None, scan: int = 0) -> np.ndarray:
-        """Static equilibrium displacement under gravity (and wheel elevations, m) at a scan."""
+    def static_state(self, elevations=None, scan: int = 0) -> np.ndarray:
+        """Static equilibrium displacement at a scan, under gravity and the profile.
+
+        ``elevations`` (m) are the profile at the scan grid from scan 0 (None: flat); each
+        wheel stands on them as the kernel reads them.
+        """
         _, _, K = self.global_matrices()
         G = self.coupling(scan)
         Kc = (K + self.k_hertz * (G @ G.T)).tocsc()
         F = self.gravity.copy()
-        if elevations_at_scan is not None:
-            F -= self.k_hertz * (G @ np.asarray(elevations_at_scan, dtype=float))
+        if elevations is not None:
+            F -= self.k_hertz * (G @ self.wheel_elevations(np.asarray(elevations, dtype=float), scan))
         return spla.spsolve(Kc, F)
 
     # -- the fast path's arrays --

@@ -133,11 +133,10 @@ def simulate(profile, *, vehicle: VehicleParams | None = None, track: TrackParam
     prof = as_profile(profile, spacing)
     run = prepare_run(prof, vehicle, track, contact, sim, duration)
     model, n = run.model, run.layout.n_scans
-    r0 = model.wheel_elevations(run.elevations, 0)
-    u0 = model.static_state(r0)
+    u0 = model.static_state(run.elevations)
     acc = np.zeros((n, 2))
     force = np.zeros((n, 4))
-    force[0] = model.k_hertz * (model.coupling(0).T @ u0 + r0)
+    force[0] = model.k_hertz * (model.coupling(0).T @ u0 + model.wheel_elevations(run.elevations, 0))
     if method == "fast":
         U = u0[None, :].copy()
         V, A = np.zeros_like(U), np.zeros_like(U)
