@@ -66,11 +66,11 @@ def actual_profile(study: Study) -> xr.DataArray:
     return ds["profile"]
 
 
-def clean_simulation(study: Study) -> xr.Dataset:
-    """The noise-free measurement of the actual profile with the nominal model."""
+def clean_simulation(study: Study, profile: xr.DataArray | None = None) -> xr.Dataset:
+    """The noise-free measurement of the actual profile (made if not given) with the nominal model."""
     from .simulation import simulate
 
-    return simulate(actual_profile(study), vehicle=study.vehicle_params, track=study.track_params,
+    return simulate(actual_profile(study) if profile is None else profile, vehicle=study.vehicle_params, track=study.track_params,
                     contact=study.contact_params, sim=study.simulation_params)
 
 

@@ -188,7 +188,7 @@ def run_sensitivity(study, client=None, *, scheduler=None, workers=None, out=Non
     level = spec.level or max(study.uncertainty_levels) or 0.10
     t0 = time.perf_counter()
     profile = actual_profile(study)
-    clean = clean_simulation(study)
+    clean = clean_simulation(study, profile)
     nominal = _section(clean)
     with _client_for(client, scheduler, workers) as c:
         c.register_plugin(RailmcWorkerPlugin())
@@ -200,8 +200,7 @@ def run_sensitivity(study, client=None, *, scheduler=None, workers=None, out=Non
             ssd = _dask_response(c, ssd_response, (study_f, clean_f), max(1, spec.chunk // 8), progress)
             result = result.merge(sobol(study.properties, ssd, level, spec.sobol_samples, spec.seed,
                                         prefix="sobol_ssd"))
-    result = result.assign_coords(nominal=("property", [float(getattr(
-        study.vehicle_params if PROPERTY_OWNER[n] == "vehicle" else study.track_params, n)) for n in names]))
+    result = result.assign_coords(nominal=("property", [study.nominal(n) for n in names]))
     result.attrs.update(
         step=spec.step, level=level, n_samples=spec.sobol_samples, railmc_sensitivity_version=1,
         study=json.dumps(study.resolved(), sort_keys=True), fingerprint=study.fingerprint(),

@@ -69,8 +69,7 @@ def _template(study, clean: xr.Dataset) -> xr.Dataset:
     properties = list(study.properties)
     from .uncertainty import PROPERTY_OWNER
 
-    nominal = [getattr(study.vehicle_params if PROPERTY_OWNER[p] == "vehicle" else study.track_params, p)
-               for p in properties]
+    nominal = [study.nominal(p) for p in properties]
     status = np.full((n_level, n_test), "unused", dtype=_STATUS_DTYPE)
     for i, n in enumerate(study.n_tests):
         status[i, :n] = "pending"

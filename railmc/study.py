@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .params import CEParams, ContactParams, SimulationParams, TrackParams, VehicleParams
-from .uncertainty import DEFAULT_PROPERTIES, check_properties
+from .uncertainty import DEFAULT_PROPERTIES, PROPERTY_OWNER, check_properties
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -201,6 +201,11 @@ class Study(_Strict):
     @property
     def ce_params(self) -> CEParams:
         return CEParams(**self.ce)
+
+    def nominal(self, name: str) -> float:
+        """Nominal value of a vehicle or track property of the study's model."""
+        owner = self.vehicle_params if PROPERTY_OWNER[name] == "vehicle" else self.track_params
+        return float(getattr(owner, name))
 
     @property
     def uncertainty_levels(self) -> list[float]:
