@@ -5,7 +5,7 @@ import numpy as np
 
 from .decorators import kernel
 
-__all__ = ["band_cholesky_solve", "band_cholesky_solve_vector", "diagonal_matvec_add"]
+__all__ = ["band_cholesky_solve", "band_cholesky_solve_vector", "diagonal_matvec_add", "banded_inverse_band"]
 
 
 @kernel
@@ -65,3 +65,31 @@ def diagonal_matvec_add(offsets, diagonals, x, y):
             # unsigned indices spare numba's negative-index check, so the loop vectorises
             ii = np.uintp(lo + i)
             y[ii] += diag[ii] * x[np.uintp(lo + k + i)]
+
+
+@kernel
+def banded_inverse_band(ab):
+    """The band of ``(U^T U)^-1`` from the upper banded Cholesky factor ``U`` (Takahashi's recurrence).
+
+    ``ab`` holds U in LAPACK's upper banded storage (``ab[bw + i - j, j] = U[i, j]``); the
+    result holds the inverse's entries within the same band, in the same storage (its
+    upper triangle). The inverse itself is dense; its band follows from U alone, in
+    ``O(n bw^2)``, from ``U Z = U^-T`` row by row from the last.
+    """
+    bw = ab.shape[0] - 1
+    n = ab.shape[1]
+    zb = np.zeros_like(ab)
+    for i in range(n - 1, -1, -1):
+        uii = ab[bw, i]
+        top = min(n - 1, i + bw)
+        for j in range(top, i - 1, -1):
+            acc = 0.0
+            for k in range(i + 1, top + 1):
+                lo, hi = (k, j) if k <= j else (j, k)
+                if hi - lo <= bw:
+                    acc += ab[bw + i - k, k] * zb[bw + lo - hi, hi]
+            if j == i:
+                zb[bw, i] = (1.0 / uii - acc) / uii
+            else:
+                zb[bw + i - j, j] = -acc / uii
+    return zb

@@ -47,7 +47,7 @@ from .banded import band_cholesky_solve, band_cholesky_solve_vector, diagonal_ma
 from .decorators import kernel
 from .shape import hermite_shape
 
-__all__ = ["COEFFICIENTS", "LAW_LINEAR", "LAW_HERTZ", "scheme_coefficients", "window_origin", "vti_run"]
+__all__ = ["COEFFICIENTS", "LAW_LINEAR", "LAW_HERTZ", "scheme_coefficients", "window_origin", "vti_run", "vti_adjoint"]
 
 #: Order of the per-step scheme coefficients: sub-step h, theta, c1, c2, ca, c3, cb, cc, beta.
 #: ``K^ = K + c1 M + c3 C``; ``F^ = F_tau + M (c1 u + c2 v + ca a) + C (c3 u + cb v + cc a)``;
@@ -189,6 +189,46 @@ def _hertz_contact(H, b, d, P, J, Jinv, hertz_G):
 
 
 @kernel
+def _couplings(x_lead, wheel_offsets, element_length, n_elements, ab, dinv, cache, owner, avi, inv_k,
+               shape, dofs, h, Hm, S):
+    """The wheels' couplings with the leading wheel at window-local ``x_lead`` (m).
+
+    Writes each wheel's shape functions ``shape`` and element DOFs ``dofs``, ``h`` (4, n_track)
+    the track part of ``K0^-1 g_j``, ``Hm = G^T K0^-1 G`` and ``S = Hm + I / kH``.
+    """
+    nt = h.shape[1]
+    for j in range(4):
+        x = x_lead - wheel_offsets[j]
+        e = int(x // element_length)
+        if e > n_elements - 1:
+            e = n_elements - 1
+        if e < 0:
+            e = 0
+        hermite_shape(x - e * element_length, element_length, shape[j])
+        dofs[j, 0] = 4 * e
+        dofs[j, 1] = 4 * e + 1
+        dofs[j, 2] = 4 * e + 4
+        dofs[j, 3] = 4 * e + 5
+    for j in range(4):
+        s0 = _inverse_column(dofs[j, 0], ab, dinv, cache, owner)
+        s1 = _inverse_column(dofs[j, 1], ab, dinv, cache, owner)
+        s2 = _inverse_column(dofs[j, 2], ab, dinv, cache, owner)
+        s3 = _inverse_column(dofs[j, 3], ab, dinv, cache, owner)
+        n0, n1, n2, n3 = shape[j, 0], shape[j, 1], shape[j, 2], shape[j, 3]
+        col0, col1, col2, col3 = cache[s0], cache[s1], cache[s2], cache[s3]
+        hj = h[j]
+        for i in range(nt):
+            hj[i] = n0 * col0[i] + n1 * col1[i] + n2 * col2[i] + n3 * col3[i]
+    for i in range(4):
+        for j in range(4):
+            acc_s = avi[6 + i, 6 + j]
+            for ia in range(4):
+                acc_s += shape[i, ia] * h[j, dofs[i, ia]]
+            Hm[i, j] = acc_s
+            S[i, j] = acc_s + (inv_k if i == j else 0.0)
+
+
+@kernel
 def _shift_window(u, v, a, nt, k_nodes, node_static):
     """Move the track window ``k_nodes`` nodes on: drop the first nodes, add last ones at rest."""
     shift = 4 * k_nodes
@@ -320,37 +360,8 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
         for sub in range(substeps):
             t1 = (sub + 1.0) / substeps  # the sub-step ends at fractional scan s + t1
             t0 = sub / substeps
-            # wheel positions, elements (window-local) and shape functions at the sub-step's end
-            for j in range(4):
-                x = x0_track + (s + t1) * dx - wheel_offsets[j] - origin * element_length
-                e = int(x // element_length)
-                if e > n_elements - 1:
-                    e = n_elements - 1
-                if e < 0:
-                    e = 0
-                hermite_shape(x - e * element_length, element_length, shape[j])
-                dofs[j, 0] = 4 * e
-                dofs[j, 1] = 4 * e + 1
-                dofs[j, 2] = 4 * e + 4
-                dofs[j, 3] = 4 * e + 5
-            for j in range(4):
-                s0 = _inverse_column(dofs[j, 0], ab, dinv, cache, owner)
-                s1 = _inverse_column(dofs[j, 1], ab, dinv, cache, owner)
-                s2 = _inverse_column(dofs[j, 2], ab, dinv, cache, owner)
-                s3 = _inverse_column(dofs[j, 3], ab, dinv, cache, owner)
-                n0, n1, n2, n3 = shape[j, 0], shape[j, 1], shape[j, 2], shape[j, 3]
-                col0, col1, col2, col3 = cache[s0], cache[s1], cache[s2], cache[s3]
-                hj = h[j]
-                for i in range(nt):
-                    hj[i] = n0 * col0[i] + n1 * col1[i] + n2 * col2[i] + n3 * col3[i]
-            # H = G^T K0^-1 G, shared by all candidates; S = D^-1 + H for the linear spring
-            for i in range(4):
-                for j in range(4):
-                    acc_s = avi[6 + i, 6 + j]
-                    for ia in range(4):
-                        acc_s += shape[i, ia] * h[j, dofs[i, ia]]
-                    Hm[i, j] = acc_s
-                    S[i, j] = acc_s + (inv_k if i == j else 0.0)
+            _couplings(x0_track + (s + t1) * dx - origin * element_length, wheel_offsets, element_length,
+                       n_elements, ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
             if law == LAW_LINEAR:
                 _invert4(S, Sinv)
 
@@ -447,3 +458,168 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
                 else:
                     force[c, step, j] = (dj / hertz_G) ** 1.5 if dj > 0.0 else 0.0
     return acc, force
+
+
+@kernel
+def _elevation_adjoint(grad, c, base, t, grid_offset, value):
+    """Add ``value`` times the weights :func:`_elevation` reads at fractional scan ``base + t`` into ``grad[c]``."""
+    if t > 0.0:
+        i0 = base - grid_offset
+        w1 = t
+    else:
+        i0 = base - 1 - grid_offset
+        w1 = 1.0 + t
+    if i0 >= 0:
+        grad[c, i0] += (1.0 - w1) * value
+    if i0 + 1 >= 0:
+        grad[c, i0 + 1] += w1 * value
+
+
+@kernel
+def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
+                x0_track, dx, wheel_offsets, wheel_offset_int, wheel_offset_frac,
+                element_length, n_elements, n_full_elements, window_ahead,
+                m_offsets, m_diagonals, c_offsets, c_diagonals,
+                chol_ab, chol_diag_inv, column_cache, cache_owner,
+                mv, cv, av0_inv, coefficients, step_matrix, substeps, k_hertz, record_dofs):
+    """The transpose of :func:`vti_run`'s map from elevations to recorded accelerations (linear law).
+
+    :func:`vti_run` from a zero state with no gravity is linear in the elevations:
+    ``acc = G elev``. This returns ``G^T ybar`` by running every (sub-)step's transpose
+    backwards: the adjoint state (of u, v, a) starts at zero after the last scan, takes
+    ``ybar`` at every recorded scan, and each step hands back the elevations' share of it.
+
+    Parameters
+    ----------
+    ybar : (n_cand, n_steps, n_rec) float64
+        Weights of the recorded accelerations at scans ``start_scan + 1 ..``.
+    grad : (n_cand, n_grid) float64
+        Accumulates ``G^T ybar`` over the elevations, column 0 at scan ``grid_offset``.
+    Others
+        As for :func:`vti_run` (the same layout, matrices and scheme).
+    """
+    nc = ybar.shape[0]
+    nt = chol_ab.shape[2]
+    n_dof = nt + 10
+    n_rec = record_dofs.shape[0]
+    ub = np.zeros((nc, n_dof))  # adjoints of the state after the current (sub-)step
+    vb = np.zeros((nc, n_dof))
+    ab_ = np.zeros((nc, n_dof))
+    fb = np.empty((nc, nt))
+    ft = np.empty((nt, nc)) if nc > 1 else np.empty((1, 1))
+    fbv = np.empty((nc, 10))
+    usb = np.empty(n_dof)
+    pb = np.empty(n_dof)
+    qb = np.empty(n_dof)
+    Pb = np.empty(4)
+    bb = np.empty((nc, 4))
+    h = np.empty((4, nt))
+    shape = np.empty((4, 4))
+    dofs = np.empty((4, 4), dtype=np.int64)
+    S = np.empty((4, 4))
+    Sinv = np.empty((4, 4))
+    Hm = np.empty((4, 4))
+    inv_k = 1.0 / k_hertz
+
+    for step in range(n_steps - 1, -1, -1):
+        s = start_scan + step
+        origin = window_origin(x0_track + (s + 1) * dx, window_ahead, element_length, n_elements, n_full_elements)
+        k = step_matrix[s + 1]
+        co = coefficients[k]
+        hs, theta, c1, c2, ca, c3, cb, cc, beta = co[0], co[1], co[2], co[3], co[4], co[5], co[6], co[7], co[8]
+        ab = chol_ab[k]
+        dinv = chol_diag_inv[k]
+        cache = column_cache[k]
+        owner = cache_owner[k]
+        avi = av0_inv[k]
+        hh = hs * hs
+        for c in range(nc):  # the accelerations recorded at scan s + 1
+            for kr in range(n_rec):
+                ab_[c, record_dofs[kr]] += ybar[c, step, kr]
+        for sub in range(substeps - 1, -1, -1):
+            t1 = (sub + 1.0) / substeps
+            t0 = sub / substeps
+            _couplings(x0_track + (s + t1) * dx - origin * element_length, wheel_offsets, element_length,
+                       n_elements, ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
+            _invert4(S, Sinv)
+            for c in range(nc):
+                ubc, vbc, abc = ub[c], vb[c], ab_[c]
+                # v' = v + h (a' + a) / 2 and u' = u + h v + h^2 (beta a' + (1/2 - beta) a)
+                # a' = (1 - 1/theta) a + a_s / theta; a_s = c1 (u_s - u) - c2 v - ca a
+                for i in range(n_dof):
+                    a_new_b = abc[i] + 0.5 * hs * vbc[i] + hh * beta * ubc[i]
+                    a_old_b = 0.5 * hs * vbc[i] + hh * (0.5 - beta) * ubc[i] + (1.0 - 1.0 / theta) * a_new_b
+                    asb = a_new_b / theta
+                    usb[i] = c1 * asb
+                    vbc[i] = vbc[i] + hs * ubc[i] - c2 * asb
+                    ubc[i] = ubc[i] - c1 * asb
+                    abc[i] = a_old_b - ca * asb
+                # u_s = y - K0^-1 G P: the forces' adjoint, then P = Sinv b
+                for j in range(4):
+                    acc_p = 0.0
+                    hj = h[j]
+                    for i in range(nt):
+                        acc_p -= hj[i] * usb[i]
+                    for i in range(10):
+                        acc_p += avi[i, 6 + j] * usb[nt + i]
+                    Pb[j] = acc_p
+                fbc = fb[c]
+                for i in range(nt):
+                    fbc[i] = usb[i]
+                for j in range(4):
+                    bj = Sinv[0, j] * Pb[0] + Sinv[1, j] * Pb[1] + Sinv[2, j] * Pb[2] + Sinv[3, j] * Pb[3]
+                    bb[c, j] = bj
+                    for ia in range(4):
+                        fbc[dofs[j, ia]] += shape[j, ia] * bj
+                    usb[nt + 6 + j] -= bj
+                for i in range(10):
+                    acc_v = 0.0
+                    for kk in range(10):
+                        acc_v += avi[kk, i] * usb[nt + kk]
+                    fbv[c, i] = acc_v
+                # the irregularity's share: r_tau = (1 - theta) r0 + theta r1 under each wheel
+                for j in range(4):
+                    base = s - wheel_offset_int[j]
+                    _elevation_adjoint(grad, c, base, t0 - wheel_offset_frac[j], grid_offset, (1.0 - theta) * bb[c, j])
+                    _elevation_adjoint(grad, c, base, t1 - wheel_offset_frac[j], grid_offset, theta * bb[c, j])
+            # y = K0^-1 F: the transposed solve (K0 is symmetric)
+            if nc == 1:
+                band_cholesky_solve_vector(ab, dinv, fb[0])
+            else:
+                for c in range(nc):
+                    for i in range(nt):
+                        ft[i, c] = fb[c, i]
+                band_cholesky_solve(ab, dinv, ft)
+                for c in range(nc):
+                    for i in range(nt):
+                        fb[c, i] = ft[i, c]
+            for c in range(nc):
+                ubc, vbc, abc, fbc = ub[c], vb[c], ab_[c], fb[c]
+                # F = M p + C q (symmetric) and p = c1 u + c2 v + ca a, q = c3 u + cb v + cc a
+                for i in range(n_dof):
+                    pb[i] = 0.0
+                    qb[i] = 0.0
+                diagonal_matvec_add(m_offsets, m_diagonals, fbc, pb[:nt])
+                diagonal_matvec_add(c_offsets, c_diagonals, fbc, qb[:nt])
+                for i in range(10):
+                    acc_p = 0.0
+                    acc_q = 0.0
+                    for kk in range(10):
+                        acc_p += mv[kk, i] * fbv[c, kk]
+                        acc_q += cv[kk, i] * fbv[c, kk]
+                    pb[nt + i] = acc_p
+                    qb[nt + i] = acc_q
+                for i in range(n_dof):
+                    ubc[i] += c1 * pb[i] + c3 * qb[i]
+                    vbc[i] += c2 * pb[i] + cb * qb[i]
+                    abc[i] += ca * pb[i] + cc * qb[i]
+        # the window's move before this step: the kept nodes' adjoints go back where they came from
+        previous = window_origin(x0_track + s * dx, window_ahead, element_length, n_elements, n_full_elements)
+        if previous != origin:
+            shift = 4 * (origin - previous)
+            keep = max(0, nt - shift)
+            for c in range(nc):
+                for X in (ub, vb, ab_):
+                    row = X[c]
+                    for i in range(nt - 1, -1, -1):
+                        row[i] = row[i - shift] if i >= shift and i - shift < keep else 0.0

@@ -15,7 +15,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..kernels.vti import LAW_HERTZ, LAW_LINEAR, scheme_coefficients, vti_run
+from ..kernels.vti import LAW_HERTZ, LAW_LINEAR, scheme_coefficients, vti_adjoint, vti_run
 from ..params import GRAVITY, ContactParams, SimulationParams, TrackParams, VehicleParams
 from .contact import coupling_vectors, hertz_stiffness
 from .layout import RunLayout
@@ -198,33 +198,83 @@ class VTIModel:
     def _step_matrix(self) -> np.ndarray:
         return self.step_matrix()
 
-    def run(self, u, v, a, comp, elevations, start_scan: int, n_steps: int, grid_offset: int = 0):
+    def _check_run(self, n_grid: int, start_scan: int, n_steps: int, grid_offset: int) -> None:
+        lay = self.layout
+        need = start_scan + n_steps - grid_offset + 1
+        if n_grid < need:
+            raise ValueError(f"elevations cover {n_grid} scans, the run needs {need}")
+        if start_scan + n_steps > lay.n_scans - 1 and lay.dx > 0:
+            raise ValueError(f"run to scan {start_scan + n_steps} leaves the layout's {lay.n_scans} scans")
+
+    def _kernel_layout(self):
+        lay = self.layout
+        oi, of = lay.wheel_offset_scans()
+        return (lay.x0_track, lay.dx, np.asarray(lay.wheel_offsets, dtype=np.float64), oi, of, lay.element_length,
+                lay.n_elements, lay.n_full_elements, lay.window_ahead)
+
+    def run(self, u, v, a, comp, elevations, start_scan: int, n_steps: int, grid_offset: int = 0, *,
+            homogeneous: bool = False):
         """Advance states by the fast kernel (see :func:`railmc.kernels.vti_run`).
 
         ``u, v, a`` of shape (n_cand, n_dof) and the compressions ``comp`` (n_cand, 4) are
         updated in place; ``elevations`` has shape (n_cand, n_grid) with column 0 at scan
-        ``grid_offset``. The inverse-column cache belongs to this model (not thread-safe).
-        Returns (acc (n_cand, n_steps, 6) of :data:`railmc.model.vehicle.RECORDED_DOFS`,
-        force (n_cand, n_steps, 4)).
+        ``grid_offset``. ``homogeneous`` drops every load but the elevations' (gravity, the
+        weight of nodes entering the window): with the linear law the run is then linear in
+        the state and the elevations. The inverse-column cache belongs to this model (not
+        thread-safe). Returns (acc (n_cand, n_steps, 6) of
+        :data:`railmc.model.vehicle.RECORDED_DOFS`, force (n_cand, n_steps, 4)).
         """
-        lay = self.layout
-        need = start_scan + n_steps - grid_offset + 1
-        if elevations.shape[1] < need:
-            raise ValueError(f"elevations cover {elevations.shape[1]} scans, the run needs {need}")
-        if start_scan + n_steps > lay.n_scans - 1 and lay.dx > 0:
-            raise ValueError(f"run to scan {start_scan + n_steps} leaves the layout's {lay.n_scans} scans")
-        oi, of = lay.wheel_offset_scans()
+        self._check_run(elevations.shape[1], start_scan, n_steps, grid_offset)
         f = self.fast_arrays
+        zero = homogeneous
         return vti_run(
             u, v, a, comp, np.ascontiguousarray(elevations, dtype=np.float64), int(grid_offset),
-            int(start_scan), int(n_steps), lay.x0_track, lay.dx,
-            np.asarray(lay.wheel_offsets, dtype=np.float64), oi, of, lay.element_length,
-            lay.n_elements, lay.n_full_elements, lay.window_ahead, self.node_static, self.end_loads,
+            int(start_scan), int(n_steps), *self._kernel_layout(),
+            np.zeros(4) if zero else self.node_static, np.zeros((2, 2)) if zero else self.end_loads,
             f["m_offsets"], f["m_diagonals"], f["c_offsets"], f["c_diagonals"],
             f["chol_ab"], f["chol_diag_inv"], f["column_cache"], f["cache_owner"], f["mv"], f["cv"],
-            f["av0_inv"], self.gravity, f["coefficients"], self._step_matrix, int(self.sim.substeps),
-            LAW_HERTZ if self.hertz else LAW_LINEAR, self.k_hertz, self.contact.G,
-            self.compression_offset, self.record_dofs)
+            f["av0_inv"], np.zeros(self.n_dof) if zero else self.gravity, f["coefficients"], self._step_matrix,
+            int(self.sim.substeps), LAW_HERTZ if self.hertz else LAW_LINEAR, self.k_hertz, self.contact.G,
+            0.0 if zero else self.compression_offset, self.record_dofs)
+
+    def linear_response(self, elevations, start_scan: int, n_steps: int, grid_offset: int = 0) -> np.ndarray:
+        """``G x``: the recorded accelerations (n_cand, n_steps, 6) due to the elevations alone.
+
+        A homogeneous run from rest at ``start_scan`` (see :meth:`run`); linear contact only.
+        """
+        self._refuse_nonlinear("linear_response")
+        elevations = np.atleast_2d(elevations)
+        nc = elevations.shape[0]
+        U = np.zeros((nc, self.n_dof))
+        acc, _ = self.run(U, np.zeros_like(U), np.zeros_like(U), np.zeros((nc, 4)), elevations, start_scan,
+                          n_steps, grid_offset, homogeneous=True)
+        return acc
+
+    def adjoint_response(self, weights, start_scan: int, n_steps: int, grid_offset: int, n_grid: int) -> np.ndarray:
+        """``G^T y``: the transpose of :meth:`linear_response` (see :func:`railmc.kernels.vti_adjoint`).
+
+        ``weights`` (n_cand, n_steps, 6) weigh the recorded accelerations at scans
+        ``start_scan + 1 ..``; returns (n_cand, n_grid) over the elevations from ``grid_offset``.
+        """
+        self._refuse_nonlinear("adjoint_response")
+        weights = np.ascontiguousarray(weights, dtype=np.float64)
+        if weights.ndim == 2:
+            weights = weights[None]
+        self._check_run(n_grid, start_scan, n_steps, grid_offset)
+        f = self.fast_arrays
+        grad = np.zeros((weights.shape[0], int(n_grid)))
+        lay = self._kernel_layout()
+        vti_adjoint(weights, grad, int(grid_offset), int(start_scan), int(n_steps), *lay,
+                    f["m_offsets"], f["m_diagonals"], f["c_offsets"], f["c_diagonals"],
+                    f["chol_ab"], f["chol_diag_inv"], f["column_cache"], f["cache_owner"], f["mv"], f["cv"],
+                    f["av0_inv"], f["coefficients"], self._step_matrix, int(self.sim.substeps), self.k_hertz,
+                    self.record_dofs)
+        return grad
+
+    def _refuse_nonlinear(self, what: str) -> None:
+        if self.hertz:
+            raise ValueError(f"{what} needs the linear contact law: with ContactParams.law = 'hertz' the response "
+                             "is not linear in the elevations")
 
     def wheel_elevations(self, elevations: np.ndarray, scan: float) -> np.ndarray:
         """Elevation (m) under each wheel at a (fractional) scan, from elevations at the scan grid.
