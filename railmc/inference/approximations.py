@@ -1,0 +1,283 @@
+"""Approximations of a record's normal matrix that least squares leans on (the estimate itself is exact).
+
+``N = G^T W^2 G + lam Q`` (:mod:`.least_squares`) costs two simulations a product and N^3 to
+factor; two approximations of ``G^T W^2 G`` stand in for it where an exact one is not needed:
+
+- :class:`SearchProblem`: the banded one of :mod:`railmc.kernels.normal`, each elevation's
+  response tabled by its place between two sleepers and cut after ``kernel_length`` lags.
+  Exact to about 3e-4 entry by entry, it gives what the weight's criteria need, the
+  determinant, the trace and the residual, by one banded factorisation per weight. Cut
+  short it misreads the longest waves, which few of a short record's modes are.
+- :class:`StationaryModel`: the response to one elevation, averaged over the sleeper
+  positions, over the whole record's length of lags, as a Toeplitz matrix applied by FFT.
+  It reads the long waves to about 1e-3 (where the response is the car's slow modes,
+  the same wherever an elevation lies) and the short to about 2e-4. Solved by conjugate
+  gradients preconditioned by its circulant twin (no simulation at all), it preconditions
+  the exact solve and draws the samples whose spread gives the posterior variances.
+
+:class:`DenseProblem` holds the exact matrix of a short record (the oracle).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.fft as fft
+import scipy.linalg as sla
+
+from ..kernels.banded import banded_inverse_band
+from ..kernels.normal import phase_matvec, phase_normal_band, phase_rmatvec
+from .response import RecordResponse
+
+__all__ = ["band_matvec", "BandedFactor", "DenseFactor", "SearchProblem", "DenseProblem", "StationaryModel"]
+
+
+def band_matvec(band: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A symmetric matrix in upper banded storage times x (the last axis of x)."""
+    u = band.shape[0] - 1
+    out = band[u] * x
+    for k in range(1, u + 1):
+        d = band[u - k, k:]
+        out[..., :-k] += d * x[..., k:]
+        out[..., k:] += d * x[..., :-k]
+    return out
+
+
+def _dense_from_band(band: np.ndarray) -> np.ndarray:
+    u, n = band.shape[0] - 1, band.shape[1]
+    out = np.zeros((n, n))
+    for k in range(u + 1):
+        d = band[u - k, k:]
+        out += np.diag(d, k) + (np.diag(d, -k) if k else 0.0)
+    return out
+
+
+class BandedFactor:
+    """``A + lam Q`` (upper banded) factored: solves, log-determinant, band of its inverse."""
+
+    def __init__(self, A: np.ndarray, Q: np.ndarray, lam: float):
+        band = A.copy()
+        band[-3:] += lam * Q
+        self.U = sla.cholesky_banded(band, lower=False, check_finite=False)
+        self.logdet = 2.0 * float(np.sum(np.log(self.U[-1])))
+        self._inverse = None
+
+    def solve(self, rhs):
+        return sla.cho_solve_banded((self.U, False), rhs, check_finite=False)
+
+    def inverse_band(self):
+        if self._inverse is None:
+            self._inverse = banded_inverse_band(self.U)
+        return self._inverse
+
+    def diag_inverse(self):
+        return self.inverse_band()[-1].copy()
+
+    def trace_Q_inverse(self, Q):
+        """tr(P^-1 Q) with Q symmetric of half bandwidth 2 (upper banded storage (3, N))."""
+        Z = self.inverse_band()
+        u = Z.shape[0] - 1
+        total = float(np.sum(Z[u] * Q[2]))
+        for k in (1, 2):
+            total += 2.0 * float(np.sum(Z[u - k, k:] * Q[2 - k, k:]))
+        return total
+
+
+class DenseFactor:
+    """``G^T W^2 G + lam Q`` exact and factored (the dense solver)."""
+
+    def __init__(self, GtG: np.ndarray, Q: np.ndarray, lam: float):
+        self.Qd = _dense_from_band(Q)
+        self.c_and_l = sla.cho_factor(GtG + lam * self.Qd, lower=False, check_finite=False)
+        self.logdet = 2.0 * float(np.sum(np.log(np.diag(self.c_and_l[0]))))
+        self._inverse = None
+
+    def solve(self, rhs):
+        return sla.cho_solve(self.c_and_l, rhs, check_finite=False)
+
+    def inverse(self):
+        if self._inverse is None:
+            self._inverse = self.solve(np.eye(self.c_and_l[0].shape[0]))
+        return self._inverse
+
+    def diag_inverse(self):
+        return np.diag(self.inverse()).copy()
+
+    def trace_Q_inverse(self, Q):
+        return float(np.sum(self.inverse() * self.Qd))
+
+
+class _Criteria:
+    """The weight's criteria at one weight, given a factorisation and a fit of the problem searched."""
+
+    def evaluate(self, lam: float, trace: bool = True) -> dict:
+        f = self.factor(lam)
+        x = f.solve(self.c)
+        # the residual itself, not |b|^2 - c.x, which cancels catastrophically when the fit is close
+        rss = float(np.sum((self.b - self.fitted(x)) ** 2))
+        penalty = float(x @ band_matvec(self.Q, x))
+        s = rss + lam * penalty
+        n = self.n_data
+        ml = n * math.log(s / n) + f.logdet - self.rank_Q * math.log(lam)
+        out = dict(lam=lam, rss=rss, penalty=penalty, s=s, ml=ml, factor=f, x=x)
+        if trace:
+            trace_h = self.n - lam * f.trace_Q_inverse(self.Q)
+            # where the fit interpolates the data, n - tr(H) is round-off and GCV says nothing
+            gcv = n * rss / (n - trace_h) ** 2 if n - trace_h > 1e-6 * n else math.inf
+            out.update(trace_h=trace_h, gcv=gcv)
+        return out
+
+
+class SearchProblem(_Criteria):
+    """The banded approximation of one weighted problem, to search the weight on.
+
+    Parameters
+    ----------
+    table : (kernels, lo, w)
+        :meth:`RecordResponse.phase_table`, its ``lo`` and ``w`` cut to the unknowns searched.
+    residual : (n_channels, n_data) array
+        ``b - a0`` of the data searched.
+    weights : (n_channels,) array
+    Q : (3, n) array
+        The prior's precision (upper banded).
+    rank_Q : int
+    """
+
+    def __init__(self, table, residual: np.ndarray, weights: np.ndarray, Q: np.ndarray, rank_Q: int):
+        kernels, lo, w = table
+        self.table = (kernels, lo, w)
+        self.weights = np.asarray(weights, dtype=float)
+        self.residual = np.ascontiguousarray(residual)
+        self.n, self.n_data = lo.size, residual.size
+        self.Q, self.rank_Q = Q, rank_Q
+        self.b = (self.weights[:, None] * residual).ravel()
+        self.A = phase_normal_band(kernels, lo, w, self.weights, residual.shape[1])
+        self.c = phase_rmatvec(kernels, lo, w, self.weights, self.residual)
+        self.scale = float(np.sum(self.A[-1])) / float(np.sum(Q[-1]))
+
+    def factor(self, lam: float) -> BandedFactor:
+        return BandedFactor(self.A, self.Q, lam)
+
+    def fitted(self, x: np.ndarray) -> np.ndarray:
+        """The weighted fit ``W G x`` of the approximate G, flattened."""
+        return (self.weights[:, None] * phase_matvec(*self.table, x, self.residual.shape[1])).ravel()
+
+
+class DenseProblem(_Criteria):
+    """The exact problem of a short record, G built column by column (the oracle)."""
+
+    def __init__(self, response: RecordResponse, residual: np.ndarray, weights: np.ndarray, Q: np.ndarray,
+                 rank_Q: int):
+        self.weights = np.asarray(weights, dtype=float)
+        self.n, self.n_data = response.n_unknowns, residual.size
+        self.Q, self.rank_Q = Q, rank_Q
+        G = response.dense().reshape(len(self.weights), -1, self.n) * self.weights[:, None, None]
+        self.G = G.reshape(-1, self.n)
+        self.GtG = self.G.T @ self.G
+        self.b = (self.weights[:, None] * residual).ravel()
+        self.c = self.G.T @ self.b
+        self.scale = float(np.trace(self.GtG)) / float(np.sum(Q[-1]))
+
+    def factor(self, lam: float) -> DenseFactor:
+        return DenseFactor(self.GtG, self.Q, lam)
+
+    def fitted(self, x: np.ndarray) -> np.ndarray:
+        return self.G @ x
+
+
+class StationaryModel:
+    """``G_s^T W^2 G_s + lam Q`` with G_s Toeplitz: one long kernel per channel, applied by FFT.
+
+    Parameters
+    ----------
+    kernels : (n_channels, L) array
+        The response to one unit elevation (averaged over its place between sleepers), lag
+        by lag from the scan it is met on.
+    weights : (n_channels,) array
+    n_unknowns, n_data : int
+        The unknowns, and the data rows from the first unknown's scan (column k's rows end
+        there: the record's end).
+    Q : (3, n_unknowns) array
+        The prior's precision (upper banded).
+    """
+
+    def __init__(self, kernels: np.ndarray, weights: np.ndarray, n_unknowns: int, n_data: int, Q: np.ndarray):
+        self.n, self.n_data = int(n_unknowns), int(n_data)
+        self.Q = Q
+        g = np.asarray(weights, dtype=float)[:, None] * np.asarray(kernels, dtype=float)
+        # long enough that neither product wraps round: rows reach max(n, n_data) + L lags
+        self.size = 1 << int(math.ceil(math.log2(max(self.n, self.n_data) + g.shape[1] + 1)))
+        self.spectra = fft.rfft(g, self.size, axis=-1)  # (n_channels, size // 2 + 1)
+        column = Q[:, Q.shape[1] // 2]  # an inside column of the banded prior: its symbol
+        omega = 2.0 * math.pi * np.arange(self.size // 2 + 1) / self.size
+        self.prior_symbol = column[2] + 2.0 * column[1] * np.cos(omega) + 2.0 * column[0] * np.cos(2.0 * omega)
+        self.lam = None
+        self.U = sla.cholesky_banded(Q, lower=False, check_finite=False)  # Q = U^T U, for the samples
+
+    def set_weight(self, lam: float) -> None:
+        self.lam = float(lam)
+        self.symbol = np.sum(np.abs(self.spectra) ** 2, axis=0) + lam * self.prior_symbol
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """``W G_s x``: (n_channels, n_data) for x (n,), or (..., n_channels, n_data) for a batch."""
+        X = fft.rfft(x, self.size, axis=-1)[..., None, :]
+        return fft.irfft(self.spectra * X, self.size, axis=-1)[..., :self.n_data]
+
+    def adjoint(self, y: np.ndarray) -> np.ndarray:
+        """``G_s^T W y`` for y (..., n_channels, n_data)."""
+        Y = fft.rfft(y, self.size, axis=-1)
+        return fft.irfft(np.sum(np.conj(self.spectra) * Y, axis=-2), self.size, axis=-1)[..., :self.n]
+
+    def normal(self, x: np.ndarray) -> np.ndarray:
+        return self.adjoint(self.forward(x)) + self.lam * band_matvec(self.Q, x)
+
+    def _circulant_solve(self, r: np.ndarray) -> np.ndarray:
+        return fft.irfft(fft.rfft(r, self.size, axis=-1) / self.symbol, self.size, axis=-1)[..., :self.n]
+
+    def solve(self, rhs: np.ndarray, tolerance: float = 1e-4, max_iterations: int = 500) -> np.ndarray:
+        """Solve ``(G_s^T W^2 G_s + lam Q) x = rhs`` (one right side per row) by conjugate gradients.
+
+        Preconditioned by the circulant matrix of the same symbol, which misses only the
+        record's ends.
+        """
+        rhs = np.atleast_2d(rhs)
+        x = self._circulant_solve(rhs)
+        r = rhs - self.normal(x)
+        z = self._circulant_solve(r)
+        p = z.copy()
+        rz = np.sum(r * z, axis=-1)
+        target = tolerance * np.linalg.norm(rhs, axis=-1)
+        for _ in range(max_iterations):
+            if np.all(np.linalg.norm(r, axis=-1) <= target):
+                break
+            Ap = self.normal(p)
+            alpha = rz / np.sum(p * Ap, axis=-1)
+            x += alpha[:, None] * p
+            r -= alpha[:, None] * Ap
+            z = self._circulant_solve(r)
+            rz_new = np.sum(r * z, axis=-1)
+            p = z + (rz_new / rz)[:, None] * p
+            rz = rz_new
+        return x
+
+    def posterior_samples(self, n_samples: int, rng: np.random.Generator, tolerance: float = 1e-2) -> np.ndarray:
+        """Draws from ``N(0, (G_s^T W^2 G_s + lam Q)^-1)`` (n_samples, n): perturb, then solve.
+
+        ``x = N^-1 (G_s^T W e1 + sqrt(lam) U^T e2)`` with e1, e2 standard normal and
+        ``Q = U^T U`` has exactly that covariance.
+        """
+        n_ch = self.spectra.shape[0]
+        e1 = rng.standard_normal((n_samples, n_ch, self.n_data))
+        e2 = rng.standard_normal((n_samples, self.n))
+        rhs = self.adjoint(e1) + math.sqrt(self.lam) * _upper_banded_t_matvec(self.U, e2)
+        return self.solve(rhs, tolerance=tolerance)
+
+
+def _upper_banded_t_matvec(U: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``U^T x`` for U upper triangular banded (storage ``U[u + i - j, j]``), x (..., n)."""
+    u = U.shape[0] - 1
+    out = U[u] * x
+    for k in range(1, u + 1):
+        # (U^T x)[j] += U[j - k, j] x[j - k]
+        out[..., k:] += U[u - k, k:] * x[..., :-k]
+    return out
