@@ -15,8 +15,8 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
 __all__ = [
-    "GRAVITY", "THETA_STABLE", "METHODS", "EVALUATORS", "SIMULATION_METHODS", "INTEGRATORS", "CONTACT_LAWS", "AUTO_TRACK_WINDOW", "VehicleParams", "TrackParams", "ContactParams", "SimulationParams",
-    "CEParams", "parameter_info", "check_fraction",
+    "GRAVITY", "THETA_STABLE", "METHODS", "REGULARISATIONS", "ENDS", "LS_SOLVERS", "EVALUATORS", "SIMULATION_METHODS", "INTEGRATORS", "CONTACT_LAWS", "AUTO_TRACK_WINDOW", "VehicleParams", "TrackParams", "ContactParams", "SimulationParams",
+    "CEParams", "LSParams", "parameter_info", "check_fraction",
 ]
 
 #: Standard gravity (m/s^2).
@@ -24,7 +24,16 @@ GRAVITY = 9.81
 #: Smallest Wilson-theta factor for unconditional stability.
 THETA_STABLE = 1.37
 #: Inference methods of :func:`railmc.infer`, the default first.
-METHODS = ("ce",)
+METHODS = ("ce", "least_squares", "double_integration")
+#: How least squares chooses its weight: type-II maximum likelihood, generalised cross-validation,
+#: the discrepancy principle (a known noise level); or a number.
+REGULARISATIONS = ("ml", "gcv", "discrepancy")
+#: What least squares assumes beyond the inferred section: nothing, or the known flat lead-out.
+ENDS = ("open", "known")
+#: How least squares solves: conjugate gradients (linear cost) or the dense matrix (the oracle).
+LS_SOLVERS = ("cg", "dense")
+#: The priors of least squares, the default first.
+LS_PRIORS = ("fra", "second_difference")
 #: How the CE evaluates its candidates, the default first.
 EVALUATORS = ("superposition", "brute")
 #: Paths of :func:`railmc.simulate`: the Numba kernel, or the per-step sparse assembly (the oracle).
@@ -311,7 +320,37 @@ class CEParams(_Params):
         return int(round(self.population * self.elite_fraction))
 
 
-PARAMETER_CLASSES = (VehicleParams, TrackParams, ContactParams, SimulationParams, CEParams)
+@dataclass(frozen=True)
+class LSParams(_Params):
+    """Regularised least-squares inference settings (model specification, section 10).
+
+    The exact solve is a conjugate-gradient one on the normal equations, preconditioned by
+    a banded approximation of them built from ``kernel_length`` lags of the response to one
+    elevation; that approximation also gives the determinant and the posterior variances.
+    """
+
+    kernel_length: int = _param(240, "scans", "lags of the unit response kept in the banded approximation",
+                                integer=True, low=8)
+    kernel_phases: int = _param(7, "-", "unit responses averaged into the kernel (positions between sleepers)",
+                                integer=True, low=1)
+    tolerance: float = _param(1e-11, "-", "conjugate gradients stop at this residual, relative to the right side",
+                              **_POS)
+    inner_tolerance: float = _param(1e-4, "-", "relative residual of the preconditioner's own solve", **_POS)
+    posterior_samples: int = _param(128, "-", "draws whose spread gives the posterior standard deviations",
+                                    integer=True, low=2)
+    max_iterations: int = _param(200, "-", "conjugate-gradient iterations at most", integer=True, low=1)
+    search_unknowns: int = _param(1800, "-", "the weight is chosen on at most this many leading unknowns",
+                                  integer=True, low=10)
+    search_decades: float = _param(9.0, "-", "decades of the weight searched below the data's own scale",
+                                   **_POS)
+    channel_passes: int = _param(2, "-", "passes re-estimating each channel's noise when several are stacked",
+                                 integer=True, low=1, high=10)
+    prior: str = _param("fra", "-", "the prior: 'fra' (the FRA PSD's shape, flat beyond prior_length) or "
+                        "'second_difference' (the integrated random walk)", choices=LS_PRIORS)
+    prior_length: float = _param(150.0, "m", "waves longer than this are held near zero by the 'fra' prior", **_POS)
+
+
+PARAMETER_CLASSES = (VehicleParams, TrackParams, ContactParams, SimulationParams, CEParams, LSParams)
 
 
 def parameter_info(name: str, cls=None) -> tuple[str, str]:

@@ -19,15 +19,27 @@ import xarray as xr
 
 from ..model.coupled import VTIModel
 from ..model.layout import RunLayout
-from ..params import METHODS, CEParams, SimulationParams
+from ..model.vehicle import CHANNELS
+from ..params import ENDS, METHODS, CEParams, LSParams, SimulationParams, check_fraction
 from ..seeding import as_generator
 from ..simulation import params_attrs, params_from_attrs, resolve_params
 from .ce import EVALUATORS, cross_entropy
+from .least_squares import check_regularisation, least_squares
+from .response import RecordResponse
 from .metrics import profile_errors
 
 __all__ = ["METHODS", "InferenceProblem", "infer"]
 
 _REQUIRED = ("bogie_acceleration",)
+#: The channel of the paper's sensor, the default of least squares.
+LS_CHANNEL = "bogie_acceleration"
+
+
+def _same(a, b) -> bool:
+    try:
+        return bool(a == b) if not isinstance(a, np.ndarray) else False
+    except Exception:
+        return False
 _REQUIRED_ATTRS = ("sim", "profile_length", "profile_start", "first_profile_scan", "last_profile_scan")
 
 
@@ -112,17 +124,95 @@ def _solve_ce(problem: InferenceProblem, *, ce: CEParams | None, evaluator: str 
     return rec["estimate"], data, {"ce": json.dumps(ce.to_dict()), "evaluator": evaluator}
 
 
+def _solve_double_integration(problem: InferenceProblem, *, band) -> tuple[np.ndarray, dict, dict]:
+    """The naive baseline: the leading bogie's acceleration band-passed and integrated twice."""
+    from .double_integration import double_integration
+
+    sim = problem.model.sim
+    profile = double_integration(problem.acceleration, sim.dt, sim.speed, band=band)
+    estimate = np.zeros(problem.acceleration.size)
+    estimate[problem.first:problem.last + 1] = profile[problem.first:problem.last + 1]
+    return estimate, {}, {"band": json.dumps(list(band))}
+
+
+def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, channels, regularisation, noise_level,
+                         ends, solver, settings, seed) -> tuple[np.ndarray, dict, dict]:
+    """Regularised least squares over the whole record (:mod:`railmc.inference.least_squares`)."""
+    model = problem.model
+    if model.hertz:
+        raise ValueError("method 'least_squares' assumes the linear contact law (the record's response is then "
+                         "affine in the elevations); with ContactParams.law = 'hertz' use method 'ce' with "
+                         "evaluator 'brute'")
+    channels = list(channels) if channels is not None else [LS_CHANNEL]
+    missing = [c for c in channels if c not in measured]
+    if missing:
+        raise ValueError(f"measured dataset lacks the channel(s) {missing}; it has "
+                         f"{[c for c in CHANNELS if c in measured]}")
+    if ends not in ENDS:
+        raise ValueError(f"ends must be one of {ENDS}, got {ends!r}")
+    if noise_level is not None:
+        noise_level = check_fraction("noise_level", noise_level)
+        if noise_level == 0:
+            raise ValueError("noise_level must be > 0: it sets the channels' weights")
+    n_scans = problem.acceleration.size
+    # open: every elevation the leading wheel meets up to the record's end is unknown, so that the
+    # data after the section (its trailing wheels' passes) count; known: those after it are flat
+    data_last = n_scans - 1
+    last_unknown = data_last if ends == "open" else problem.last
+    response = RecordResponse(model, np.zeros(n_scans), problem.first, last_unknown, data_last, tuple(channels))
+    data = np.stack([measured[c].values[problem.first:data_last + 1].astype(float) for c in channels])
+    result = least_squares(response, data, regularisation=regularisation, noise_level=noise_level,
+                           anchored=True, end=ends, solver=solver, settings=settings, seed=seed)
+    section = slice(0, problem.last - problem.first + 1)
+    estimate = np.zeros(n_scans)
+    estimate[problem.first:problem.last + 1] = result.estimate[section]
+    std = np.full(n_scans, np.nan)
+    std[problem.first:problem.last + 1] = result.std[section]
+    units = [measured[c].attrs.get("units", "") for c in channels]
+    out = {
+        "inferred_profile_std": ("scan", std, {"units": "m", "long_name": "posterior standard deviation of the "
+                                              "inferred elevation"}),
+        "regularisation_weight": ((), result.weight, {"units": "1", "long_name": "weight lam of the smoothness prior"}),
+        "noise_std": ("channel", result.noise_std, {"long_name": "estimated noise std of each channel (its units)",
+                                                    "channel_units": " ".join(units)}),
+        "noise_level_estimate": ("channel", result.noise_level,
+                                 {"units": "1", "long_name": "estimated noise std as a fraction of the channel's std"}),
+        "iterations": ((), result.iterations, {"units": "1", "long_name": "conjugate-gradient iterations"}),
+    }
+    attrs = {"regularisation": regularisation if isinstance(regularisation, str) else float(regularisation),
+             "ends": ends, "solver": solver, "channels": " ".join(channels), "ls": json.dumps(settings.to_dict()),
+             "converged": int(result.converged)}
+    if ends == "known":
+        attrs["ends_note"] = ("the lead-out after the section taken as known and flat: an optimistic bound, true of "
+                              "a simulation and of no real line")
+    return estimate, out, attrs
+
+
+#: Options of infer() that belong to one method, with the value that means "not given".
+_METHOD_OPTIONS = {
+    "ce": {"ce": None, "evaluator": None, "history": False},
+    "least_squares": {"channels": None, "regularisation": "ml", "noise_level": None, "ends": "open",
+                      "solver": "cg", "ls": None},
+    "double_integration": {"band": (1.0, 50.0)},
+}
+
+
 def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track=None, contact=None,
           sim: SimulationParams | None = None, seed=0, progress: Callable[[int, int], None] | None = None,
-          ce: CEParams | None = None, evaluator: str | None = None, history: bool = False) -> xr.Dataset:
-    """Infer the rail profile from a measured leading-bogie acceleration.
+          ce: CEParams | None = None, evaluator: str | None = None, history: bool = False,
+          channels=None, regularisation="ml", noise_level: float | None = None, ends: str = "open",
+          solver: str = "cg", ls: LSParams | None = None, band=(1.0, 50.0)) -> xr.Dataset:
+    """Infer the rail profile from a measured train's accelerations.
 
     Parameters
     ----------
     measured : xarray.Dataset
         A :func:`railmc.simulate` output, usually through :func:`railmc.add_noise`.
-    method : {"ce"}
-        ``"ce"``: the paper's phased Cross Entropy.
+    method : {"ce", "least_squares", "double_integration"}
+        ``"ce"``: the paper's phased Cross Entropy; ``"least_squares"``: regularised least
+        squares over the whole record (:mod:`railmc.inference.least_squares`);
+        ``"double_integration"``: the naive baseline, the leading bogie's acceleration
+        band-passed and integrated twice.
     vehicle, track, contact : parameter sets, optional
         The model the inference believes (perhaps perturbed); by default the ones that
         made the measurement (from its attrs).
@@ -132,12 +222,28 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         Source of the method's random draws (the CE's candidates).
     progress : callable(done, total), optional
         Called as the method advances (after each CE phase).
-    ce : CEParams, optional
-        CE settings (method ``"ce"``).
-    evaluator : {"superposition", "brute"}, optional
-        How the CE evaluates its candidates; default ``"superposition"``.
-    history : bool
-        CE: also return every iteration's means and sigmas.
+    ce, evaluator, history
+        CE only: its settings (CEParams); how it evaluates its candidates
+        (``"superposition"``, the default, or ``"brute"``); whether to return every
+        iteration's means and sigmas.
+    channels : list of str, optional
+        Least squares: the measured channels stacked in the solve (default the leading
+        bogie's bounce, the paper's sensor; see :data:`railmc.model.vehicle.CHANNELS`).
+    regularisation : {"ml", "gcv", "discrepancy"} or float
+        Least squares: how the prior's weight is chosen from the data, or the weight.
+    noise_level : float, optional
+        Least squares: the noise std as a fraction of each channel's std (needed by
+        ``"discrepancy"``; otherwise estimated).
+    ends : {"open", "known"}
+        Least squares: ``"open"`` assumes nothing beyond the inferred section (the data stop
+        where the leading wheel leaves it); ``"known"`` also uses the record after it, the
+        lead-out taken as known and flat (an optimistic bound for simulations).
+    solver : {"cg", "dense"}
+        Least squares: conjugate gradients (linear cost) or the dense matrix (the oracle).
+    ls : LSParams, optional
+        Least squares: its settings.
+    band : (float, float)
+        Double integration: the wavelengths (m) kept.
 
     Returns
     -------
@@ -146,16 +252,33 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         inferred section), ``actual_profile`` and ``measured_acceleration``; the method's own
         records (CE: over ``phase``, ``phase_first_scan``, ``phase_length``,
         ``phase_iterations``, ``phase_max_sigma`` (mm), ``phase_converged``,
-        ``phase_wall_time`` (s)); the errors of :func:`railmc.profile_errors` as scalars when
-        the actual profile is known.
+        ``phase_wall_time`` (s); least squares: ``inferred_profile_std`` (m),
+        ``regularisation_weight``, over ``channel`` ``noise_std`` and
+        ``noise_level_estimate``, ``iterations``); the errors of :func:`railmc.profile_errors`
+        as scalars when the actual profile is known.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    given = dict(ce=ce, evaluator=evaluator, history=history, channels=channels, regularisation=regularisation,
+                 noise_level=noise_level, ends=ends, solver=solver, ls=ls, band=band)
+    for other, options in _METHOD_OPTIONS.items():
+        if other == method:
+            continue
+        for name, unset in options.items():
+            if name not in _METHOD_OPTIONS[method] and not _same(given[name], unset):
+                raise ValueError(f"{name} is an option of method {other!r}, not of {method!r}")
     _check_measured(measured)
     problem = _problem(measured, vehicle, track, contact, sim)
     t_start = time.perf_counter()
-    estimate, data, method_attrs = _solve_ce(problem, ce=ce, evaluator=evaluator, history=history,
-                                             seed=seed, progress=progress)
+    if method == "ce":
+        estimate, data, method_attrs = _solve_ce(problem, ce=ce, evaluator=evaluator, history=history,
+                                                 seed=seed, progress=progress)
+    elif method == "least_squares":
+        estimate, data, method_attrs = _solve_least_squares(
+            problem, measured=measured, channels=channels, regularisation=check_regularisation(regularisation),
+            noise_level=noise_level, ends=ends, solver=solver, settings=ls if ls is not None else LSParams(), seed=seed)
+    else:
+        estimate, data, method_attrs = _solve_double_integration(problem, band=band)
     wall = time.perf_counter() - t_start
 
     first, last = problem.first, problem.last
