@@ -338,6 +338,9 @@ class LSParams(_Params):
     inner_tolerance: float = _param(1e-4, "-", "relative residual of the preconditioner's own solve", **_POS)
     posterior_samples: int = _param(128, "-", "draws whose spread gives the posterior standard deviations",
                                     integer=True, low=2)
+    dense_unknowns: int = _param(2000, "-", "up to this many unknowns the stationary model is a factored matrix "
+                                 "(exact variances, direct preconditioner); beyond, FFT products and samples",
+                                 integer=True, low=0)
     max_iterations: int = _param(200, "-", "conjugate-gradient iterations at most", integer=True, low=1)
     search_unknowns: int = _param(1800, "-", "the weight is chosen on at most this many leading unknowns",
                                   integer=True, low=10)

@@ -47,8 +47,9 @@ def _dense_from_band(band: np.ndarray) -> np.ndarray:
     u, n = band.shape[0] - 1, band.shape[1]
     out = np.zeros((n, n))
     for k in range(u + 1):
-        d = band[u - k, k:]
-        out += np.diag(d, k) + (np.diag(d, -k) if k else 0.0)
+        i = np.arange(n - k)
+        out[i, i + k] = band[u - k, k:]
+        out[i + k, i] = band[u - k, k:]
     return out
 
 
@@ -201,10 +202,14 @@ class StationaryModel:
         The prior's precision (upper banded).
     """
 
-    def __init__(self, kernels: np.ndarray, weights: np.ndarray, n_unknowns: int, n_data: int, Q: np.ndarray):
+    def __init__(self, kernels: np.ndarray, weights: np.ndarray, n_unknowns: int, n_data: int, Q: np.ndarray,
+                 dense_limit: int = 0):
         self.n, self.n_data = int(n_unknowns), int(n_data)
         self.Q = Q
         g = np.asarray(weights, dtype=float)[:, None] * np.asarray(kernels, dtype=float)
+        self.kernels = g
+        self.dense_limit = int(dense_limit)
+        self._dense = None
         # long enough that neither product wraps round: rows reach max(n, n_data) + L lags
         self.size = 1 << int(math.ceil(math.log2(max(self.n, self.n_data) + g.shape[1] + 1)))
         self.spectra = fft.rfft(g, self.size, axis=-1)  # (n_channels, size // 2 + 1)
@@ -217,6 +222,30 @@ class StationaryModel:
     def set_weight(self, lam: float) -> None:
         self.lam = float(lam)
         self.symbol = np.sum(np.abs(self.spectra) ** 2, axis=0) + lam * self.prior_symbol
+        self._dense = None
+        if self.n <= self.dense_limit:
+            # few enough unknowns that the matrix itself is cheaper than iterating on it
+            normal = np.zeros((self.n, self.n))
+            for g in self.kernels:
+                column = np.zeros(self.n_data)
+                m = min(g.size, self.n_data)
+                column[:m] = g[:m]
+                G = sla.toeplitz(column, np.zeros(self.n))
+                normal += G.T @ G
+            normal += self.lam * _dense_from_band(self.Q)
+            self._dense = sla.cho_factor(normal, lower=False, check_finite=False)
+
+    @property
+    def is_dense(self) -> bool:
+        """Whether the model is held as a factored matrix (at most ``dense_limit`` unknowns)."""
+        return self._dense is not None
+
+    def variance(self) -> np.ndarray:
+        """The diagonal of ``(G_s^T W^2 G_s + lam Q)^-1`` exactly (dense models only)."""
+        if self._dense is None:
+            raise ValueError("the exact variance needs the dense model (n_unknowns <= dense_limit)")
+        inverse = sla.cho_solve(self._dense, np.eye(self.n), check_finite=False)
+        return np.diag(inverse).copy()
 
     def forward(self, x: np.ndarray) -> np.ndarray:
         """``W G_s x``: (n_channels, n_data) for x (n,), or (..., n_channels, n_data) for a batch."""
@@ -241,6 +270,8 @@ class StationaryModel:
         record's ends.
         """
         rhs = np.atleast_2d(rhs)
+        if self._dense is not None:
+            return sla.cho_solve(self._dense, rhs.T, check_finite=False).T
         x = self._circulant_solve(rhs)
         r = rhs - self.normal(x)
         z = self._circulant_solve(r)

@@ -33,13 +33,6 @@ __all__ = ["METHODS", "InferenceProblem", "infer"]
 _REQUIRED = ("bogie_acceleration",)
 #: The channel of the paper's sensor, the default of least squares.
 LS_CHANNEL = "bogie_acceleration"
-
-
-def _same(a, b) -> bool:
-    try:
-        return bool(a == b) if not isinstance(a, np.ndarray) else False
-    except Exception:
-        return False
 _REQUIRED_ATTRS = ("sim", "profile_length", "profile_start", "first_profile_scan", "last_profile_scan")
 
 
@@ -51,6 +44,29 @@ class InferenceProblem:
     acceleration: np.ndarray  #: measured leading-bogie acceleration at every scan (m/s^2)
     first: int  #: first scan of the inferred section
     last: int  #: last scan of the inferred section
+
+    @classmethod
+    def from_measurement(cls, measured: xr.Dataset, vehicle=None, track=None, contact=None,
+                         sim: SimulationParams | None = None) -> "InferenceProblem":
+        """A measurement (a :func:`railmc.simulate` output) laid on the believed model (by default its own)."""
+        _check_measured(measured)
+        return _problem(measured, vehicle, track, contact, sim)
+
+    def record_response(self, channels=(LS_CHANNEL,), ends: str = "open") -> RecordResponse:
+        """The affine response ``a0 + G x`` that least squares inverts (:mod:`railmc.inference.response`).
+
+        ``ends="open"``: the unknowns are every elevation the leading wheel meets from the
+        section's start to the record's end, and the data every scan from the section's
+        start, so that what the wheels see after the section counts without being assumed;
+        ``"known"``: the unknowns stop at the section's end (the lead-out after it is known
+        and flat), the data still run to the record's end.
+        """
+        if ends not in ENDS:
+            raise ValueError(f"ends must be one of {ENDS}, got {ends!r}")
+        n_scans = self.acceleration.size
+        data_last = n_scans - 1
+        last_unknown = data_last if ends == "open" else self.last
+        return RecordResponse(self.model, np.zeros(n_scans), self.first, last_unknown, data_last, tuple(channels))
 
 
 def _check_measured(measured) -> None:
@@ -155,12 +171,8 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
         if noise_level == 0:
             raise ValueError("noise_level must be > 0: it sets the channels' weights")
     n_scans = problem.acceleration.size
-    # open: every elevation the leading wheel meets up to the record's end is unknown, so that the
-    # data after the section (its trailing wheels' passes) count; known: those after it are flat
-    data_last = n_scans - 1
-    last_unknown = data_last if ends == "open" else problem.last
-    response = RecordResponse(model, np.zeros(n_scans), problem.first, last_unknown, data_last, tuple(channels))
-    data = np.stack([measured[c].values[problem.first:data_last + 1].astype(float) for c in channels])
+    response = problem.record_response(channels, ends)
+    data = np.stack([measured[c].values[problem.first:response.data_last + 1].astype(float) for c in channels])
     result = least_squares(response, data, regularisation=regularisation, noise_level=noise_level,
                            anchored=True, end=ends, solver=solver, settings=settings, seed=seed)
     section = slice(0, problem.last - problem.first + 1)
@@ -172,7 +184,9 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
     out = {
         "inferred_profile_std": ("scan", std, {"units": "m", "long_name": "posterior standard deviation of the "
                                               "inferred elevation"}),
-        "regularisation_weight": ((), result.weight, {"units": "1", "long_name": "weight lam of the smoothness prior"}),
+        "regularisation_weight": ((), result.weight, {"units": "m-2 (channels divided by their std)",
+                                                      "long_name": "weight lam of the profile's prior"}),
+        "channel": ("channel", list(channels), {"long_name": "measured channel stacked in the solve"}),
         "noise_std": ("channel", result.noise_std, {"long_name": "estimated noise std of each channel (its units)",
                                                     "channel_units": " ".join(units)}),
         "noise_level_estimate": ("channel", result.noise_level,
@@ -186,6 +200,14 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
         attrs["ends_note"] = ("the lead-out after the section taken as known and flat: an optimistic bound, true of "
                               "a simulation and of no real line")
     return estimate, out, attrs
+
+
+def _is_unset(value, unset) -> bool:
+    """Whether an option holds the value that means "not given" (arrays and odd types never do)."""
+    try:
+        return bool(value == unset) if not isinstance(value, np.ndarray) else False
+    except (TypeError, ValueError):
+        return False
 
 
 #: Options of infer() that belong to one method, with the value that means "not given".
@@ -265,7 +287,7 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         if other == method:
             continue
         for name, unset in options.items():
-            if name not in _METHOD_OPTIONS[method] and not _same(given[name], unset):
+            if name not in _METHOD_OPTIONS[method] and not _is_unset(given[name], unset):
                 raise ValueError(f"{name} is an option of method {other!r}, not of {method!r}")
     _check_measured(measured)
     problem = _problem(measured, vehicle, track, contact, sim)
@@ -292,6 +314,8 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         **data,
     }
     ds = xr.Dataset(data, coords=coords)
+    if "channel" in ds.data_vars:
+        ds = ds.set_coords("channel")
     if "profile" in measured:
         ds["actual_profile"] = ("scan", measured["profile"].values, {"units": "m", "long_name": "actual rail elevation"})
         ds = ds.merge(profile_errors(ds["inferred_profile"], ds["actual_profile"]))

@@ -32,7 +32,9 @@ How it is solved (``solver``):
 
 The weight ``lam`` (``regularisation``): ``"ml"`` maximises the marginal likelihood with the
 noise variance profiled out, ``"gcv"`` minimises generalised cross-validation,
-``"discrepancy"`` matches the residual to a known noise level; or a number. With ``"cg"`` the
+``"discrepancy"`` matches the residual to a known noise level (its sum of squares, in units
+of the noise variance, to ``n - tr(H)``, what a fit of ``tr(H)`` degrees of freedom leaves:
+the plain ``n`` over-smooths a square system by decades); or a number. With ``"cg"`` the
 criteria are evaluated on the :class:`~.approximations.SearchProblem` of the first
 ``search_unknowns`` unknowns. The posterior standard deviations: exact with ``"dense"``;
 with ``"cg"`` the spread of ``posterior_samples`` draws from the stationary model's
@@ -60,7 +62,7 @@ class LeastSquaresResult:
 
     estimate: np.ndarray  #: elevations (m) at the unknown scans
     std: np.ndarray  #: posterior standard deviation (m) of each
-    weight: float  #: the regularisation weight lam (data weighted by 1 / s_c, elevations in m)
+    weight: float  #: the regularisation weight lam, on the scale of :func:`least_squares` (its ``regularisation``)
     noise_std: np.ndarray  #: estimated noise std of each channel (its units)
     noise_level: np.ndarray  #: the same as a fraction of the channel's std
     iterations: int  #: conjugate-gradient iterations of the final solve (0 for the dense solver)
@@ -101,12 +103,16 @@ def _search(problem, regularisation: str, decades: float) -> tuple[float, dict]:
 
     def at(log_lam):
         if log_lam not in tried:
-            tried[log_lam] = problem.evaluate(10.0**log_lam, trace=regularisation == "gcv")
+            tried[log_lam] = problem.evaluate(10.0**log_lam, trace=regularisation in ("gcv", "discrepancy"))
         return tried[log_lam]
 
     if regularisation == "discrepancy":
-        target = problem.n_data  # weights 1 / sigma: the residual's expected sum of squares
-        values = np.array([at(g)["rss"] - target for g in grid])
+        # weights 1 / sigma: the residual the fit leaves has expected sum of squares n - tr(H)
+        def gap(g):
+            point = at(g)
+            return point["rss"] - (problem.n_data - point["trace_h"])
+
+        values = np.array([gap(g) for g in grid])
         above = np.flatnonzero(values > 0)
         if above.size == 0:
             best = grid[-1]
@@ -116,7 +122,7 @@ def _search(problem, regularisation: str, decades: float) -> tuple[float, dict]:
             lo, hi = grid[above[0] - 1], grid[above[0]]
             for _ in range(30):
                 mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if at(mid)["rss"] < target else (lo, mid)
+                lo, hi = (mid, hi) if gap(mid) < 0 else (lo, mid)
             best = 0.5 * (lo + hi)
         key = "rss"
     else:
@@ -184,7 +190,9 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
     measured : (n_channels, n_data) array
         The measured channels at the data scans.
     regularisation : {"ml", "gcv", "discrepancy"} or float
-        How the weight is chosen, or the weight.
+        How the weight is chosen, or the weight: ``lam`` of the objective with every channel
+        divided by its own standard deviation (elevations in m), the scale on which the
+        chosen weight is also reported.
     noise_level : float, optional
         The noise std as a fraction of each channel's std; needed by ``"discrepancy"``, and
         when given it sets the channels' weights instead of estimating them.
@@ -213,7 +221,7 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
     n = response.n_unknowns
     residual = measured - response.offset()
     channel_std = measured.std(axis=1)
-    weights = 1.0 / (noise_level * channel_std) if noise_level is not None else 1.0 / residual.std(axis=1)
+    weights = 1.0 / (noise_level * channel_std) if noise_level is not None else 1.0 / channel_std
     dx = response.model.layout.dx
     Q, rank_Q = prior_precision(settings, n, dx, anchored, end)
     if solver == "cg":
@@ -222,7 +230,7 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
         k_search = min(n, settings.search_unknowns)
         Q_search, rank_search = prior_precision(settings, k_search, dx, anchored, end if k_search == n else "open")
     passes = settings.channel_passes if (n_ch > 1 and noise_level is None) else 1
-    for _ in range(passes):
+    for done in range(1, passes + 1):
         if solver == "dense":
             problem = DenseProblem(response, residual, weights, Q, rank_Q)
         else:
@@ -230,7 +238,7 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
                                     residual[:, :min(n_data, k_search if k_search < n else n_data)], weights,
                                     Q_search, rank_search)
         if isinstance(regularisation, float):
-            lam, search = regularisation, {}
+            lam, search = regularisation * float(weights[0] * channel_std[0]) ** 2, {}
         else:
             lam, search = _search(problem, regularisation, settings.search_decades)
         if solver == "dense":
@@ -238,30 +246,35 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
             x, iterations, converged = factor.solve(problem.c), 0, True
             res = (weights[:, None] * residual) - (problem.G @ x).reshape(residual.shape)
         else:
-            stationary = StationaryModel(long_kernels, weights, n, n_data, Q)
+            stationary = StationaryModel(long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns)
             stationary.set_weight(lam)
             c = response.rmatvec((weights**2)[:, None] * residual)
             x, iterations, converged = _pcg(response, c, weights, Q, lam, settings, stationary)
             res = weights[:, None] * (residual - response.matvec(x))
         rss_c = np.sum(res**2, axis=1)
         rss = float(rss_c.sum())
-        penalty = float(x @ band_matvec(Q, x))
-        if regularisation == "ml" or isinstance(regularisation, float):
-            s2 = (rss + lam * penalty) / residual.size  # the profiled marginal-likelihood variance
-        else:  # the residual's, over the degrees of freedom GCV counts
-            f = factor if solver == "dense" else None
-            trace_h = (n - lam * f.trace_Q_inverse(Q)) if f is not None else problem.evaluate(lam)["trace_h"] * n / problem.n
-            s2 = rss / max(residual.size - trace_h, 1.0)
-        if passes > 1:  # each channel's own noise: its share of the residual, scaled to s2
-            weights = weights / np.sqrt(s2 * (rss_c / n_data) / (rss / residual.size))
-    if noise_level is not None:
-        s2 = 1.0  # the weights are the known noise
+        # the noise variance (weighted units) from the residual, over the degrees of freedom the fit leaves
+        if solver == "dense":
+            trace_h = n - lam * factor.trace_Q_inverse(Q)
+        else:
+            trace_h = problem.evaluate(lam)["trace_h"] * n / problem.n
+        s2 = rss / max(residual.size - trace_h, 1.0)
+        if noise_level is not None:
+            s2 = 1.0  # the weights are the known noise
+        # each channel's own noise: its share of the residual, scaled to s2 (weighted units)
+        noise_std = np.sqrt(s2 * (rss_c / n_data) / (rss / residual.size)) / weights
+        if done < passes:
+            weights = 1.0 / noise_std
     if solver == "dense":
         variance = factor.diag_inverse()
     else:
-        samples = stationary.posterior_samples(settings.posterior_samples, as_generator(seed))
-        variance = np.mean(samples**2, axis=0)
+        if stationary.is_dense:
+            variance = stationary.variance()
+        else:
+            samples = stationary.posterior_samples(settings.posterior_samples, as_generator(seed))
+            variance = np.mean(samples**2, axis=0)
     std = np.sqrt(s2 * np.maximum(variance, 0.0))
-    noise_std = np.sqrt(s2 * (rss_c / n_data) / (rss / residual.size)) / weights
-    return LeastSquaresResult(x, std, float(lam), noise_std, noise_std / channel_std, iterations, converged,
+    # the weight on the scale a user gives it: the first channel divided by its own std
+    reported = float(lam) / float(weights[0] * channel_std[0]) ** 2
+    return LeastSquaresResult(x, std, reported, noise_std, noise_std / channel_std, iterations, converged,
                               search)

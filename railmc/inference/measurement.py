@@ -1,50 +1,83 @@
-"""The "measured" signal: the simulated bogie acceleration with sensor noise."""
+"""The "measured" signals: the simulated accelerations with sensor noise."""
 from __future__ import annotations
 
 import numpy as np
 import xarray as xr
 
+from ..model.vehicle import CHANNELS
 from ..params import check_fraction
-from ..seeding import as_generator, describe_seed
+from ..seeding import as_generator, child_seed, describe_seed
+
+__all__ = ["add_noise", "PAPER_CHANNEL"]
+
+#: The paper's sensor: its noise is drawn first from the seed (as before other channels were recorded).
+PAPER_CHANNEL = "bogie_acceleration"
 
 
-def add_noise(simulation: xr.Dataset, level: float = 0.03, seed=0) -> xr.Dataset:
-    """Add Gaussian sensor noise to a simulation's bogie acceleration.
+def _channel_seed(seed, index: int):
+    """The seed of channel ``index`` (of :data:`CHANNELS`) other than the paper's sensor: a child of ``seed``."""
+    if isinstance(seed, np.random.Generator):
+        return seed  # a generator given by the caller draws every channel in turn
+    return child_seed(seed, 1000 + index)
 
-    ``a_meas = a + level * std(a) * N(0, 1)``, std over the whole record.
+
+def add_noise(simulation: xr.Dataset, level: float = 0.03, seed=0, channels=None) -> xr.Dataset:
+    """Add Gaussian sensor noise to a simulation's recorded accelerations, each channel its own.
+
+    ``a_meas = a + level * std(a) * N(0, 1)``, std over the whole record, channel by channel.
 
     Parameters
     ----------
     simulation : xarray.Dataset
         Output of :func:`railmc.simulate`.
     level : float
-        Noise level as a fraction of the signal's standard deviation (0.03 = 3 %).
+        Noise level as a fraction of each signal's standard deviation (0.03 = 3 %).
     seed : int, SeedSequence or Generator
-        Source of the noise.
+        Source of the noise. The leading bogie's (the paper's sensor) is drawn from it
+        directly; every other channel from its own child seed (``SeedSequence(seed,
+        spawn_key=(1000 + i,))``, i its place in :data:`railmc.model.vehicle.CHANNELS`), so
+        that adding or dropping a channel changes no other channel's noise.
+    channels : list of str, optional
+        The channels to noise (default: every recorded channel the simulation has).
 
     Returns
     -------
     xarray.Dataset
-        A copy whose ``bogie_acceleration`` is noisy (``noise_level`` and ``noise_seed`` in its
-        attrs) and whose ``bogie_acceleration_clean`` keeps the noise-free signal.
+        A copy whose channels are noisy (``noise_level`` and ``noise_seed`` in their attrs)
+        and whose ``<channel>_clean`` keep the noise-free signals.
     """
-    if not isinstance(simulation, xr.Dataset) or "bogie_acceleration" not in simulation:
+    if not isinstance(simulation, xr.Dataset) or PAPER_CHANNEL not in simulation:
         raise ValueError("simulation must be a railmc simulation Dataset with 'bogie_acceleration'")
-    if "bogie_acceleration_clean" in simulation:
-        raise ValueError("simulation already carries noise (it has 'bogie_acceleration_clean')")
+    present = [c for c in CHANNELS if c in simulation]
+    if channels is None:
+        channels = present
+    channels = list(channels)
+    unknown = [c for c in channels if c not in CHANNELS]
+    if unknown:
+        raise ValueError(f"unknown channel(s) {unknown}; the channels are {list(CHANNELS)}")
+    missing = [c for c in channels if c not in simulation]
+    if missing:
+        raise ValueError(f"the simulation has no channel(s) {missing}; it has {present}")
+    noisy_already = [c for c in channels if f"{c}_clean" in simulation]
+    if noisy_already:
+        raise ValueError(f"simulation already carries noise (it has {[f'{c}_clean' for c in noisy_already]})")
     level = check_fraction("noise level", level)
-    rng = as_generator(seed)
-    clean = simulation["bogie_acceleration"]
-    a = clean.values
-    if not np.all(np.isfinite(a)):
-        raise ValueError("bogie_acceleration has non-finite values")
-    noisy = a + level * a.std() * rng.standard_normal(a.shape)
     out = simulation.copy()
-    out["bogie_acceleration_clean"] = clean.copy()
-    out["bogie_acceleration"] = (clean.dims, noisy, {
-        **clean.attrs, "long_name": "measured leading bogie vertical acceleration",
-        "noise_level": float(level),
-        "noise_seed": describe_seed(seed),
-    })
+    rng = as_generator(seed)
+    for index, name in enumerate(CHANNELS):
+        if name not in channels:
+            continue
+        clean = simulation[name]
+        a = clean.values
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} has non-finite values")
+        own = rng if name == PAPER_CHANNEL else as_generator(_channel_seed(seed, index))
+        noisy = a + level * a.std() * own.standard_normal(a.shape)
+        out[f"{name}_clean"] = clean.copy()
+        out[name] = (clean.dims, noisy, {
+            **clean.attrs, "long_name": f"measured {clean.attrs.get('long_name', name)}",
+            "noise_level": float(level),
+            "noise_seed": describe_seed(seed) if name == PAPER_CHANNEL else describe_seed(_channel_seed(seed, index)),
+        })
     out.attrs["noise_level"] = float(level)
     return out

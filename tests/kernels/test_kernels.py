@@ -84,3 +84,47 @@ def test_window_origin_keeps_the_leading_wheel_clear_of_the_window_end():
         if 0 < o < n_full - n_window:
             assert (o + n_window) * L - x >= ahead - 1e-9  # at least `ahead` of track in front
             assert (o + n_window - 1) * L - x < ahead  # and the window no further on than it must be
+
+
+def test_banded_inverse_band_equals_the_dense_inverse_within_the_band():
+    from railmc.kernels import banded_inverse_band
+
+    A, chol = spd_banded(50, 4, seed=7)
+    Z = banded_inverse_band(chol)
+    inverse = np.linalg.inv(A)
+    for k in range(5):
+        np.testing.assert_allclose(Z[4 - k, k:], np.diag(inverse, k), rtol=1e-11, atol=1e-14)
+
+
+def phase_problem(seed, n=40, n_data=55, L=9, n_phases=4, n_ch=2):
+    rng = np.random.default_rng(seed)
+    table = rng.normal(size=(n_ch, n_phases, L))
+    lo = rng.integers(0, n_phases, size=n).astype(np.int64)
+    w = rng.uniform(size=n)
+    G = np.zeros((n_ch, n_data, n))  # the same approximate G, column by column with numpy
+    for c in range(n_ch):
+        for k in range(n):
+            g = (1 - w[k]) * table[c, lo[k]] + w[k] * table[c, (lo[k] + 1) % n_phases]
+            m = min(L, n_data - k)
+            G[c, k:k + m, k] = g[:m]
+    return table, lo, w, G
+
+
+def test_phase_kernels_against_the_dense_matrix_they_stand_for():
+    from railmc.kernels import phase_matvec, phase_normal_band, phase_rmatvec
+
+    table, lo, w, G = phase_problem(1)
+    n_ch, n_data, n = G.shape
+    weights = np.array([0.7, 1.9])
+    rng = np.random.default_rng(2)
+    x, r = rng.normal(size=n), rng.normal(size=(n_ch, n_data))
+    np.testing.assert_allclose(phase_matvec(table, lo, w, x, n_data), np.einsum("ctk,k->ct", G, x), rtol=1e-12,
+                               atol=1e-12)
+    expected = sum(weights[c] ** 2 * G[c].T @ r[c] for c in range(n_ch))
+    np.testing.assert_allclose(phase_rmatvec(table, lo, w, weights, r), expected, rtol=1e-12, atol=1e-12)
+    normal = sum(weights[c] ** 2 * G[c].T @ G[c] for c in range(n_ch))
+    band = phase_normal_band(table, lo, w, weights, n_data)
+    L = band.shape[0]
+    for k in range(L):
+        np.testing.assert_allclose(band[L - 1 - k, k:], np.diag(normal, k), rtol=1e-12, atol=1e-12)
+    assert np.abs(np.triu(normal, L)).max() == 0.0  # nothing outside the band was dropped
