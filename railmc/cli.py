@@ -130,6 +130,29 @@ def _load_study(path):
         raise UsageError(str(exc)) from None
 
 
+def _method_options(args) -> dict:
+    """The options of ``railmc infer`` that the chosen method takes; refuse the others."""
+    options = {}
+    if args.evaluator is not None:
+        options["evaluator"] = args.evaluator
+    if args.channels is not None:
+        options["channels"] = [c.strip() for c in args.channels.split(",") if c.strip()]
+    if args.ends is not None:
+        options["ends"] = args.ends
+    if args.regularisation is not None:
+        try:
+            options["regularisation"] = float(args.regularisation)
+        except ValueError:
+            options["regularisation"] = args.regularisation
+    given = {"--evaluator": "evaluator", "--channels": "channels", "--ends": "ends",
+             "--regularisation": "regularisation"}
+    allowed = {"ce": {"evaluator"}, "least_squares": {"channels", "ends", "regularisation"}, "double_integration": set()}
+    wrong = [flag for flag, name in given.items() if name in options and name not in allowed[args.method]]
+    if wrong:
+        raise UsageError(f"{', '.join(wrong)} not taken by --method {args.method}")
+    return options
+
+
 def cmd_infer(args) -> int:
     from .inference import DEFAULT_PROPERTIES, add_noise, infer, perturb
     from .io import read_dataset
@@ -149,10 +172,11 @@ def cmd_infer(args) -> int:
         properties = tuple(args.properties.split(",")) if args.properties else DEFAULT_PROPERTIES
         believed_vehicle, believed_track, drawn = perturb(vehicle, track, uncertainty, properties,
                                                           seed=seeds["properties"])
-        with _progress("CE phases") as (prog, task):
-            result = infer(measured, vehicle=believed_vehicle, track=believed_track, contact=contact,
-                           evaluator=args.evaluator, seed=seeds["ce"],
-                           progress=lambda done, total: prog.update(task, completed=done, total=total))
+        options = _method_options(args)
+        with _progress("CE phases" if args.method == "ce" else "inference") as (prog, task):
+            result = infer(measured, method=args.method, vehicle=believed_vehicle, track=believed_track,
+                           contact=contact, seed=seeds["ce" if args.method == "ce" else "posterior"],
+                           progress=lambda done, total: prog.update(task, completed=done, total=total), **options)
     except (ValueError, TypeError, KeyError) as exc:
         raise UsageError(str(exc)) from None
     result["property_value"] = drawn
@@ -161,16 +185,26 @@ def cmd_infer(args) -> int:
         from .io import write_dataset
 
         write_dataset(result, args.out, overwrite=args.overwrite)
-    it = result["phase_iterations"].values
+    how = f"evaluator {result.attrs['evaluator']}" if args.method == "ce" else f"method {args.method}"
     print(f"railmc infer: {args.simulation}, noise {100 * noise:g} %, uncertainty "
-          f"{100 * uncertainty:g} %, seed {args.seed}, evaluator {result.attrs['evaluator']}")
+          f"{100 * uncertainty:g} %, seed {args.seed}, {how}")
     if "ssd_error" in result:
         print(f"  SSD error        {float(result['ssd_error']):.4g} mm^2/m")
         print(f"  RMS error        {float(result['rms_error']):.4g} mm (drift {float(result['drift']):.3g} mm/m, "
               f"detrended RMS {float(result['rms_detrended']):.4g} mm)")
-    print(f"  phases           {result.sizes['phase']} ({int(result['phase_converged'].sum())} converged, "
-          f"{int((~result['phase_converged']).sum())} capped)")
-    print(f"  iterations       {it.sum()} in all, {it.mean():.1f} per phase (min {it.min()}, max {it.max()})")
+        print(f"  D1 (3-25 m) SD   {float(result['D1_error_std']):.4g} mm of error")
+    if args.method == "ce":
+        it = result["phase_iterations"].values
+        print(f"  phases           {result.sizes['phase']} ({int(result['phase_converged'].sum())} converged, "
+              f"{int((~result['phase_converged']).sum())} capped)")
+        print(f"  iterations       {it.sum()} in all, {it.mean():.1f} per phase (min {it.min()}, max {it.max()})")
+    elif args.method == "least_squares":
+        first, last = result.attrs["first_profile_scan"], result.attrs["last_profile_scan"]
+        std = 1e3 * result["inferred_profile_std"].values[first:last + 1]
+        print(f"  channels         {result.attrs['channels']}; ends {result.attrs['ends']}")
+        print(f"  weight           {float(result['regularisation_weight']):.4g} ({result.attrs['regularisation']}); "
+              f"noise {', '.join(f'{100 * v:.2f} %' for v in result['noise_level_estimate'].values)} (estimated)")
+        print(f"  posterior std    median {np.median(std):.3g} mm, last scan {std[-1]:.3g} mm")
     print(f"  wall time        {result.attrs['wall_time']:.2f} s")
     if args.out:
         print(f"  written          {args.out}")
@@ -288,7 +322,7 @@ def cmd_reproduce(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
-    from .params import EVALUATORS, SIMULATION_METHODS
+    from .params import ENDS, EVALUATORS, METHODS, SIMULATION_METHODS
 
     parser = _Parser(prog="railmc", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"railmc {__version__}")
@@ -318,9 +352,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", type=_number, default=0.03, help="noise level (fraction of the signal's std, default 0.03)")
     p.add_argument("--uncertainty", type=_number, default=0.0, help="relative std of the drawn properties (default 0)")
     p.add_argument("--properties", default=None, help="comma-separated properties to draw (default the eight of the paper)")
+    p.add_argument("--method", choices=METHODS, default=METHODS[0],
+                   help=f"inference method (default {METHODS[0]}; 'ce' is the paper's)")
     p.add_argument("--evaluator", choices=EVALUATORS, default=None,
-                   help="how the CE evaluates its candidates (default superposition)")
-    p.add_argument("--seed", type=int, default=0, help="root seed of noise, property draws and CE (default 0)")
+                   help="ce: how the CE evaluates its candidates (default superposition)")
+    p.add_argument("--channels", default=None,
+                   help="least_squares: comma-separated channels to stack (default bogie_acceleration)")
+    p.add_argument("--ends", choices=ENDS, default=None,
+                   help="least_squares: 'open' (default) or 'known' (the flat lead-out as known: optimistic)")
+    p.add_argument("--regularisation", default=None,
+                   help="least_squares: ml (default), gcv, discrepancy, or a number")
+    p.add_argument("--seed", type=int, default=0, help="root seed of noise, property draws and the method (default 0)")
     p.add_argument("--out", default=None, help="output file, .nc or .zarr")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output (never the input)")
     p.set_defaults(func=cmd_infer)

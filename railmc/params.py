@@ -24,7 +24,7 @@ GRAVITY = 9.81
 #: Smallest Wilson-theta factor for unconditional stability.
 THETA_STABLE = 1.37
 #: Inference methods of :func:`railmc.infer`, the default first.
-METHODS = ("ce", "least_squares", "double_integration")
+METHODS = ("least_squares", "ce", "double_integration")
 #: How least squares chooses its weight: type-II maximum likelihood, generalised cross-validation,
 #: the discrepancy principle (a known noise level); or a number.
 REGULARISATIONS = ("ml", "gcv", "discrepancy")

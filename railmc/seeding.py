@@ -13,7 +13,7 @@ import numpy as np
 __all__ = ["PURPOSES", "check_seed", "as_generator", "child_seed", "describe_seed"]
 
 #: Each random draw of an inference has its own stream.
-PURPOSES = {"noise": 0, "properties": 1, "ce": 2, "roundoff": 3}
+PURPOSES = {"noise": 0, "properties": 1, "ce": 2, "roundoff": 3, "posterior": 4}
 
 
 def check_seed(seed, name: str = "seed"):

@@ -65,8 +65,9 @@ def test_infer_reads_simulate_output(sim_file, tmp_path, capsys):
     args = ["infer", str(sim_file), "--noise", "0.03", "--uncertainty", "0.05", "--seed", "3", "--out", str(out)]
     assert main(args) == 0
     text = capsys.readouterr().out
-    assert "SSD error" in text and "iterations" in text and "wall time" in text
+    assert "SSD error" in text and "posterior std" in text and "wall time" in text  # least squares, the default
     result = read_dataset(out)
+    assert result.attrs["method"] == "least_squares" and "inferred_profile_std" in result
     assert np.isfinite(float(result["ssd_error"]))
     assert result["property_value"].sizes["property"] == 8
     # the same seed gives the same result
@@ -82,6 +83,17 @@ def test_infer_reads_simulate_output(sim_file, tmp_path, capsys):
         assert main(["infer", str(sim_file), "--out", str(sim_file), *extra]) == 2
         one_line_error(capsys, "input")
     assert sim_file.read_bytes() == before
+
+
+def test_infer_runs_each_method_and_refuses_another_method_s_flags(sim_file, capsys):
+    assert main(["infer", str(sim_file), "--method", "ce"]) == 0
+    assert "iterations" in capsys.readouterr().out
+    assert main(["infer", str(sim_file), "--method", "double_integration"]) == 2  # 47.5 m: too short for 50 m waves
+    one_line_error(capsys, "band's longest wavelength")
+    assert main(["infer", str(sim_file), "--channels", "bogie_acceleration,body_acceleration", "--ends", "known"]) == 0
+    assert "bogie_acceleration body_acceleration" in capsys.readouterr().out
+    assert main(["infer", str(sim_file), "--method", "ce", "--ends", "known"]) == 2
+    one_line_error(capsys, "--ends", "--method ce")
 
 
 @pytest.mark.parametrize("argv,match", [

@@ -28,7 +28,7 @@ from .least_squares import check_regularisation, least_squares
 from .response import RecordResponse
 from .metrics import profile_errors
 
-__all__ = ["METHODS", "InferenceProblem", "infer"]
+__all__ = ["METHODS", "METHOD_OPTIONS", "LS_CHANNEL", "InferenceProblem", "check_method_options", "infer"]
 
 _REQUIRED = ("bogie_acceleration",)
 #: The channel of the paper's sensor, the default of least squares.
@@ -211,12 +211,24 @@ def _is_unset(value, unset) -> bool:
 
 
 #: Options of infer() that belong to one method, with the value that means "not given".
-_METHOD_OPTIONS = {
+METHOD_OPTIONS = {
     "ce": {"ce": None, "evaluator": None, "history": False},
     "least_squares": {"channels": None, "regularisation": "ml", "noise_level": None, "ends": "open",
                       "solver": "cg", "ls": None},
     "double_integration": {"band": (1.0, 50.0)},
 }
+
+
+def check_method_options(method: str, given: dict) -> None:
+    """Refuse options of :func:`infer` given (not at their "unset" value) that belong to another method."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    for other, options in METHOD_OPTIONS.items():
+        if other == method:
+            continue
+        for name, unset in options.items():
+            if name in given and name not in METHOD_OPTIONS[method] and not _is_unset(given[name], unset):
+                raise ValueError(f"{name} is an option of method {other!r}, not of {method!r}")
 
 
 def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track=None, contact=None,
@@ -281,14 +293,9 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    given = dict(ce=ce, evaluator=evaluator, history=history, channels=channels, regularisation=regularisation,
-                 noise_level=noise_level, ends=ends, solver=solver, ls=ls, band=band)
-    for other, options in _METHOD_OPTIONS.items():
-        if other == method:
-            continue
-        for name, unset in options.items():
-            if name not in _METHOD_OPTIONS[method] and not _is_unset(given[name], unset):
-                raise ValueError(f"{name} is an option of method {other!r}, not of {method!r}")
+    check_method_options(method, dict(ce=ce, evaluator=evaluator, history=history, channels=channels,
+                                      regularisation=regularisation, noise_level=noise_level, ends=ends, solver=solver,
+                                      ls=ls, band=band))
     _check_measured(measured)
     problem = _problem(measured, vehicle, track, contact, sim)
     t_start = time.perf_counter()

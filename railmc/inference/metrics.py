@@ -8,6 +8,8 @@ from .quality import LEVEL_BANDS, band_pass, chord_mid_ordinate, uniform_spacing
 
 #: Band of the sub-metre error: wavelengths below this (m), down to the Nyquist wavelength.
 SUB_METRE_WAVELENGTH = 1.0
+#: Shortest wave of the long-wave error (m): D2's, up to the section's own length however short.
+LONG_WAVE = 25.0
 
 
 def _section(inferred, actual):
@@ -58,7 +60,8 @@ def profile_errors(inferred, actual) -> xr.Dataset:
     wavelength), ``chord_error_rms`` (mm, RMS of the error's 62 ft chord mid-ordinate where
     the chord lies on the section) and ``sub_metre_error_std`` (mm, standard deviation of
     the error high-passed at 1 m wavelength, down to the Nyquist wavelength; NaN when the
-    spacing is 0.5 m or more). These are NaN when the section is not uniformly spaced
+    spacing is 0.5 m or more) and ``long_wave_error_std`` (mm, the error band-passed from
+    25 m to the section's own length: the long waves of a section too short for D2). These are NaN when the section is not uniformly spaced
     (an inferred profile with NaN inside it) or ``actual`` is not finite on it.
     """
     inf, act, x = _section(inferred, actual)
@@ -86,6 +89,11 @@ def _band_errors(error, x) -> dict:
     for name, band in LEVEL_BANDS.items():
         std = 1e3 * float(np.std(band_pass(error, spacing, band))) if usable else float("nan")
         terms[f"{name}_error_std"] = (std, "mm", f"standard deviation of the {name} ({band[0]:g}-{band[1]:g} m) error")
+    length = (error.size - 1) * spacing if usable else 0.0
+    long_wave = (1e3 * float(np.std(band_pass(error, spacing, (LONG_WAVE, length))))
+                 if usable and length > LONG_WAVE else float("nan"))
+    terms["long_wave_error_std"] = (long_wave, "mm", f"standard deviation of the error at waves from {LONG_WAVE:g} m "
+                                    "to the section's length")
     chord = chord_mid_ordinate(error, x) if usable else np.full(1, np.nan)
     chord = chord[np.isfinite(chord)]
     terms["chord_error_rms"] = (1e3 * float(np.sqrt(np.mean(chord**2))) if chord.size else float("nan"), "mm",

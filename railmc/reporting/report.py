@@ -20,6 +20,7 @@ from . import figures as F
 from . import sections as S
 from .document import render_html, render_markdown
 from .reproducibility import roundoff_comparison, twin_path
+from .methods import fig_method_errors, methods_section, methods_table
 from .results import as_results, level_label, levels
 from .sensitivity_figures import as_sensitivity, fig_sensitivity, fig_sobol
 from .statistics import kruskal_wallis, run_timings, summary_tables
@@ -149,11 +150,17 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
     sens, twin = inputs["sensitivity"], inputs["twin"]
     tables = summary_tables(ds)
     figures = report_figures(ds, sens, tables)
+    every = inputs["all_methods"]
+    if every is not None:
+        tables["methods"] = methods_table(every)
+        figures["method_errors"] = fig_method_errors(every)
     for stem, fig in figures.items():
         F.save_figure(fig, tmp, stem)
     csv_tables = {name: (tables[name], name in ("ssd_statistics", "error_statistics", "error_by_level"))
                   for name in ("ssd_statistics", "error_statistics", "error_by_level", "kruskal_wallis",
                                "property_correlations", "band_errors", "failed_cases", "cases")}
+    if every is not None:
+        csv_tables["methods"] = (tables["methods"], False)
     comparison = None
     notes = list(inputs["notes"])
     twin_notes = []
@@ -179,6 +186,8 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
     blocks += [("p", note) for note in notes]
     blocks += [("h2", "What was run"), *S.run_description(ds, inputs["store_text"])]
     blocks += S.failed_section(tables["failed_cases"])
+    if every is not None:
+        blocks += methods_section(every, tables["methods"])
     blocks += _ssd_section(tables, kw)
     blocks += S.figure_sections(ds, figures)
     blocks += S.correlation_section(tables["property_correlations"])
@@ -230,6 +239,8 @@ def write_report(store, out_dir, sensitivity=None, roundoff=None) -> Path:
     out_dir = Path(out_dir).resolve()
     if out_dir.exists() and not out_dir.is_dir():
         raise FileExistsError(f"{out_dir} exists and is not a directory")
+    every = as_results(store, all_methods=True)
+    every = every.compute() if every.sizes.get("method", 1) > 1 else None
     ds = as_results(store)
     notes: list[str] = []
     sibling_sensitivity = store_path.with_name(f"{store_path.stem}_sensitivity.zarr") if store_path else None
@@ -242,7 +253,7 @@ def write_report(store, out_dir, sensitivity=None, roundoff=None) -> Path:
         twin = twin.compute()
         twin_text = (_relative(twin_source, out_dir) if isinstance(twin_source, (str, Path))
                      else f"{twin.attrs.get('study_name', 'study')} (a Dataset)")
-    inputs = {"sensitivity": sens, "twin": twin, "twin_text": twin_text, "notes": notes,
+    inputs = {"sensitivity": sens, "twin": twin, "twin_text": twin_text, "notes": notes, "all_methods": every,
               "store_text": _relative(store_path, out_dir) if store_path is not None else None,
               "store_stem": store_path.stem if store_path is not None else ds.attrs.get("study_name", "<store stem>")}
     ds = ds.compute()  # read the store once

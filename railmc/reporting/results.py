@@ -20,8 +20,12 @@ REQUIRED = ("status", "error", "n_tests", "ssd_error", "inferred_profile", "actu
 MACHINE_KEYS = ("cpu", "machine", "numba_target", "blas", "python")
 
 
-def as_results(store) -> xr.Dataset:
+def as_results(store, *, all_methods: bool = False) -> xr.Dataset:
     """The results Dataset of a store given as a path or as an already opened Dataset.
+
+    A study runs one or more methods on every case (dim ``method``, the primary first); the
+    analysis of the paper's kind describes the primary one, so unless ``all_methods`` the
+    Dataset returned is that method's (``method`` a scalar coordinate).
 
     Raises :class:`railmc.store.StoreError` for anything that is not a railmc store of this
     version (a path that does not exist, a directory that is not a Zarr store, a Dataset
@@ -30,7 +34,7 @@ def as_results(store) -> xr.Dataset:
     if isinstance(store, (str, Path)):
         from ..studies.store import open_results
 
-        return open_results(store)
+        return _primary(open_results(store), all_methods)
     if not isinstance(store, xr.Dataset):
         raise StoreError(f"expected a railmc store (path or xarray.Dataset), got {type(store).__name__}")
     version = store.attrs.get("railmc_store_version")
@@ -42,7 +46,17 @@ def as_results(store) -> xr.Dataset:
     missing = [name for name in REQUIRED if name not in store.variables]
     if missing:
         raise StoreError(f"the Dataset is not a complete railmc store: missing {missing}")
-    return store
+    return _primary(store, all_methods)
+
+
+def _primary(ds: xr.Dataset, all_methods: bool) -> xr.Dataset:
+    return ds if all_methods or "method" not in ds.dims else ds.isel(method=0)
+
+
+def method_labels(ds) -> list[str]:
+    """The labels of a store's methods, the primary first."""
+    ds = as_results(ds, all_methods=True)
+    return [str(m) for m in np.atleast_1d(ds["method"].values)]
 
 
 def study_info(ds) -> dict:

@@ -95,11 +95,9 @@ def run_description(ds, store_text: str | None) -> list:
     names = [str(p) for p in ds["property"].values]
     owners = [str(o) for o in ds["owner"].values] if "owner" in ds.coords else [""] * len(names)
     items.append("Uncertain properties: " + (", ".join(f"{n} ({o})" for n, o in zip(names, owners)) or "none"))
-    ce = info.get("ce", {})
-    if ce:
-        items.append(f"Cross Entropy: {info.get('evaluator', '?')} evaluator, population {ce.get('population')}, "
-                     f"elite fraction {ce.get('elite_fraction')}, window {ce.get('window')}, stride "
-                     f"{ce.get('stride')}, at most {ce.get('max_iterations')} iterations per phase")
+    for k, (label, spec) in enumerate(info.get("methods", {}).items()):
+        items.append(("Primary method (the figures and tables below, unless they say otherwise): " if k == 0
+                      else "Also run on the same cases: ") + method_text(label, spec))
     items += provenance_items(ds)
     counts = pd.DataFrame({
         "uncertainty (%)": [100 * float(v) for v in levels(ds)],
@@ -113,6 +111,29 @@ def run_description(ds, store_text: str | None) -> list:
         blocks.append(("p", f"{n_pending} case(s) are still pending: the run did not finish "
                             "(continue it with `railmc run STUDY --resume`); the report uses the ok cases."))
     return blocks
+
+
+def method_text(label: str, spec: dict) -> str:
+    """One method of a study and its settings, in words."""
+    method = spec.get("method", "?")
+    head = f"`{label}`" + (f" ({method})" if label != method else "")
+    if method == "ce":
+        ce = spec.get("ce", {})
+        return (f"{head}: Cross Entropy, {spec.get('evaluator', '?')} evaluator, population {ce.get('population')}, "
+                f"elite fraction {ce.get('elite_fraction')}, window {ce.get('window')}, stride {ce.get('stride')}, "
+                f"at most {ce.get('max_iterations')} iterations per phase")
+    if method == "least_squares":
+        ls = spec.get("ls", {})
+        ends = spec.get("ends", "open")
+        ends_text = ("open ends (nothing assumed after the section)" if ends == "open" else
+                     "known ends (the flat lead-out taken as known: an optimistic bound, true of a simulation only)")
+        return (f"{head}: regularised least squares over the whole record, channels "
+                f"{', '.join(spec.get('channels', []))}; weight by {spec.get('regularisation', 'ml')}; {ends_text}; "
+                f"prior {ls.get('prior')} (waves beyond {ls.get('prior_length')} m held near zero)")
+    if method == "double_integration":
+        band = spec.get("band", (1.0, 50.0))
+        return f"{head}: the leading bogie's acceleration band-passed ({band[0]:g}-{band[1]:g} m) and integrated twice"
+    return head
 
 
 def kruskal_text(kw: dict) -> str:

@@ -1,6 +1,7 @@
 """Monte Carlo studies on Dask: study files, the runner, the store, the sensitivity analysis.
 
 - :mod:`.spec`: study files, validated with pydantic;
+- :mod:`.methods`: the methods a study runs on each case (``method`` and ``[methods.<label>]``);
 - :mod:`.runner`: :func:`run_study`, the cases of a study as Dask tasks;
 - :mod:`.store`: the study's Zarr store and :func:`open_results`;
 - :mod:`.sensitivity`: one-at-a-time and Sobol sensitivity of the bogie signal;

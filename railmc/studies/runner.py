@@ -77,10 +77,13 @@ def clean_simulation(study: Study, profile: xr.DataArray | None = None) -> xr.Da
 
 
 def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int, perturbation: float = 0.0) -> dict:
-    """One inference of the study: noise, property draws and CE all seeded by the case.
+    """One case of the study: noise and property draws seeded by the case, then every method on them.
 
-    ``perturbation`` adds seeded Gaussian noise of that fraction of the signal's std to the
-    measurement (1e-12: a run that differs from the plain one by round-off only).
+    ``perturbation`` adds seeded Gaussian noise of that fraction of each signal's std to the
+    measurement (1e-12: a run that differs from the plain one by round-off only). Returns
+    the case's record: per method (in the study's order) the errors of
+    :data:`railmc.studies.store.METHOD_SCALARS` and the inferred profile and its band; the
+    case's measurement, drawn properties and wall time.
     """
     from ..inference import add_noise, infer, perturb
 
@@ -88,27 +91,29 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
     level = study.levels[level_index].uncertainty
     measured = add_noise(clean, study.noise, seed=study.case_seed(level_index, test_index, "noise"))
     if perturbation:
-        a = measured["bogie_acceleration"]
         rng = np.random.default_rng(study.case_seed(level_index, test_index, "roundoff"))
-        measured["bogie_acceleration"] = a + perturbation * float(a.std()) * rng.standard_normal(a.shape)
+        for name in _store.recorded_channels(measured):
+            a = measured[name]
+            measured[name] = a + perturbation * float(a.std()) * rng.standard_normal(a.shape)
     vehicle, track, contact, sim = study.belief_params
     vehicle, track, drawn = perturb(vehicle, track, level, study.properties,
                                     seed=study.case_seed(level_index, test_index, "properties"))
-    try:
-        result = infer(measured, method=study.method, vehicle=vehicle, track=track, contact=contact, sim=sim,
-                       ce=study.ce_params, evaluator=study.evaluator,
-                       seed=study.case_seed(level_index, test_index, "ce"))
-    except Exception as exc:  # keep the drawn values: they are often why the case failed
-        return {**_failure(exc), "property_value": drawn.values, "wall_time": time.perf_counter() - t0}
-    out = {name: float(result[name]) for name in ("ssd_error", "mse", "rms_error", "drift",
-                                                  "rms_detrended", "correlation")}
+    per_method = []
+    for variant in study.variants:
+        seed = study.case_seed(level_index, test_index, "ce" if variant.method == "ce" else "posterior")
+        try:
+            result = infer(measured, method=variant.method, vehicle=vehicle, track=track, contact=contact, sim=sim,
+                           seed=seed, **variant.options)
+        except Exception as exc:  # keep the drawn values: they are often why the case failed
+            failure = _failure(exc)
+            failure["error"] = f"method {variant.label}: {failure['error']}"
+            return {**failure, "property_value": drawn.values, "wall_time": time.perf_counter() - t0}
+        per_method.append(_store.method_record(result))
+    out = {name: np.array([m[name] for m in per_method]) for name in per_method[0]}
     out.update(
         status="ok", error="",
-        inferred_profile=result["inferred_profile"].values,
         measured_acceleration=measured["bogie_acceleration"].values,
         property_value=drawn.values,
-        iterations=float(result["phase_iterations"].sum()),
-        phases_capped=float((~result["phase_converged"]).sum()),
         wall_time=time.perf_counter() - t0,
         finished_at=time.time(),
     )

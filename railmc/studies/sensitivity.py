@@ -148,9 +148,10 @@ def ssd_response(study, clean: xr.Dataset, factors_list: list[dict]) -> np.ndarr
     out = np.empty(len(factors_list))
     for k, factors in enumerate(factors_list):
         vehicle, track = _apply(study, factors)
-        result = infer(measured, vehicle=vehicle, track=track, contact=study.contact_params, sim=study.simulation_params,
-                       ce=study.ce_params,
-                       evaluator=study.evaluator, seed=child_seed(study.seed, SENSITIVITY_KEY, PURPOSES["ce"]))
+        primary = study.variants[0]  # the study's primary method, with its options
+        result = infer(measured, method=primary.method, vehicle=vehicle, track=track, contact=study.contact_params,
+                       sim=study.simulation_params, **primary.options,
+                       seed=child_seed(study.seed, SENSITIVITY_KEY, PURPOSES["ce"]))
         out[k] = float(result["ssd_error"])
     return out
 

@@ -17,8 +17,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from ..errors import StudyError
 from ..io import read_utf8
 from ..seeding import PURPOSES, child_seed
-from ..params import EVALUATORS, METHODS, CEParams, ContactParams, SimulationParams, TrackParams, VehicleParams, check_fraction
+from ..params import (EVALUATORS, METHODS, CEParams, ContactParams, LSParams, SimulationParams, TrackParams,
+                      VehicleParams, check_fraction)
 from ..inference.uncertainty import DEFAULT_PROPERTIES, PROPERTY_OWNER, check_properties
+from .methods import MethodSpec, MethodVariant, check_channels, resolve_variants
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -149,9 +151,12 @@ class Study(_Strict):
     noise: float = Field(0.03, description="noise level, fraction of the signal's std, 0..1")
     levels: list[LevelSpec] = Field(min_length=1)
     properties: list[str] = Field(default_factory=lambda: list(DEFAULT_PROPERTIES))
-    method: Literal[METHODS] = METHODS[0]
+    method: str | list[str] = Field(METHODS[0], description="a method, a [methods.<label>] label, or a list of them")
+    methods: dict[str, MethodSpec] = Field(default_factory=dict, description="labelled method variants")
+    channels: list[str] | None = Field(None, description="channels least squares stacks (default the leading bogie)")
     evaluator: Literal[EVALUATORS] = EVALUATORS[0]
     ce: dict[str, Any] = Field(default_factory=dict)
+    ls: dict[str, Any] = Field(default_factory=dict)
     vehicle: dict[str, Any] = Field(default_factory=dict)
     track: dict[str, Any] = Field(default_factory=dict)
     contact: dict[str, Any] = Field(default_factory=dict)
@@ -194,6 +199,19 @@ class Study(_Strict):
     _track = field_validator("track")(lambda cls, v: _override_model(TrackParams)(v))
     _contact = field_validator("contact")(lambda cls, v: _override_model(ContactParams)(v))
     _ce = field_validator("ce")(lambda cls, v: _override_model(CEParams)(v))
+    _ls = field_validator("ls")(lambda cls, v: _override_model(LSParams)(v))
+    _channels = field_validator("channels")(lambda cls, v: check_channels(v))
+
+    @field_validator("methods")
+    @classmethod
+    def _labels(cls, v):
+        import re
+
+        for label in v:
+            if not re.match(r"^[A-Za-z][A-Za-z0-9_]*$", label) or label in METHODS:
+                raise ValueError(f"method label {label!r} must be a name (letters, digits, _) other than a "
+                                 f"method's {list(METHODS)}")
+        return v
 
     _simulation = field_validator("simulation")(lambda cls, v: _simulation_overrides(v))
 
@@ -203,6 +221,7 @@ class Study(_Strict):
     @model_validator(mode="after")
     def _consistent(self):
         try:
+            self.variants  # every method entry resolves, with valid options
             for prefix, (vehicle, _, contact, sim) in (("", self.belief_params), ("truth.", self.truth_params)):
                 layout_need = vehicle.length + sim.end_clearance
                 if sim.lead_in <= layout_need:
@@ -232,6 +251,20 @@ class Study(_Strict):
     @property
     def ce_params(self) -> CEParams:
         return CEParams(**self.ce)
+
+    @property
+    def ls_params(self) -> LSParams:
+        return LSParams(**self.ls)
+
+    @property
+    def variants(self) -> list[MethodVariant]:
+        """The methods every case runs, the primary first (see :mod:`railmc.studies.methods`)."""
+        return resolve_variants(self.method, self.methods, ce=self.ce, evaluator=self.evaluator, ls=self.ls,
+                                channels=self.channels)
+
+    @property
+    def method_labels(self) -> list[str]:
+        return [v.label for v in self.variants]
 
     @property
     def belief_params(self) -> tuple[VehicleParams, TrackParams, ContactParams, SimulationParams]:
@@ -281,10 +314,12 @@ class Study(_Strict):
 
     def resolved(self) -> dict[str, Any]:
         """The study with every default filled in: what the results depend on."""
-        data = self.model_dump(mode="json", exclude={"output", "sensitivity", "truth"})
+        data = self.model_dump(mode="json", exclude={"output", "sensitivity", "truth", "method", "methods",
+                                                      "channels", "evaluator", "ce", "ls"})
         data.update(vehicle=self.vehicle_params.to_dict(), track=self.track_params.to_dict(),
                     contact=self.contact_params.to_dict(), simulation=self.simulation_params.to_dict(),
-                    ce=self.ce_params.to_dict())
+                    methods={v.label: v.describe() for v in self.variants},
+                    method=self.method_labels)
         if self.truth_differs:
             data["truth"] = {name: p.to_dict() for name, p in zip(("vehicle", "track", "contact", "simulation"),
                                                                    self.truth_params)}

@@ -1,9 +1,10 @@
 """The results store of a study: one Zarr store, created up front, filled case by case.
 
-Dims ``level`` (the uncertainty levels), ``test``, ``scan`` and ``property``. Each case owns
-the chunk ``(level, test)`` of every per-case variable, written once by the one writer (the
-process that runs the study), so nothing races and a killed run loses only the cases in
-flight. ``status`` says which cases are ``ok``, ``failed``, ``pending`` or ``unused`` (a level
+Dims ``method`` (the study's methods, labelled, the primary first), ``level`` (the
+uncertainty levels), ``test``, ``scan`` and ``property``. Each case owns the chunk
+``(level, test)`` of every per-case variable (with every method of the case in it), written
+once by the one writer (the process that runs the study), so nothing races and a killed run
+loses only the cases in flight. ``status`` says which cases are ``ok``, ``failed``, ``pending`` or ``unused`` (a level
 with fewer tests than the largest).
 
 While a process writes a store it holds the store's lock, ``<store>.lock`` beside it, a
@@ -30,33 +31,78 @@ from ..errors import StoreError, StoreLockedError
 from ..io import ZARR_FORMAT, atomic_output
 from ..provenance import provenance
 
-__all__ = ["STORE_VERSION", "STATUS", "CASE_SCALARS", "CASE_SERIES", "LOCK_SUFFIX", "StoreLock", "lock_path", "read_lock",
-           "check_unlocked", "store_lock", "create_store", "CaseWriter", "open_results", "count_status"]
+__all__ = ["STORE_VERSION", "STATUS", "METHOD_SCALARS", "METHOD_SERIES", "CASE_SCALARS", "CASE_SERIES", "LOCK_SUFFIX",
+           "StoreLock", "lock_path", "read_lock", "check_unlocked", "store_lock", "create_store", "CaseWriter",
+           "open_results", "count_status", "method_record", "recorded_channels"]
 
-STORE_VERSION = 1
+STORE_VERSION = 2
 STATUS = ("unused", "pending", "ok", "failed")
 _STATUS_DTYPE = "<U8"
 #: Suffix of a store's lock file, ``<store>.lock`` beside the store (zarr reads every file inside it).
 LOCK_SUFFIX = ".lock"
 
-#: Per-case scalar variables: name -> (units, long_name).
-CASE_SCALARS = {
+#: Per-method scalars of a case, over (method, level, test): name -> (units, long_name).
+METHOD_SCALARS = {
     "ssd_error": ("mm2 m-1", "sum of squared differences per unit length (paper Eq. 2)"),
     "mse": ("mm2", "mean-square error of the inferred profile"),
     "rms_error": ("mm", "RMS error of the inferred profile"),
     "drift": ("mm m-1", "linear drift of the error"),
     "rms_detrended": ("mm", "RMS error about its linear trend"),
     "correlation": ("1", "correlation of inferred with actual profile"),
-    "wall_time": ("s", "wall time of the case's inference"),
-    "iterations": ("1", "CE iterations over all phases"),
-    "phases_capped": ("1", "phases stopped by the iteration cap"),
+    "D1_error_std": ("mm", "standard deviation of the D1 (3-25 m) error"),
+    "D2_error_std": ("mm", "standard deviation of the D2 (25-70 m) error (NaN on a section under 70 m)"),
+    "long_wave_error_std": ("mm", "standard deviation of the error at waves from 25 m to the section's length"),
+    "chord_error_rms": ("mm", "RMS error of the 62 ft chord mid-ordinate"),
+    "sub_metre_error_std": ("mm", "standard deviation of the error below 1 m wavelength"),
+    "coverage": ("1", "fraction of the section whose actual elevation lies in the +-1.96 std posterior band"),
+    "regularisation_weight": ("m-2", "least squares' weight of the prior (channels divided by their std)"),
+    "inference_wall_time": ("s", "wall time of the method's inference"),
+    "iterations": ("1", "CE iterations over all phases, or conjugate-gradient iterations"),
+    "phases_capped": ("1", "CE phases stopped by the iteration cap"),
+}
+#: Per-method profiles of a case, over (method, level, test, scan): name -> (units, long_name).
+METHOD_SERIES = {
+    "inferred_profile": ("m", "inferred rail elevation"),
+    "inferred_profile_std": ("m", "posterior standard deviation of the inferred elevation (least squares)"),
+}
+#: Per-case scalars, over (level, test): name -> (units, long_name).
+CASE_SCALARS = {
+    "wall_time": ("s", "wall time of the case (noise, draws and every method)"),
     "finished_at": ("s", "time the case finished (seconds since 1970-01-01 UTC)"),
 }
 #: Per-case profiles over scan: name -> (units, long_name).
 CASE_SERIES = {
-    "inferred_profile": ("m", "inferred rail elevation"),
     "measured_acceleration": ("m s-2", "measured (noisy) leading bogie acceleration"),
 }
+#: Band of the posterior that ``coverage`` counts: +- this many standard deviations (95 %).
+COVERAGE_Z = 1.96
+
+
+def recorded_channels(ds: xr.Dataset) -> list[str]:
+    """The recorded channels (:data:`railmc.model.vehicle.CHANNELS`) a simulation or measurement holds."""
+    from ..model.vehicle import CHANNELS
+
+    return [name for name in CHANNELS if name in ds.data_vars]
+
+
+def method_record(result: xr.Dataset) -> dict:
+    """What the store keeps of one method's inference (:func:`railmc.infer`'s result)."""
+    out = {}
+    for name in METHOD_SCALARS:
+        out[name] = float(result[name]) if name in result and result[name].ndim == 0 else np.nan
+    out["inference_wall_time"] = float(result.attrs.get("wall_time", np.nan))
+    if "phase_iterations" in result:
+        out["iterations"] = float(result["phase_iterations"].sum())
+        out["phases_capped"] = float((~result["phase_converged"]).sum())
+    inferred = result["inferred_profile"].values
+    out["inferred_profile"] = inferred
+    std = result["inferred_profile_std"].values if "inferred_profile_std" in result else np.full(inferred.shape, np.nan)
+    out["inferred_profile_std"] = std
+    if "inferred_profile_std" in result and "actual_profile" in result:
+        first, last = int(result.attrs["first_profile_scan"]), int(result.attrs["last_profile_scan"])
+        error = (inferred - result["actual_profile"].values)[first:last + 1]
+        out["coverage"] = float(np.mean(np.abs(error) <= COVERAGE_Z * std[first:last + 1]))
+    return out
 
 
 # -- the lock ---------------------------------------------------------------------------
@@ -178,6 +224,9 @@ def _template(study, clean: xr.Dataset, perturbation: float = 0.0) -> xr.Dataset
         return da.full(shape, fill, chunks=chunks, dtype=dtype)
 
     case2 = (n_level, n_test)
+    variants = study.variants
+    n_method = len(variants)
+    case3 = (n_method, n_level, n_test)
     data = {
         "actual_profile": ("scan", clean["profile"].values, {"units": "m", "long_name": "actual rail elevation"}),
         "clean_acceleration": ("scan", clean["bogie_acceleration"].values,
@@ -189,12 +238,19 @@ def _template(study, clean: xr.Dataset, perturbation: float = 0.0) -> xr.Dataset
                            {"long_name": "property value drawn for the optimiser's model",
                             "units": "per property: see the units coordinate"}),
     }
+    for name, (units, long_name) in METHOD_SCALARS.items():
+        data[name] = (("method", "level", "test"), lazy(case3, (-1, 1, 1)), {"units": units, "long_name": long_name})
+    for name, (units, long_name) in METHOD_SERIES.items():
+        data[name] = (("method", "level", "test", "scan"), lazy(case3 + (n_scan,), (-1, 1, 1, -1)),
+                      {"units": units, "long_name": long_name})
     for name, (units, long_name) in CASE_SCALARS.items():
         data[name] = (("level", "test"), lazy(case2, (1, 1)), {"units": units, "long_name": long_name})
     for name, (units, long_name) in CASE_SERIES.items():
         data[name] = (("level", "test", "scan"), lazy(case2 + (n_scan,), (1, 1, -1)),
                       {"units": units, "long_name": long_name})
     coords = {
+        "method": ("method", [v.label for v in variants], {"long_name": "method (label of the study's method entry)"}),
+        "method_name": ("method", [v.method for v in variants], {"long_name": "railmc.infer method"}),
         "level": ("level", np.asarray(levels, dtype=float), {"units": "1", "long_name": "uncertainty level (relative std)"}),
         "test": ("test", np.arange(n_test), {"long_name": "test number"}),
         "scan": ("scan", clean["scan"].values),
@@ -217,6 +273,7 @@ def _template(study, clean: xr.Dataset, perturbation: float = 0.0) -> xr.Dataset
         "last_profile_scan": int(clean.attrs["last_profile_scan"]),
         "profile_length": float(clean.attrs["profile_length"]),
         "measurement_perturbation": float(perturbation),
+        "methods": json.dumps({v.label: v.describe() for v in variants}, sort_keys=True),
         "Conventions": "CF-1.10",
     }
     # the model that made the measurement (as a simulation's attrs), and both models by name
@@ -261,8 +318,9 @@ class CaseWriter:
         import zarr
 
         group = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
-        names = (*CASE_SCALARS, *CASE_SERIES, "property_value", "error", "status")
+        names = (*METHOD_SCALARS, *METHOD_SERIES, *CASE_SCALARS, *CASE_SERIES, "property_value", "error", "status")
         self._arrays = {name: group[name] for name in names}
+        self._n_method = group["method"].shape[0]
 
     def write(self, level_index: int, test_index: int, result: dict) -> None:
         i, j = level_index, test_index
@@ -270,6 +328,10 @@ class CaseWriter:
         for name in CASE_SCALARS:
             arrays[name][i, j] = float(result.get(name, np.nan))
         if result["status"] == "ok":
+            for name in METHOD_SCALARS:
+                arrays[name][:, i, j] = np.asarray(result[name], dtype=float).reshape(self._n_method)
+            for name in METHOD_SERIES:
+                arrays[name][:, i, j, :] = np.asarray(result[name], dtype=float)
             for name in CASE_SERIES:
                 arrays[name][i, j, :] = np.asarray(result[name], dtype=float)
         if "property_value" in result:

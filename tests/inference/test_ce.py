@@ -12,6 +12,11 @@ from railmc.model import RunLayout, VTIModel
 from railmc.simulation import params_from_attrs
 
 
+def infer_ce(measured, **kwargs):
+    """The paper's method (least squares is infer's default)."""
+    return infer(measured, method="ce", **kwargs)
+
+
 @pytest.fixture(scope="module")
 def short_sim():
     return simulate(railmc.fra_profile(12.0, track_class=4, seed=11))
@@ -29,7 +34,7 @@ def test_noise_free_recovery(short_sim):
     # here 0 to 44 um over 24 seeds and three profiles, median 0.3 to 3 um); a window or
     # trailing-wheel bookkeeping off by one scan gives hundreds of micrometres. Judge the
     # best and the median of six seeds.
-    rms = np.sort([inferred_rms_um(infer(short_sim, seed=s)) for s in range(6)])
+    rms = np.sort([inferred_rms_um(infer_ce(short_sim, seed=s)) for s in range(6)])
     assert rms[0] < 0.1
     assert np.median(rms) < 10.0
 
@@ -39,7 +44,7 @@ def test_recovery_fails_when_the_model_reads_the_profile_one_scan_late(short_sim
     # would fail for an off-by-one in the window bookkeeping
     shifted = short_sim.copy()
     shifted["bogie_acceleration"] = short_sim["bogie_acceleration"].shift(scan=1, fill_value=0.0)
-    assert inferred_rms_um(infer(shifted, seed=0)) > 50.0
+    assert inferred_rms_um(infer_ce(shifted, seed=0)) > 50.0
 
 
 def window_setup(sim, level):
@@ -72,7 +77,7 @@ def test_superposition_equals_brute_force(short_sim, level):
 
 def test_noisy_inference_beats_a_flat_guess(short_sim):
     measured = add_noise(short_sim, 0.03, seed=1)
-    result = infer(measured, seed=0)
+    result = infer_ce(measured, seed=0)
     actual = result["actual_profile"].where(result["inferred_profile"].notnull())
     # Inferring a flat profile would score the profile's own sum of squares per metre; with
     # 3 % noise the paper's method comes within a few per cent of it (its Figs 4 and 5), so
@@ -86,7 +91,7 @@ def test_uncertain_model_completes_and_records_ssd(short_sim):
     measured = add_noise(short_sim, 0.03, seed=2)
     vehicle, track, _, _ = params_from_attrs(short_sim.attrs)
     vehicle, track, drawn = perturb(vehicle, track, 0.10, seed=7)
-    result = infer(measured, vehicle=vehicle, track=track, seed=0)
+    result = infer_ce(measured, vehicle=vehicle, track=track, seed=0)
     assert np.isfinite(float(result["ssd_error"]))
     assert json_param(result, "vehicle")["kpw"] == drawn.sel(property="kpw").item()
 
@@ -104,7 +109,7 @@ def test_reproducible(short_sim):
     np.testing.assert_array_equal(a["bogie_acceleration"], b["bogie_acceleration"])
     assert not np.array_equal(a["bogie_acceleration"], c["bogie_acceleration"])
     np.testing.assert_array_equal(a["bogie_acceleration_clean"], short_sim["bogie_acceleration"])
-    ra, rb, rc = infer(a, seed=1), infer(b, seed=1), infer(a, seed=2)
+    ra, rb, rc = infer_ce(a, seed=1), infer_ce(b, seed=1), infer_ce(a, seed=2)
     np.testing.assert_array_equal(ra["inferred_profile"], rb["inferred_profile"])
     assert not np.array_equal(ra["inferred_profile"], rc["inferred_profile"])
 
@@ -113,17 +118,17 @@ def test_brute_force_evaluator_runs(short_sim):
     # the paper's own evaluator, on a window cap small enough to be quick; it must track the
     # superposition run closely since both see the same candidates to round-off
     ce = CEParams(max_iterations=4)
-    brute = infer(short_sim, ce=ce, evaluator="brute", seed=0)
-    sup = infer(short_sim, ce=ce, evaluator="superposition", seed=0)
+    brute = infer_ce(short_sim, ce=ce, evaluator="brute", seed=0)
+    sup = infer_ce(short_sim, ce=ce, evaluator="superposition", seed=0)
     np.testing.assert_allclose(brute["inferred_profile"], sup["inferred_profile"], atol=1e-9, equal_nan=True)
 
 
 def test_convergence_rule(short_sim):
-    loose = infer(short_sim, ce=CEParams(threshold_mm=1e-3), seed=0)
+    loose = infer_ce(short_sim, ce=CEParams(threshold_mm=1e-3), seed=0)
     assert loose["phase_converged"].all()
     assert (loose["phase_max_sigma"] < 1e-3).all()
     assert (loose["phase_iterations"] < 100).all()
-    capped = infer(short_sim, ce=CEParams(max_iterations=3), seed=0)
+    capped = infer_ce(short_sim, ce=CEParams(max_iterations=3), seed=0)
     assert not capped["phase_converged"].any()
     assert (capped["phase_iterations"] == 3).all()
     assert (capped["phase_max_sigma"] >= CEParams().threshold_mm).all()
@@ -141,7 +146,7 @@ def test_phase_windows_cover_every_scan_once_at_least():
 
 
 def test_result_layout(short_sim):
-    result = infer(short_sim, seed=0, history=True)
+    result = infer_ce(short_sim, seed=0, history=True)
     assert result["inferred_profile"].dims == ("scan",)
     np.testing.assert_array_equal(result["x"], short_sim["x"])
     first, last = short_sim.attrs["first_profile_scan"], short_sim.attrs["last_profile_scan"]
@@ -188,21 +193,21 @@ def test_errors_against_hand_computation():
 
 def test_bad_input(short_sim):
     with pytest.raises(ValueError, match="bogie_acceleration"):
-        infer(short_sim.drop_vars("bogie_acceleration"))
+        infer_ce(short_sim.drop_vars("bogie_acceleration"))
     nan = short_sim.copy()
     nan["bogie_acceleration"] = short_sim["bogie_acceleration"].where(short_sim["scan"] != 200)
     with pytest.raises(ValueError, match="non-finite"):
-        infer(nan)
+        infer_ce(nan)
     with pytest.raises(ValueError, match="evaluator"):
-        infer(short_sim, evaluator="magic")
+        infer_ce(short_sim, evaluator="magic")
     with pytest.raises(ValueError, match="window"):
-        infer(short_sim, ce=CEParams(window=500, stride=5))
+        infer_ce(short_sim, ce=CEParams(window=500, stride=5))
     with pytest.raises(TypeError, match="ce"):
-        infer(short_sim, ce={"population": 10})
+        infer_ce(short_sim, ce={"population": 10})
     with pytest.raises(ValueError, match="dt"):
-        infer(short_sim, sim=railmc.SimulationParams(dt=0.001))
+        infer_ce(short_sim, sim=railmc.SimulationParams(dt=0.001))
     with pytest.raises(TypeError, match="measured"):
-        infer(short_sim["bogie_acceleration"])
+        infer_ce(short_sim["bogie_acceleration"])
     with pytest.raises(ValueError, match="allowed"):
         perturb(level=0.1, properties=["kpw", "stiffness"])
     with pytest.raises(ValueError, match="level"):
@@ -226,7 +231,7 @@ def test_ce_params_validation(field, value, error):
 def test_hertz_contact_needs_the_brute_force_evaluator(short_sim):
     hertz = railmc.ContactParams(law="hertz")
     with pytest.raises(ValueError, match="superposition.*linear"):
-        infer(short_sim, contact=hertz, seed=0)
+        infer_ce(short_sim, contact=hertz, seed=0)
     # the brute-force evaluator simulates candidates with the nonlinear law: fed the actual
     # elevations it reproduces a Hertz-contact measurement to round-off, window after window
     measured = simulate(railmc.fra_profile(12.0, track_class=4, seed=11), contact=hertz)
@@ -244,5 +249,5 @@ def test_hertz_contact_needs_the_brute_force_evaluator(short_sim):
         acc = simulator.accelerations(Window(w, 10), actual[None, w:w + 10])
         expected = measured["bogie_acceleration"].values[w:w + 10]
         np.testing.assert_allclose(acc[0], expected, rtol=0, atol=1e-9 * np.abs(expected).max())
-    result = infer(measured, ce=CEParams(max_iterations=3), evaluator="brute", seed=0)
+    result = infer_ce(measured, ce=CEParams(max_iterations=3), evaluator="brute", seed=0)
     assert json_param(result, "contact")["law"] == "hertz" and np.isfinite(float(result["rms_error"]))

@@ -365,7 +365,8 @@ def inferred_and_actual(error, length=300.0, lead=200, tail=150):
     return profile(inferred, x, dim="scan"), profile(actual, x, dim="scan")
 
 
-NEW_TERMS = ("D1_error_std", "D2_error_std", "D3_error_std", "chord_error_rms", "sub_metre_error_std")
+NEW_TERMS = ("D1_error_std", "D2_error_std", "D3_error_std", "long_wave_error_std", "chord_error_rms",
+             "sub_metre_error_std")
 
 
 def test_an_error_that_is_a_10m_sine_shows_in_d1_only():

@@ -8,7 +8,7 @@ import pytest
 import xarray as xr
 from matplotlib.figure import Figure
 
-from railmc import open_results
+from railmc.reporting.results import as_results  # a store, its primary method selected
 from railmc.reporting import figures as F
 from railmc.reporting import report as R
 from railmc.reporting import sensitivity_figures as SF
@@ -56,7 +56,7 @@ def no_leftovers(directory):
 @pytest.fixture(scope="module")
 def small_report(small_store, tmp_path_factory):
     out = tmp_path_factory.mktemp("report") / "small"
-    sens = sensitivity_dataset(open_results(small_store)["property"].values.tolist())
+    sens = sensitivity_dataset(as_results(small_store)["property"].values.tolist())
     return R.write_report(small_store, out, sensitivity=sens)
 
 
@@ -85,7 +85,7 @@ def test_report_files(small_report):
 
 
 def test_figures_have_labelled_axes(small_store):
-    ds = open_results(small_store)
+    ds = as_results(small_store)
     sens = sensitivity_dataset(ds["property"].values.tolist())
     figures = R.report_figures(ds, sens)
     assert {"profiles", "ssd_by_level", "band_errors", "sensitivity_oat", "sensitivity_sobol"} <= set(figures)
@@ -111,7 +111,7 @@ def test_figures_have_labelled_axes(small_store):
 def test_failed_cases_are_reported(failing_store, tmp_path):
     path = R.write_report(failing_store, tmp_path / "out")
     md = path.read_text()
-    ds = open_results(failing_store)
+    ds = as_results(failing_store)
     messages = [str(m) for m, s in zip(ds["error"].values.ravel(), ds["status"].values.astype(str).ravel())
                 if s == "failed"]
     assert len(messages) == 2
@@ -123,7 +123,7 @@ def test_failed_cases_are_reported(failing_store, tmp_path):
 
 
 def test_level_without_ok_case(failing_store, tmp_path):
-    ds = open_results(failing_store).compute()
+    ds = as_results(failing_store).compute()
     ds["status"].values[0, 0] = "failed"  # 0 %: its one case failed
     error = np.asarray(ds["error"].values).astype(object)
     error[0, 0] = "RuntimeError: an invented failure"
@@ -196,7 +196,7 @@ def md_row(*cells):
 
 def test_kruskal_wallis_caveat_and_level_table(small_report, small_store):
     md = small_report.read_text()
-    ds = open_results(small_store).compute()
+    ds = as_results(small_store).compute()
     status = ds["status"].values.astype(str)
     n_ok = (status == "ok").sum(axis=1)
     assert "ok cases: " + ", ".join(f"{n} at {100 * v:g} %" for n, v in zip(n_ok, ds["level"].values)) in md
@@ -222,7 +222,7 @@ def test_kruskal_wallis_caveat_and_level_table(small_report, small_store):
 
 def test_band_below_one_metre_in_report(small_report, small_store):
     md = small_report.read_text()
-    ds = open_results(small_store)
+    ds = as_results(small_store)
     two_dx = 2 * np.mean(np.diff(ds["x"].values))
     assert "holds every component shorter than 1 m" in md and f"{two_dx:.3g} m here at 150 km/h" in md
     assert "instability ripple (about 0.86 m" in md
@@ -247,7 +247,7 @@ def test_provenance_of_results_and_report(small_report, small_store):
     from railmc.provenance import provenance
 
     md = small_report.read_text()
-    made = json.loads(open_results(small_store).attrs["provenance"])
+    made = json.loads(as_results(small_store).attrs["provenance"])
     machine = made["machine"]
     for text in (machine["cpu"], f"Numba target {machine['numba_target']}", *machine["blas"].split("; ")):
         assert text in md
@@ -264,7 +264,7 @@ def test_provenance_of_results_and_report(small_report, small_store):
 
 
 def test_store_of_an_older_railmc(failing_store, tmp_path):
-    ds = open_results(failing_store).compute()
+    ds = as_results(failing_store).compute()
     ds.attrs.pop("provenance")
     ds.attrs["versions"] = json.dumps({"railmc": "0.0.9", "numpy": "2.0"})
     md = R.write_report(ds, tmp_path / "old").read_text()

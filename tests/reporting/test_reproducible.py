@@ -6,7 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from railmc import open_results, run_study
+from railmc import run_study
+from railmc.reporting.results import as_results  # a store, its primary method selected
 from railmc.reporting import report as R
 from railmc.reporting.reproducibility import roundoff_comparison
 from railmc.studies.spec import study_from_dict
@@ -32,7 +33,7 @@ def runs(tmp_path_factory, dask_client):
 
 
 def test_reports_of_two_runs_are_byte_identical(runs):
-    a, b = open_results(runs["a"]), open_results(runs["b"])
+    a, b = as_results(runs["a"]), as_results(runs["b"])
     assert not np.array_equal(a["wall_time"].values, b["wall_time"].values)  # the runs did differ in time
     np.testing.assert_array_equal(a["ssd_error"].values, b["ssd_error"].values)
     files_a = sorted(p.name for p in runs["report_a"].iterdir())
@@ -65,7 +66,7 @@ def test_without_twin_the_section_says_how_to_make_one(runs):
 
 def by_hand(store, twin):
     """Independently: per level, the comparison over the cases ok in both, from the stores' arrays."""
-    a, b = open_results(store).compute(), open_results(twin).compute()
+    a, b = as_results(store).compute(), as_results(twin).compute()
     rows = {}
     for i, level in enumerate(a["level"].values):
         ok = (a["status"].values[i].astype(str) == "ok") & (b["status"].values[i].astype(str) == "ok")
@@ -90,7 +91,7 @@ def test_roundoff_comparison_by_hand(runs):
                          "rms_difference_median", "rms_difference_max"):
                 assert got[name] == pytest.approx(row[name], rel=1e-12), name
             assert got["test_max_ratio"] == row["test_max_ratio"]
-    assert open_results(runs["twin"]).attrs["measurement_perturbation"] == 1e-12
+    assert as_results(runs["twin"]).attrs["measurement_perturbation"] == 1e-12
 
 
 def test_roundoff_section_in_report(runs):
@@ -112,7 +113,7 @@ def test_roundoff_section_in_report(runs):
     worst = max(expected, key=lambda v: expected[v]["ssd_ratio_max"])
     assert (f"at most {expected[worst]['ssd_ratio_max']:.3g} (test {expected[worst]['test_max_ratio']} at "
             f"{100 * worst:g} %)") in section
-    machine = json.loads(open_results(runs["a"]).attrs["provenance"])["machine"]
+    machine = json.loads(as_results(runs["a"]).attrs["provenance"])["machine"]
     assert f"Machine of this store: CPU {machine['cpu']}" in section
     assert f"Numba target {machine['numba_target']}" in section and "BLAS " in section
     blas = section[section.index("BLAS ", section.index("Machine of this store")):]
@@ -121,7 +122,7 @@ def test_roundoff_section_in_report(runs):
 
 
 def test_twin_given_explicitly(runs, small_store, tmp_path):
-    twin = open_results(runs["twin"])
+    twin = as_results(runs["twin"])
     md = R.write_report(runs["b"], tmp_path / "given", roundoff=twin).read_text()
     assert "repro (a Dataset)" in md and "| largest SSD ratio |" in md
     md = R.write_report(runs["b"], tmp_path / "path", roundoff=runs["twin"]).read_text()

@@ -9,12 +9,12 @@ from scipy import stats
 
 from railmc.reporting import bands as B
 from railmc.reporting import statistics as A
-from railmc import open_results
+from railmc.reporting.results import as_results  # a store, its primary method selected
 from railmc import StoreError
 
 @pytest.fixture(scope="module")
 def small(small_store):
-    return open_results(small_store).compute()
+    return as_results(small_store).compute()
 
 
 def ok_ssd(ds):
@@ -149,7 +149,7 @@ def test_band_errors_refuse_bad_bands(small):
 
 
 def test_failed_cases_and_levels_without_data(failing_store):
-    ds = open_results(failing_store).compute()
+    ds = as_results(failing_store).compute()
     failed = A.failed_cases(ds)
     status = ds["status"].values.astype(str)
     assert len(failed) == (status == "failed").sum() == 2

@@ -39,8 +39,12 @@ def test_one_and_two_workers_agree(tiny_study, tiny_store, tmp_path):
 
 def test_store_layout(tiny_store, tiny_study):
     ds = xr.open_zarr(tiny_store, consolidated=False)
-    assert dict(ds.sizes) == {"level": 2, "test": 5, "scan": ds.sizes["scan"], "property": 8}
-    assert ds["inferred_profile"].dims == ("level", "test", "scan")
+    assert dict(ds.sizes) == {"method": 1, "level": 2, "test": 5, "scan": ds.sizes["scan"], "property": 8}
+    assert list(ds["method"].values) == ["least_squares"]  # a study file's default method
+    assert ds["inferred_profile"].dims == ("method", "level", "test", "scan")
+    assert ds["ssd_error"].dims == ("method", "level", "test")
+    assert ds["measured_acceleration"].dims == ("level", "test", "scan")
+    assert ds["inferred_profile_std"].attrs["units"] == "m"
     assert ds["property_value"].dims == ("level", "test", "property")
     assert ds["ssd_error"].attrs["units"] == "mm2 m-1"
     assert ds["rms_error"].attrs["units"] == "mm"
@@ -202,8 +206,9 @@ def test_failed_cases_are_recorded_and_the_rest_finish(failing_store, capsys):
     assert (status == "failed").sum() == 2 and (status == "ok").sum() == 3
     errors = [str(e) for e in ds["error"].values[status == "failed"]]
     assert all("lead_in" in e for e in errors)
-    assert np.isfinite(ds["ssd_error"].values[status == "ok"]).all()
-    assert np.isnan(ds["ssd_error"].values[status == "failed"]).all()
+    ssd = ds["ssd_error"].isel(method=0).values
+    assert np.isfinite(ssd[status == "ok"]).all()
+    assert np.isnan(ssd[status == "failed"]).all()
     # a failed case keeps its drawn values: a car fits only while Lv + Lb + 5 m < lead_in
     lv = ds["property_value"].sel(property="Lv").values
     assert (lv[status == "failed"] >= 20.0 - 5.0 - 3.0).all()

@@ -25,6 +25,26 @@ def test_shipped_studies_load():
     assert len(quick.cases()) <= 20
 
 
+def test_methods_as_names_and_labelled_tables():
+    study = study_from_dict({
+        "name": "t", "levels": {"0.0": 1}, "method": ["ce", "ls_all", "least_squares", "double_integration"],
+        "channels": ["bogie_acceleration"], "ls": {"prior_length": 50.0}, "ce": {"population": 50},
+        "methods": {"ls_all": {"method": "least_squares", "channels": ["bogie_acceleration", "body_acceleration"],
+                               "ends": "known", "ls": {"kernel_length": 120}}}})
+    ce, ls_all, ls, di = study.variants
+    assert [v.label for v in study.variants] == ["ce", "ls_all", "least_squares", "double_integration"]
+    assert ce.method == "ce" and ce.options["ce"].population == 50 and ce.options["evaluator"] == "superposition"
+    assert ls_all.options["channels"] == ["bogie_acceleration", "body_acceleration"]
+    assert ls_all.options["ends"] == "known"
+    assert ls_all.options["ls"].kernel_length == 120 and ls_all.options["ls"].prior_length == 50.0  # over the study's
+    assert ls.options["channels"] == ["bogie_acceleration"] and "ends" not in ls.options
+    assert di.method == "double_integration" and di.options == {}
+    # the default of a new study file is least squares; the method list is part of what results depend on
+    plain = study_from_dict({"name": "t", "levels": {"0.0": 1}})
+    assert [v.method for v in plain.variants] == ["least_squares"]
+    assert plain.fingerprint() != study_from_dict({"name": "t", "levels": {"0.0": 1}, "method": "ce"}).fingerprint()
+
+
 def test_levels_as_tables_or_quoted_keys():
     a = study_from_dict({"name": "t", "levels": {"0.0": 2, "0.05": 3}})
     b = study_from_dict({"name": "t", "levels": [{"uncertainty": 0.0, "tests": 2},
@@ -61,6 +81,14 @@ def test_case_seeds_are_independent_of_order():
     ("[ce]\npopulation = 0\n", "ce"),
     ('output = "results/x.nc"\n', "output"),
     ("[simulation]\nlead_in = 10.0\n", "lead_in"),
+    ('method = "magic"\n', "method entry 'magic'"),
+    ('method = ["ce", "ce"]\n', "twice"),
+    ('channels = ["wheel_acceleration"]\n', "channels"),
+    ("[ls]\nprior = \"flat\"\n", "ls"),
+    ('[methods.x]\nmethod = "ce"\nends = "known"\n', "ends is a key for method 'least_squares'"),
+    ('[methods.x]\nmethod = "least_squares"\nchannels = []\n', "methods.x.channels"),
+    ('[methods.x]\nmethod = "least_squares"\nregularisation = -2.0\n', "regularisation"),
+    ('[methods.ce]\nmethod = "ce"\n', "label 'ce'"),
 ])
 def test_bad_study_exit_2_names_the_field(tmp_path, monkeypatch, capsys, extra, field):
     monkeypatch.chdir(tmp_path)

@@ -1,0 +1,113 @@
+"""The methods of a study side by side: a table per level and a figure of their errors along x.
+
+Every method of a study ran on the same cases (same truth, noise and drawn properties), so
+their errors compare case by case. The statistics are over the ok cases of each level.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+from matplotlib.figure import Figure
+
+from .figures import new_figure, no_data
+from .results import as_results, level_label, levels, method_labels, ok_mask
+
+__all__ = ["METHOD_COLUMNS", "methods_table", "fig_method_errors", "methods_section"]
+
+#: Columns of the methods table: store variable -> (column, statistic).
+METHOD_COLUMNS = {
+    "rms_error": ("RMS error (mm)", "median_iqr"),
+    "D1_error_std": ("D1 error SD (mm)", "median"),
+    "D2_error_std": ("D2 error SD (mm)", "median"),
+    "long_wave_error_std": ("25 m+ error SD (mm)", "median"),
+    "sub_metre_error_std": ("< 1 m error SD (mm)", "median"),
+    "drift": ("|drift| (mm/m)", "median_abs"),
+    "coverage": ("95 % band coverage", "mean"),
+    "inference_wall_time": ("wall time (s)", "median"),
+}
+
+
+def _values(ds: xr.Dataset, name: str, i: int, m: int, ok: np.ndarray) -> np.ndarray:
+    v = np.asarray(ds[name].isel(method=m, level=i).values, dtype=float)[ok[i]]
+    return v[np.isfinite(v)]
+
+
+def methods_table(ds) -> pd.DataFrame:
+    """Per level and method: the ok cases' median and IQR of the RMS error, the band errors, drift, coverage, time.
+
+    Returns a DataFrame with one row per (uncertainty level, method), the levels as the
+    paper writes them ("5 %"); NaN where a method has no such quantity (a band on a section
+    shorter than it, the coverage of a method without a posterior band).
+    """
+    ds = as_results(ds, all_methods=True)
+    labels = method_labels(ds)
+    names = [str(n) for n in np.atleast_1d(ds["method_name"].values)]
+    ok = ok_mask(ds)
+    rows = []
+    for i, level in enumerate(levels(ds)):
+        for m, label in enumerate(labels):
+            row = {"uncertainty": level_label(level), "method": label, "infer method": names[m],
+                   "ok": int(ok[i].sum())}
+            for name, (column, how) in METHOD_COLUMNS.items():
+                v = _values(ds, name, i, m, ok) if name in ds else np.array([])
+                if how == "median_iqr":
+                    row[column] = float(np.median(v)) if v.size else np.nan
+                    q = np.percentile(v, [25, 75]) if v.size else (np.nan, np.nan)
+                    row["RMS IQR (mm)"] = float(q[1] - q[0])
+                    row["worst RMS (mm)"] = float(v.max()) if v.size else np.nan
+                elif how == "median_abs":
+                    row[column] = float(np.median(np.abs(v))) if v.size else np.nan
+                elif how == "mean":
+                    row[column] = float(np.mean(v)) if v.size else np.nan
+                else:
+                    row[column] = float(np.median(v)) if v.size else np.nan
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def fig_method_errors(ds) -> Figure:
+    """The methods' errors along x: per level, the RMS over the ok cases of each method's error at each scan."""
+    ds = as_results(ds, all_methods=True)
+    lv = levels(ds)
+    fig, axes = new_figure(len(lv), 1, figsize=(8.0, 2.4 * len(lv) + 0.6), sharex=True, squeeze=False)
+    ok = ok_mask(ds)
+    first, last = int(ds.attrs["first_profile_scan"]), int(ds.attrs["last_profile_scan"])
+    x = np.asarray(ds["x"].values, dtype=float)[first:last + 1]
+    actual = np.asarray(ds["actual_profile"].values, dtype=float)[first:last + 1]
+    for i, level in enumerate(lv):
+        ax = axes[i, 0]
+        if not ok[i].any():
+            no_data(ax)
+            continue
+        for m, label in enumerate(method_labels(ds)):
+            inferred = np.asarray(ds["inferred_profile"].isel(method=m, level=i).values, dtype=float)
+            error = 1e3 * (inferred[ok[i]][:, first:last + 1] - actual)
+            ax.semilogy(x, np.sqrt(np.nanmean(error**2, axis=0)), lw=1.0, label=label)
+        ax.set_ylabel("RMS error (mm)")
+        ax.set_title(f"uncertainty {level_label(level)}: error over the {int(ok[i].sum())} ok case(s), scan by scan",
+                     fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].legend(fontsize=8, ncol=min(3, ds.sizes["method"]))
+    axes[-1, 0].set_xlabel("x (m)")
+    return fig
+
+
+def methods_section(ds, table: pd.DataFrame) -> list:
+    """The report's section comparing the methods."""
+    ds = as_results(ds, all_methods=True)
+    described = ds.attrs.get("methods", "{}")
+    shown = table.set_index(["uncertainty", "method"]).drop(columns=["infer method"])
+    short = "D2 needs a section of 70 m at least: on a shorter one its column is empty and the 25 m+ column " \
+            "gives the long waves up to the section's length."
+    return [("h2", "Methods side by side"),
+            ("p", "Every method ran on the same cases: the same actual profile, noise and drawn properties. "
+                  "Medians over the ok cases (the RMS error also with its interquartile range and its worst case); "
+                  "error SD per band of the error (inferred minus actual) on the inferred section: D1 3-25 m and "
+                  "D2 25-70 m of EN 13848-1, 25 m+ from 25 m to the section's length, and below 1 m; |drift| the "
+                  "slope of the error's least-squares line; coverage the share of the section's elevations inside "
+                  "the method's 95 % posterior band (least squares only). " + short + " Table: "
+                  "[methods.csv](methods.csv)."),
+            ("table", shown, True),
+            ("figure", "method_errors", "The methods' errors along x (RMS over the ok cases at each scan)"),
+            ("p", f"Methods and their settings: `{described}`.")]
