@@ -350,7 +350,9 @@ class LSParams(_Params):
                                  integer=True, low=1, high=10)
     prior: str = _param("fra", "-", "the prior: 'fra' (the FRA PSD's shape, flat beyond prior_length) or "
                         "'second_difference' (the integrated random walk)", choices=LS_PRIORS)
-    prior_length: float = _param(150.0, "m", "waves longer than this are held near zero by the 'fra' prior", **_POS)
+    # 50 m: the longest wave of the FRA profiles railmc generates by default (ProfileSpec.band), and about
+    # the longest one bogie accelerometer resolves at a few per cent noise; 150 m holds D3 open
+    prior_length: float = _param(50.0, "m", "waves longer than this are held near zero by the 'fra' prior", **_POS)
 
 
 PARAMETER_CLASSES = (VehicleParams, TrackParams, ContactParams, SimulationParams, CEParams, LSParams)

@@ -16,7 +16,11 @@ without bound at long waves, so that over a long record the unobservable long wa
 (by tens of mm over 1 km). ``"fra"`` (the default) follows the FRA PSD's shape, a random walk
 of the elevation at long waves rather than of its slope, held flat beyond ``prior_length``,
 and gives the record's open end the stationary process's marginal: on 50 m it gives the
-same errors, on 1 km a bounded error where the integrated random walk's grows.
+same errors, on 1 km a bounded error where the integrated random walk's grows. Its
+``prior_length`` (default 50 m, the longest wave of railmc's default FRA profiles) is what the
+solve assumes of waves that one bogie accelerometer hardly sees: a longer one (150 m, the end
+of D3) lets noise into them (on the paper's cases the median RMS error rises from about
+0.6 to 0.85 mm), more channels see them for real.
 
 How it is solved (``solver``):
 

@@ -116,12 +116,16 @@ def test_posterior_band_holds_the_truth_at_about_its_nominal_rate():
     assert 0.55 <= np.mean(inside_1) <= 0.85, np.mean(inside_1)
 
 
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", [1, 2, 3])
 def test_ml_and_gcv_land_within_a_decade_of_the_best_weight(seed):
-    """The oracle knows the truth: the weight minimising the error about its linear trend.
+    """The oracle knows the truth: the weights minimising the error about its linear trend.
 
     (The trend itself the accelerations hardly see: it is the profile's level and slope,
-    which only the known start pins; section 10 of the model specification.)
+    which only the known start pins; section 10 of the model specification.) Near its
+    minimum that error is flat over decades of weight, so the argmin alone is decided by
+    differences far below the error's own spread from one noise draw to the next: the
+    oracle is every weight whose error is within 2 % of the least, and the chosen weight
+    must lie within a decade of that set.
     """
     measured = measurement(30.0, seed=seed, noise=0.03, noise_seed=20 + seed)
     problem = InferenceProblem.from_measurement(measured)
@@ -135,16 +139,20 @@ def test_ml_and_gcv_land_within_a_decade_of_the_best_weight(seed):
     truth = measured["profile"].values[problem.first:problem.last + 1]
     n = truth.size
     x = np.arange(n)
-    grid = 10.0 ** np.arange(2.0, 9.01, 0.125)
+    log_grid = np.arange(2.0, 9.01, 0.125)
     errors = []
-    for lam in grid:
+    for lam in 10.0 ** log_grid:
         estimate = dense.factor(lam).solve(dense.c)[:n]
         error = estimate - truth
         errors.append(rms(error - np.polyval(np.polyfit(x, error, 1), x)))
-    best = grid[int(np.argmin(errors))]
+    errors = np.array(errors)
+    best = log_grid[errors <= 1.02 * errors.min()]
+    # the least error is an interior minimum: the oracle is not cut by the grid's ends
+    assert log_grid[0] < best.min() and best.max() < log_grid[-1]
     for criterion in ("ml", "gcv"):
-        chosen = least_squares(response, data, regularisation=criterion, solver="dense").weight
-        assert abs(np.log10(chosen / best)) <= 1.0, (criterion, chosen, best)
+        chosen = np.log10(least_squares(response, data, regularisation=criterion, solver="dense").weight)
+        distance = max(best.min() - chosen, chosen - best.max(), 0.0)
+        assert distance <= 1.0, (criterion, chosen, best.min(), best.max())
 
 
 def test_tiny_perturbation_of_the_measurement_leaves_the_estimate_unchanged():
