@@ -8,6 +8,7 @@ profile is known, the errors of :func:`railmc.profile_errors`.
 """
 from __future__ import annotations
 
+
 import json
 import math
 import time
@@ -27,6 +28,7 @@ from .ce import EVALUATORS, cross_entropy
 from .least_squares import check_regularisation, least_squares
 from .response import RecordResponse
 from .metrics import profile_errors
+from .uncertainty import PROPERTY_OWNER, check_properties, with_properties
 
 __all__ = ["METHODS", "METHOD_OPTIONS", "LS_CHANNEL", "InferenceProblem", "check_method_options", "infer"]
 
@@ -152,7 +154,8 @@ def _solve_double_integration(problem: InferenceProblem, *, band) -> tuple[np.nd
 
 
 def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, channels, regularisation, noise_level,
-                         ends, solver, settings, seed) -> tuple[np.ndarray, dict, dict]:
+                         ends, solver, settings, seed, estimate=None, estimate_uncertainty=None,
+                         problem_for=None) -> tuple[np.ndarray, dict, dict]:
     """Regularised least squares over the whole record (:mod:`railmc.inference.least_squares`)."""
     model = problem.model
     if model.hertz:
@@ -171,13 +174,33 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
         if noise_level == 0:
             raise ValueError("noise_level must be > 0: it sets the channels' weights")
     n_scans = problem.acceleration.size
+
+    def data_for(response):
+        return np.stack([measured[c].values[response.first:response.data_last + 1].astype(float) for c in channels])
+
     response = problem.record_response(channels, ends)
-    data = np.stack([measured[c].values[problem.first:response.data_last + 1].astype(float) for c in channels])
-    result = least_squares(response, data, regularisation=regularisation, noise_level=noise_level,
+    result = least_squares(response, data_for(response), regularisation=regularisation, noise_level=noise_level,
                            anchored=True, end=ends, solver=solver, settings=settings, seed=seed)
+    found = None
+    if estimate:
+        from .properties import estimate_properties
+
+        if estimate_uncertainty is None:
+            raise ValueError("estimate needs estimate_uncertainty: the relative std of the properties' prior")
+        estimate_uncertainty = check_fraction("estimate_uncertainty", estimate_uncertainty, high_open=True)
+        if estimate_uncertainty > 0:
+            found = estimate_properties(problem_for, model.vehicle, model.track, estimate, estimate_uncertainty,
+                                        data_for, channels=channels, ends=ends, settings=settings,
+                                        weight=result.weight)
+            vehicle, track = with_properties(model.vehicle, model.track, found.names, found.estimate)
+            problem = problem_for(vehicle, track)
+            response = problem.record_response(channels, ends)
+            result = least_squares(response, data_for(response), regularisation=regularisation,
+                                   noise_level=noise_level, anchored=True, end=ends, solver=solver,
+                                   settings=settings, seed=seed)
     section = slice(0, problem.last - problem.first + 1)
-    estimate = np.zeros(n_scans)
-    estimate[problem.first:problem.last + 1] = result.estimate[section]
+    profile = np.zeros(n_scans)
+    profile[problem.first:problem.last + 1] = result.estimate[section]
     std = np.full(n_scans, np.nan)
     std[problem.first:problem.last + 1] = result.std[section]
     units = [measured[c].attrs.get("units", "") for c in channels]
@@ -199,7 +222,22 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
     if ends == "known":
         attrs["ends_note"] = ("the lead-out after the section taken as known and flat: an optimistic bound, true of "
                               "a simulation and of no real line")
-    return estimate, out, attrs
+    if estimate:
+        from .uncertainty import property_units
+
+        names = list(estimate)
+        believed = [float(getattr(model.vehicle if PROPERTY_OWNER[n] == "vehicle" else model.track, n)) for n in names]
+        values = found.estimate if found is not None else np.asarray(believed)
+        out["estimated_property"] = ("property", np.asarray(values, dtype=float),
+                                     {"long_name": "property estimated with the profile (marginal likelihood)",
+                                      "units": "per property: see the units coordinate"})
+        out["believed_property"] = ("property", np.asarray(believed, dtype=float),
+                                    {"long_name": "believed property value (the prior's mean)"})
+        out["property"] = ("property", names)
+        out["property_units"] = ("property", property_units(names))
+        attrs["estimate_uncertainty"] = float(estimate_uncertainty)
+        attrs["estimate_evaluations"] = int(found.evaluations) if found is not None else 0
+    return profile, out, attrs
 
 
 def _is_unset(value, unset) -> bool:
@@ -214,7 +252,7 @@ def _is_unset(value, unset) -> bool:
 METHOD_OPTIONS = {
     "ce": {"ce": None, "evaluator": None, "history": False},
     "least_squares": {"channels": None, "regularisation": "ml", "noise_level": None, "ends": "open",
-                      "solver": "cg", "ls": None},
+                      "solver": "cg", "ls": None, "estimate": None, "estimate_uncertainty": None},
     "double_integration": {"band": (1.0, 50.0)},
 }
 
@@ -235,7 +273,8 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
           sim: SimulationParams | None = None, seed=0, progress: Callable[[int, int], None] | None = None,
           ce: CEParams | None = None, evaluator: str | None = None, history: bool = False,
           channels=None, regularisation="ml", noise_level: float | None = None, ends: str = "open",
-          solver: str = "cg", ls: LSParams | None = None, band=(1.0, 50.0)) -> xr.Dataset:
+          solver: str = "cg", ls: LSParams | None = None, estimate=None, estimate_uncertainty: float | None = None,
+          band=(1.0, 50.0)) -> xr.Dataset:
     """Infer the rail profile from a measured train's accelerations.
 
     Parameters
@@ -276,6 +315,12 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         Least squares: conjugate gradients (linear cost) or the dense matrix (the oracle).
     ls : LSParams, optional
         Least squares: its settings.
+    estimate : list of str, optional
+        Least squares: vehicle and track properties estimated jointly with the profile
+        (:mod:`railmc.inference.properties`), their prior centred on the believed values
+        with relative std ``estimate_uncertainty`` (a study's uncertainty level; at 0 nothing
+        is estimated). Off by default.
+    estimate_uncertainty : float, optional
     band : (float, float)
         Double integration: the wavelengths (m) kept.
 
@@ -295,7 +340,7 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     check_method_options(method, dict(ce=ce, evaluator=evaluator, history=history, channels=channels,
                                       regularisation=regularisation, noise_level=noise_level, ends=ends, solver=solver,
-                                      ls=ls, band=band))
+                                      ls=ls, estimate=estimate, estimate_uncertainty=estimate_uncertainty, band=band))
     _check_measured(measured)
     problem = _problem(measured, vehicle, track, contact, sim)
     t_start = time.perf_counter()
@@ -305,7 +350,10 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     elif method == "least_squares":
         estimate, data, method_attrs = _solve_least_squares(
             problem, measured=measured, channels=channels, regularisation=check_regularisation(regularisation),
-            noise_level=noise_level, ends=ends, solver=solver, settings=ls if ls is not None else LSParams(), seed=seed)
+            noise_level=noise_level, ends=ends, solver=solver, settings=ls if ls is not None else LSParams(), seed=seed,
+            estimate=None if estimate is None else list(check_properties(estimate)),
+            estimate_uncertainty=estimate_uncertainty,
+            problem_for=lambda v, t: _problem(measured, v, t, contact, sim))
     else:
         estimate, data, method_attrs = _solve_double_integration(problem, band=band)
     wall = time.perf_counter() - t_start
@@ -321,8 +369,7 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         **data,
     }
     ds = xr.Dataset(data, coords=coords)
-    if "channel" in ds.data_vars:
-        ds = ds.set_coords("channel")
+    ds = ds.set_coords([c for c in ("channel", "property", "property_units") if c in ds.data_vars])
     if "profile" in measured:
         ds["actual_profile"] = ("scan", measured["profile"].values, {"units": "m", "long_name": "actual rail elevation"})
         ds = ds.merge(profile_errors(ds["inferred_profile"], ds["actual_profile"]))

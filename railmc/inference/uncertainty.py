@@ -37,6 +37,14 @@ def check_properties(properties) -> tuple[str, ...]:
     return properties
 
 
+def with_properties(vehicle: VehicleParams, track: TrackParams, names, values):
+    """Copies of ``vehicle`` and ``track`` with the named properties set to ``values``."""
+    changes = {"vehicle": {}, "track": {}}
+    for name, value in zip(check_properties(names), values):
+        changes[PROPERTY_OWNER[name]][name] = float(value)
+    return dataclasses.replace(vehicle, **changes["vehicle"]), dataclasses.replace(track, **changes["track"])
+
+
 def perturb(vehicle: VehicleParams | None = None, track: TrackParams | None = None, level: float = 0.0,
             properties=DEFAULT_PROPERTIES, seed=0):
     """Draw the selected properties from N(p, (level p)^2), truncated to positive values.

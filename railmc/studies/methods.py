@@ -11,7 +11,9 @@ a ``[methods.<label>]`` table: a method and its options, e.g.::
     channels = ["bogie_acceleration", "body_acceleration"]
 
 Every method of a case sees the same truth, noise and drawn properties. The first entry is
-the study's primary method: the one the paper's figures of the report show.
+the study's primary method: the one the paper's figures of the report show. A least-squares
+variant may ``estimate`` some of the study's properties with the profile, its prior's
+relative std the case's uncertainty level (nothing is estimated at 0 %).
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ..inference.estimate import check_method_options
+from ..inference.uncertainty import check_properties
 from ..model.vehicle import CHANNELS
 from ..params import ENDS, EVALUATORS, LS_SOLVERS, METHODS, REGULARISATIONS, CEParams, LSParams
 
@@ -56,6 +59,8 @@ class MethodSpec(BaseModel):
     noise_level: float | None = Field(None, gt=0, lt=1)
     solver: Literal[LS_SOLVERS] | None = None
     ls: dict[str, Any] = Field(default_factory=dict)
+    estimate: list[str] | None = Field(None, description="properties estimated with the profile, their prior at "
+                                                         "the case's uncertainty level")
     # ce
     ce: dict[str, Any] = Field(default_factory=dict)
     evaluator: Literal[EVALUATORS] | None = None
@@ -70,6 +75,11 @@ class MethodSpec(BaseModel):
         if isinstance(v, float) and not v > 0:
             raise ValueError(f"regularisation must be one of {REGULARISATIONS} or a number > 0, got {v}")
         return v
+
+    @field_validator("estimate")
+    @classmethod
+    def _estimate(cls, v):
+        return None if v is None else list(check_properties(v))
 
     @field_validator("ls")
     @classmethod
@@ -100,8 +110,8 @@ class MethodSpec(BaseModel):
             if not out.get(table):
                 out.pop(table, None)
         try:
-            check_method_options(self.method, {k: v for k, v in out.items() if k not in ("ls", "ce")}
-                                 | {k: True for k in ("ls", "ce") if k in out})
+            check_method_options(self.method, {k: v for k, v in out.items() if k not in ("ls", "ce", "estimate")}
+                                 | {k: True for k in ("ls", "ce", "estimate") if k in out})
         except ValueError as exc:
             raise ValueError(str(exc).replace("an option of", "a key for")) from None
         return out
@@ -146,6 +156,9 @@ def resolve_variants(entries, tables: dict[str, MethodSpec], *, ce: dict, evalua
         raise ValueError("method must name at least one method")
     if len(set(entries)) != len(entries):
         raise ValueError(f"method lists an entry twice: {entries}")
+    unused = sorted(set(tables) - set(entries))
+    if unused:
+        raise ValueError(f"[methods.<label>] table(s) {unused} are not run: add them to method (now {entries})")
     out = []
     for label in entries:
         if label in tables:
@@ -163,7 +176,7 @@ def resolve_variants(entries, tables: dict[str, MethodSpec], *, ce: dict, evalua
         elif spec.method == "least_squares":
             options["ls"] = LSParams(**{**ls, **given.get("ls", {})})
             options["channels"] = list(given.get("channels") or channels or ["bogie_acceleration"])
-            for key in ("ends", "regularisation", "noise_level", "solver"):
+            for key in ("ends", "regularisation", "noise_level", "solver", "estimate"):
                 if key in given:
                     options[key] = given[key]
         else:

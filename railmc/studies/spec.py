@@ -221,7 +221,11 @@ class Study(_Strict):
     @model_validator(mode="after")
     def _consistent(self):
         try:
-            self.variants  # every method entry resolves, with valid options
+            for variant in self.variants:  # every method entry resolves, with valid options
+                extra = sorted(set(variant.options.get("estimate") or ()) - set(self.properties))
+                if extra:
+                    raise ValueError(f"method {variant.label!r} estimates {extra}, which the study does not draw "
+                                     f"(properties: {self.properties})")
             for prefix, (vehicle, _, contact, sim) in (("", self.belief_params), ("truth.", self.truth_params)):
                 layout_need = vehicle.length + sim.end_clearance
                 if sim.lead_in <= layout_need:

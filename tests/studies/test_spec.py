@@ -89,6 +89,9 @@ def test_case_seeds_are_independent_of_order():
     ('[methods.x]\nmethod = "least_squares"\nchannels = []\n', "methods.x.channels"),
     ('[methods.x]\nmethod = "least_squares"\nregularisation = -2.0\n', "regularisation"),
     ('[methods.ce]\nmethod = "ce"\n', "label 'ce'"),
+    ('[methods.x]\nmethod = "ce"\nestimate = ["kpw"]\n', "estimate is a key for method 'least_squares'"),
+    ('[methods.x]\nmethod = "least_squares"\nestimate = ["stiffness"]\n', "methods.x.estimate"),
+    ('[methods.x]\nmethod = "least_squares"\n', "not run: add them to method"),
 ])
 def test_bad_study_exit_2_names_the_field(tmp_path, monkeypatch, capsys, extra, field):
     monkeypatch.chdir(tmp_path)
@@ -99,6 +102,17 @@ def test_bad_study_exit_2_names_the_field(tmp_path, monkeypatch, capsys, extra, 
     err = capsys.readouterr().err
     assert field in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]  # nothing written
+
+
+def test_a_variant_estimates_only_what_the_study_draws(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text('method = ["x"]\nproperties = ["kpw"]\n' + GOOD + '[methods.x]\nmethod = "least_squares"\n'
+                    'estimate = ["mb"]\n')
+    assert main(["run", str(path)]) == 2
+    assert "method 'x' estimates ['mb'], which the study does not draw" in capsys.readouterr().err
+    path.write_text('method = ["x"]\nproperties = ["kpw", "mb"]\n' + GOOD + '[methods.x]\nmethod = "least_squares"\n'
+                    'estimate = ["mb"]\n')
+    assert load_study(path).variants[0].options["estimate"] == ["mb"]
 
 
 def test_unquoted_level_keys_are_explained(tmp_path, capsys):

@@ -1,0 +1,95 @@
+"""Joint estimation of vehicle and track properties with the profile, by marginal likelihood.
+
+The believed model's properties ``p0`` are uncertain: ``p = p0 (1 + u z)``, ``z ~ N(0, I)``
+with ``u`` the relative std (a study's uncertainty level). With the profile integrated out
+under least squares' Gaussian prior, the evidence of the data for ``p`` is the marginal
+likelihood of :mod:`.least_squares` (noise variance profiled out); the estimate maximises
+``log p(data | p) - |z|^2 / 2``, and the profile is then least squares' with those
+properties. Each evaluation needs the response of the model with ``p`` (one short batch of
+unit responses and one run) and one banded factorisation, on the banded approximation that
+chooses least squares' weight, its weight held at the believed model's.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize
+
+from ..params import LSParams
+from .approximations import SearchProblem
+from .least_squares import prior_precision
+from .uncertainty import PROPERTY_OWNER, check_properties, with_properties
+
+__all__ = ["PropertyEstimate", "estimate_properties", "Z_BOUND"]
+
+#: The search keeps each property within this many prior standard deviations of the belief.
+Z_BOUND = 4.0
+
+
+@dataclass
+class PropertyEstimate:
+    """What :func:`estimate_properties` found."""
+
+    names: tuple
+    believed: np.ndarray  #: the believed values p0
+    estimate: np.ndarray  #: the estimated values
+    z: np.ndarray  #: the estimate in prior standard deviations, (p / p0 - 1) / u
+    criterion: float  #: -2 log posterior (up to a constant) at the estimate
+    evaluations: int
+
+
+def estimate_properties(problem_for, vehicle, track, names, uncertainty: float, data_for, *, channels, ends: str,
+                        settings: LSParams, weight: float) -> PropertyEstimate:
+    """The named properties that maximise the marginal likelihood under a Gaussian prior.
+
+    Parameters
+    ----------
+    problem_for : callable(vehicle, track) -> InferenceProblem
+        The measurement laid on a model with the given properties.
+    vehicle, track : the believed parameter sets (the prior's means)
+    names : sequence of str
+        Properties to estimate (see :data:`railmc.inference.uncertainty.PROPERTY_OWNER`).
+    uncertainty : float
+        The prior's relative standard deviation, > 0.
+    data_for : callable(RecordResponse) -> (n_channels, n_data) array
+        The measured channels at a response's data scans.
+    channels, ends : as :func:`railmc.infer`
+    settings : LSParams
+    weight : float
+        Least squares' weight, on the scale of the channels divided by their std.
+    """
+    names = check_properties(names)
+    if not (uncertainty > 0 and math.isfinite(uncertainty)):
+        raise ValueError(f"estimating properties needs a prior uncertainty > 0, got {uncertainty!r}")
+    sets = {"vehicle": vehicle, "track": track}
+    believed = np.array([getattr(sets[PROPERTY_OWNER[n]], n) for n in names], dtype=float)
+    count = [0]
+
+    def criterion(z):
+        count[0] += 1
+        values = believed * (1.0 + uncertainty * np.asarray(z))
+        if np.any(values <= 0):
+            return math.inf
+        v, t = with_properties(vehicle, track, names, values)
+        problem = problem_for(v, t)
+        response = problem.record_response(channels, ends)
+        measured = data_for(response)
+        residual = measured - response.offset()
+        weights = 1.0 / measured.std(axis=1)
+        n = response.n_unknowns
+        k = min(n, settings.search_unknowns)
+        table = response.phase_table(settings.kernel_length, settings.kernel_phases)
+        Q, rank = prior_precision(settings, k, problem.model.layout.dx, True, ends if k == n else "open")
+        search = SearchProblem((table[0], table[1][:k], table[2][:k]), residual[:, :residual.shape[1] if k == n else k],
+                               weights, Q, rank)
+        return float(search.evaluate(weight, trace=False)["ml"]) + float(np.dot(z, z))
+
+    d = len(names)
+    start = np.zeros(d)
+    result = optimize.minimize(criterion, start, method="Powell", bounds=[(-Z_BOUND, Z_BOUND)] * d,
+                               options={"xtol": 1e-2, "ftol": 1e-4, "maxfev": 40 * d})
+    z = np.asarray(result.x, dtype=float)
+    return PropertyEstimate(tuple(names), believed, believed * (1.0 + uncertainty * z), z, float(result.fun),
+                            count[0])
