@@ -5,6 +5,8 @@ their errors compare case by case. The statistics are over the ok cases of each 
 """
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import xarray as xr
@@ -13,7 +15,7 @@ from matplotlib.figure import Figure
 from .figures import new_figure, no_data
 from .results import as_results, level_label, levels, method_labels, ok_mask
 
-__all__ = ["METHOD_COLUMNS", "methods_table", "fig_method_errors", "methods_section"]
+__all__ = ["METHOD_COLUMNS", "method_timings", "methods_table", "fig_method_errors", "methods_section", "estimation_table"]
 
 #: Columns of the methods table: store variable -> (column, statistic).
 METHOD_COLUMNS = {
@@ -24,8 +26,10 @@ METHOD_COLUMNS = {
     "sub_metre_error_std": ("< 1 m error SD (mm)", "median"),
     "drift": ("|drift| (mm/m)", "median_abs"),
     "coverage": ("95 % band coverage", "mean"),
-    "inference_wall_time": ("wall time (s)", "median"),
 }
+
+#: The methods' wall times differ from run to run: they go to the report's run-dependent file.
+METHOD_TIMING = "inference_wall_time"
 
 
 def _values(ds: xr.Dataset, name: str, i: int, m: int, ok: np.ndarray) -> np.ndarray:
@@ -66,11 +70,26 @@ def methods_table(ds) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def method_timings(ds) -> list[dict]:
+    """Per level and method, the median inference wall time (s) over the ok cases; JSON-ready."""
+    ds = as_results(ds, all_methods=True)
+    if METHOD_TIMING not in ds:
+        return []
+    ok = ok_mask(ds)
+    out = []
+    for i, level in enumerate(levels(ds)):
+        for m, label in enumerate(method_labels(ds)):
+            v = _values(ds, METHOD_TIMING, i, m, ok)
+            out.append({"level": float(level), "method": label, "cases": int(v.size),
+                        "inference_wall_time_median_s": round(float(np.median(v)), 6) if v.size else None})
+    return out
+
+
 def fig_method_errors(ds) -> Figure:
     """The methods' errors along x: per level, the RMS over the ok cases of each method's error at each scan."""
     ds = as_results(ds, all_methods=True)
     lv = levels(ds)
-    fig, axes = new_figure(len(lv), 1, figsize=(8.0, 2.4 * len(lv) + 0.6), sharex=True, squeeze=False)
+    fig, axes = new_figure(len(lv), 1, figsize=(8.0, 2.4 * len(lv) + 0.6), sharex=True)
     ok = ok_mask(ds)
     first, last = int(ds.attrs["first_profile_scan"]), int(ds.attrs["last_profile_scan"])
     x = np.asarray(ds["x"].values, dtype=float)[first:last + 1]
@@ -88,13 +107,15 @@ def fig_method_errors(ds) -> Figure:
         ax.set_title(f"uncertainty {level_label(level)}: error over the {int(ok[i].sum())} ok case(s), scan by scan",
                      fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
-    axes[0, 0].legend(fontsize=8, ncol=min(3, ds.sizes["method"]))
+    labelled = next((ax for ax in axes[:, 0] if ax.get_legend_handles_labels()[0]), None)
+    if labelled is not None:  # a level without ok cases draws no line
+        labelled.legend(fontsize=8, ncol=min(3, ds.sizes["method"]))
     axes[-1, 0].set_xlabel("x (m)")
     return fig
 
 
-def methods_section(ds, table: pd.DataFrame) -> list:
-    """The report's section comparing the methods."""
+def methods_section(ds, table: pd.DataFrame, estimation: pd.DataFrame | None = None) -> list:
+    """The report's section comparing the methods (and, where a method estimated properties, how well)."""
     ds = as_results(ds, all_methods=True)
     described = ds.attrs.get("methods", "{}")
     shown = table.set_index(["uncertainty", "method"]).drop(columns=["infer method"])
@@ -107,7 +128,63 @@ def methods_section(ds, table: pd.DataFrame) -> list:
                   "D2 25-70 m of EN 13848-1, 25 m+ from 25 m to the section's length, and below 1 m; |drift| the "
                   "slope of the error's least-squares line; coverage the share of the section's elevations inside "
                   "the method's 95 % posterior band (least squares only). " + short + " Table: "
-                  "[methods.csv](methods.csv)."),
+                  "[methods.csv](methods.csv); each method's median wall time per case, which differs from run to "
+                  "run, is in timings.json."),
             ("table", shown, True),
             ("figure", "method_errors", "The methods' errors along x (RMS over the ok cases at each scan)"),
-            ("p", f"Methods and their settings: `{described}`.")]
+            ("p", f"Methods and their settings: `{described}`.")] + _estimation_blocks(estimation)
+
+
+def _estimation_blocks(estimation: pd.DataFrame | None) -> list:
+    if estimation is None:
+        return []
+    return [("h3", "Properties estimated with the profile"),
+            ("p", "Each estimating method's values against the measuring model's (the truth), beside the values "
+                  "drawn for the believed model, which are the estimate's prior means: median relative errors over "
+                  "the ok cases, and the median signed error of the estimate (its bias). Table: "
+                  "[estimation.csv](estimation.csv)."),
+            ("table", estimation.set_index(["uncertainty", "method", "property"]), True)]
+
+
+def _true_values(ds: xr.Dataset) -> np.ndarray:
+    """The measuring model's value of each property (the truth, which a [truth] table may set apart)."""
+    try:
+        truth = json.loads(ds.attrs["truth_model"])
+    except (KeyError, TypeError, ValueError):
+        return np.asarray(ds["nominal"].values, dtype=float)
+    owners = [str(o) for o in ds["owner"].values]
+    return np.array([float(truth[o][str(p)]) for p, o in zip(ds["property"].values, owners)])
+
+
+def estimation_table(ds) -> pd.DataFrame | None:
+    """Per level, estimating method and property: the drawn and the estimated values against the truth.
+
+    Columns ``drawn error`` and ``estimated error``: the median over the ok cases of
+    ``|value / true - 1|`` (%), and ``estimated bias``: the median of ``estimated / true - 1``
+    (%). None when no method estimated anything.
+    """
+    ds = as_results(ds, all_methods=True)
+    if "estimated_property_value" not in ds:
+        return None
+    values = np.asarray(ds["estimated_property_value"].values, dtype=float)  # (method, level, test, property)
+    if not np.isfinite(values).any():
+        return None
+    true = _true_values(ds)
+    drawn = np.asarray(ds["property_value"].values, dtype=float)
+    ok = ok_mask(ds)
+    rows = []
+    for m, label in enumerate(method_labels(ds)):
+        for i, level in enumerate(levels(ds)):
+            for k, name in enumerate(str(p) for p in ds["property"].values):
+                est = values[m, i, ok[i], k]
+                keep = np.isfinite(est)
+                if not keep.any():
+                    continue
+                rel_est = est[keep] / true[k] - 1
+                rel_drawn = drawn[i, ok[i], k][keep] / true[k] - 1
+                rows.append({"uncertainty": level_label(level), "method": label, "property": name,
+                             "cases": int(keep.sum()),
+                             "drawn error (%)": 100 * float(np.median(np.abs(rel_drawn))),
+                             "estimated error (%)": 100 * float(np.median(np.abs(rel_est))),
+                             "estimated bias (%)": 100 * float(np.median(rel_est))})
+    return pd.DataFrame(rows) if rows else None

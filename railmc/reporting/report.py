@@ -20,7 +20,7 @@ from . import figures as F
 from . import sections as S
 from .document import render_html, render_markdown
 from .reproducibility import roundoff_comparison, twin_path
-from .methods import fig_method_errors, methods_section, methods_table
+from .methods import estimation_table, fig_method_errors, method_timings, methods_section, methods_table
 from .results import as_results, level_label, levels
 from .sensitivity_figures import as_sensitivity, fig_sensitivity, fig_sobol
 from .statistics import kruskal_wallis, run_timings, summary_tables
@@ -153,6 +153,7 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
     every = inputs["all_methods"]
     if every is not None:
         tables["methods"] = methods_table(every)
+        tables["estimation"] = estimation_table(every)
         figures["method_errors"] = fig_method_errors(every)
     for stem, fig in figures.items():
         F.save_figure(fig, tmp, stem)
@@ -161,6 +162,8 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
                                "property_correlations", "band_errors", "failed_cases", "cases")}
     if every is not None:
         csv_tables["methods"] = (tables["methods"], False)
+        if tables["estimation"] is not None:
+            csv_tables["estimation"] = (tables["estimation"], False)
     comparison = None
     notes = list(inputs["notes"])
     twin_notes = []
@@ -175,7 +178,10 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
     csv_tables.update(_sensitivity_tables(sens))
     for name, (df, index) in csv_tables.items():
         df.to_csv(tmp / f"{name}.csv", index=index)
-    (tmp / RUN_DEPENDENT_FILE).write_text(json.dumps(run_timings(ds), indent=2) + "\n", encoding="utf-8")
+    timings = run_timings(ds)
+    if every is not None:
+        timings["methods"] = method_timings(every)
+    (tmp / RUN_DEPENDENT_FILE).write_text(json.dumps(timings, indent=2) + "\n", encoding="utf-8")
 
     name = ds.attrs.get("study_name", "study")
     kw = kruskal_wallis(ds)
@@ -187,7 +193,7 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
     blocks += [("h2", "What was run"), *S.run_description(ds, inputs["store_text"])]
     blocks += S.failed_section(tables["failed_cases"])
     if every is not None:
-        blocks += methods_section(every, tables["methods"])
+        blocks += methods_section(every, tables["methods"], tables["estimation"])
     blocks += _ssd_section(tables, kw)
     blocks += S.figure_sections(ds, figures)
     blocks += S.correlation_section(tables["property_correlations"])

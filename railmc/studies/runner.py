@@ -101,14 +101,17 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
     per_method = []
     for variant in study.variants:
         seed = study.case_seed(level_index, test_index, "ce" if variant.method == "ce" else "posterior")
+        options = dict(variant.options)
+        if options.get("estimate"):
+            options["estimate_uncertainty"] = level
         try:
             result = infer(measured, method=variant.method, vehicle=vehicle, track=track, contact=contact, sim=sim,
-                           seed=seed, **variant.options)
+                           seed=seed, **options)
         except Exception as exc:  # keep the drawn values: they are often why the case failed
             failure = _failure(exc)
             failure["error"] = f"method {variant.label}: {failure['error']}"
             return {**failure, "property_value": drawn.values, "wall_time": time.perf_counter() - t0}
-        per_method.append(_store.method_record(result))
+        per_method.append(_store.method_record(result, study.properties))
     out = {name: np.array([m[name] for m in per_method]) for name in per_method[0]}
     out.update(
         status="ok", error="",
@@ -252,16 +255,18 @@ def describe(run: StudyRun, study: Study) -> str:
     """A short text summary of a finished run, with the SSD per level."""
     ds = _store.open_results(run.path)
     lines = [f"railmc run {study.name}: {len(run.ran)} case(s) in {run.wall_time:.1f} s -> {run.path}"]
-    ok = ds["status"] == "ok"
+    ok = (ds["status"] == "ok").values
+    labels = [str(m) for m in ds["method"].values]
     for i, level in enumerate(ds["level"].values):
-        ssd = ds["ssd_error"].isel(level=i).where(ok.isel(level=i)).values
-        ssd = ssd[np.isfinite(ssd)]
         n = int(ds["n_tests"].values[i])
-        rms = ds["rms_error"].isel(level=i).where(ok.isel(level=i)).values
-        rms = rms[np.isfinite(rms)]
-        stat = (f"SSD mean {ssd.mean():.4g}, median {np.median(ssd):.4g} mm^2/m; RMS error mean {rms.mean():.3g}, "
-                f"median {np.median(rms):.3g} mm" if ssd.size else "no case ok")
-        lines.append(f"  uncertainty {100 * level:5.1f} %: {ssd.size}/{n} ok, {stat}")
+        lines.append(f"  uncertainty {100 * level:5.1f} %: {int(ok[i].sum())}/{n} ok")
+        for m, label in enumerate(labels):
+            ssd = ds["ssd_error"].values[m, i][ok[i]]
+            rms = ds["rms_error"].values[m, i][ok[i]]
+            ssd, rms = ssd[np.isfinite(ssd)], rms[np.isfinite(rms)]
+            stat = (f"SSD mean {ssd.mean():.4g}, median {np.median(ssd):.4g} mm^2/m; RMS error mean {rms.mean():.3g}, "
+                    f"median {np.median(rms):.3g} mm" if ssd.size else "no case ok")
+            lines.append(f"    {label:<20s} {stat}")
     if run.failed:
         lines.append(f"  {len(run.failed)} case(s) failed:")
         for (i, j), msg in sorted(run.failed.items()):

@@ -85,9 +85,18 @@ def recorded_channels(ds: xr.Dataset) -> list[str]:
     return [name for name in CHANNELS if name in ds.data_vars]
 
 
-def method_record(result: xr.Dataset) -> dict:
-    """What the store keeps of one method's inference (:func:`railmc.infer`'s result)."""
+def method_record(result: xr.Dataset, properties=()) -> dict:
+    """What the store keeps of one method's inference (:func:`railmc.infer`'s result).
+
+    ``properties``: the study's drawn properties, the order of ``estimated_property_value``
+    (NaN for those the method did not estimate).
+    """
     out = {}
+    estimated = np.full(len(properties), np.nan)
+    if "estimated_property" in result:
+        found = dict(zip([str(p) for p in result["property"].values], result["estimated_property"].values))
+        estimated = np.array([found.get(p, np.nan) for p in properties], dtype=float)
+    out["estimated_property_value"] = estimated
     for name in METHOD_SCALARS:
         out[name] = float(result[name]) if name in result and result[name].ndim == 0 else np.nan
     out["inference_wall_time"] = float(result.attrs.get("wall_time", np.nan))
@@ -237,6 +246,10 @@ def _template(study, clean: xr.Dataset, perturbation: float = 0.0) -> xr.Dataset
         "property_value": (("level", "test", "property"), lazy(case2 + (len(properties),), (1, 1, -1)),
                            {"long_name": "property value drawn for the optimiser's model",
                             "units": "per property: see the units coordinate"}),
+        "estimated_property_value": (("method", "level", "test", "property"),
+                                     lazy(case3 + (len(properties),), (-1, 1, 1, -1)),
+                                     {"long_name": "property value the method estimated with the profile (NaN: not "
+                                                   "estimated)", "units": "per property: see the units coordinate"}),
     }
     for name, (units, long_name) in METHOD_SCALARS.items():
         data[name] = (("method", "level", "test"), lazy(case3, (-1, 1, 1)), {"units": units, "long_name": long_name})
@@ -318,7 +331,8 @@ class CaseWriter:
         import zarr
 
         group = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
-        names = (*METHOD_SCALARS, *METHOD_SERIES, *CASE_SCALARS, *CASE_SERIES, "property_value", "error", "status")
+        names = (*METHOD_SCALARS, *METHOD_SERIES, *CASE_SCALARS, *CASE_SERIES, "property_value",
+                 "estimated_property_value", "error", "status")
         self._arrays = {name: group[name] for name in names}
         self._n_method = group["method"].shape[0]
 
@@ -330,7 +344,7 @@ class CaseWriter:
         if result["status"] == "ok":
             for name in METHOD_SCALARS:
                 arrays[name][:, i, j] = np.asarray(result[name], dtype=float).reshape(self._n_method)
-            for name in METHOD_SERIES:
+            for name in (*METHOD_SERIES, "estimated_property_value"):
                 arrays[name][:, i, j, :] = np.asarray(result[name], dtype=float)
             for name in CASE_SERIES:
                 arrays[name][i, j, :] = np.asarray(result[name], dtype=float)
