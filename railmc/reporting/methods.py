@@ -118,7 +118,7 @@ def methods_section(ds, table: pd.DataFrame, estimation: pd.DataFrame | None = N
     """The report's section comparing the methods (and, where a method estimated properties, how well)."""
     ds = as_results(ds, all_methods=True)
     described = ds.attrs.get("methods", "{}")
-    shown = table.set_index(["uncertainty", "method"]).drop(columns=["infer method"])
+    shown = table.drop(columns=["infer method"])
     short = "D2 needs a section of 70 m at least: on a shorter one its column is empty and the 25 m+ column " \
             "gives the long waves up to the section's length."
     return [("h2", "Methods side by side"),
@@ -130,7 +130,7 @@ def methods_section(ds, table: pd.DataFrame, estimation: pd.DataFrame | None = N
                   "the method's 95 % posterior band (least squares only). " + short + " Table: "
                   "[methods.csv](methods.csv); each method's median wall time per case, which differs from run to "
                   "run, is in timings.json."),
-            ("table", shown, True),
+            ("table", shown, False),
             ("figure", "method_errors", "The methods' errors along x (RMS over the ok cases at each scan)"),
             ("p", f"Methods and their settings: `{described}`.")] + _estimation_blocks(estimation)
 
@@ -143,7 +143,7 @@ def _estimation_blocks(estimation: pd.DataFrame | None) -> list:
                   "drawn for the believed model, which are the estimate's prior means: median relative errors over "
                   "the ok cases, and the median signed error of the estimate (its bias). Table: "
                   "[estimation.csv](estimation.csv)."),
-            ("table", estimation.set_index(["uncertainty", "method", "property"]), True)]
+            ("table", estimation, False)]
 
 
 def _true_values(ds: xr.Dataset) -> np.ndarray:
