@@ -103,6 +103,25 @@ def test_no_growth_where_the_causal_ce_blows_up():
     assert abs(ls) < 0.01, ls
 
 
+def test_no_drift_over_a_kilometre():
+    """1 km, 3 % noise: the D1 (3-25 m) error per 100 m block wanders but does not grow.
+
+    The block just before the open end's last 20 m against the median block beyond the first
+    (which the known start helps): at most twice it. The CE's error grows as e^(0.1 x) or
+    faster, by orders of magnitude over 100 m.
+    """
+    length = 1000.0
+    measured = measurement(length, seed=1, noise=0.03, noise_seed=10)
+    result = railmc.infer(measured)
+    error, _, x = section(result)
+    d1 = band_pass(1e3 * error, float(x[1] - x[0]), (3.0, 25.0))
+    blocks = np.array([rms(d1[(x >= a) & (x < a + 100.0)]) for a in np.arange(100.0, length - 120.0, 100.0)])
+    last = rms(d1[(x >= length - 120.0) & (x < length - 20.0)])
+    assert np.median(blocks) <= 0.3, blocks  # mm: the accuracy target for D1 on the paper's cases
+    assert last <= 2.0 * np.median(blocks), (last, blocks)
+    assert result.attrs["converged"] == 1
+
+
 def test_posterior_band_holds_the_truth_at_about_its_nominal_rate():
     """0 %, 24 noise seeds: the +-1.96 std band holds 85-99 % of the elevations (nominal 95 %)."""
     clean = measurement(20.0, seed=3)
