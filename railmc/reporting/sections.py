@@ -29,6 +29,24 @@ ROUNDOFF_FINDING = (
     "grow along the track too, and single cases can differ by several times between two machines. This is a "
     "finding about the method, not a bug: results of two machines agree in their statistics over many "
     "cases, not case by case.")
+LEAST_SQUARES_FINDING = (
+    "Least squares solves for the whole record at once, not scan after scan: its estimate is a linear, "
+    "well-conditioned function of the measurement (the prior bounds every direction the data leave free), so "
+    "round-off differences between machines stay round-off, and results agree case by case. The round-off "
+    "twin measures it below; the paper's Cross Entropy, a causal inversion of a response with a zero outside "
+    "the unit circle, amplifies the same perturbation along the track.")
+
+
+def roundoff_finding(method: str) -> str:
+    """What the primary method makes of round-off: the CE's amplification, or least squares' stability."""
+    if method == "least_squares":
+        return LEAST_SQUARES_FINDING
+    if method == "ce":
+        return ROUNDOFF_FINDING
+    return ("The primary method is a fixed linear filter of the measurement: round-off differences stay "
+            "round-off. The round-off twin measures it below.")
+
+
 MACHINE_NAMES = {"cpu": "CPU", "machine": "architecture", "numba_target": "Numba target", "blas": "BLAS",
                  "python": "Python"}
 
@@ -273,7 +291,8 @@ def reproducibility_section(ds, twin, comparison: pd.DataFrame | None, twin_text
     store and its ``twin`` (None without a twin), ``twin_text`` the twin's path as printed,
     ``store_stem`` the store's name without ``.zarr`` and ``notes`` why a twin was not used.
     """
-    blocks = [("h2", "Reproducibility across machines"), ("p", ROUNDOFF_FINDING)]
+    method = str(ds["method_name"].values) if "method_name" in ds.coords or "method_name" in ds else "ce"
+    blocks = [("h2", "Reproducibility across machines"), ("p", roundoff_finding(method))]
     blocks += [("p", note) for note in notes]
     made = store_provenance(ds)
     if comparison is None:

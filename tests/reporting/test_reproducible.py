@@ -11,6 +11,7 @@ from railmc.reporting.results import as_results  # a store, its primary method s
 from railmc.reporting import report as R
 from railmc.reporting.reproducibility import roundoff_comparison
 from railmc.studies.spec import study_from_dict
+from railmc.reporting.sections import roundoff_finding
 
 SPEC = {"name": "repro", "seed": 7, "profile": {"length": 6.0, "seed": 2}, "levels": {"0.0": 2, "0.1": 2}}
 
@@ -98,9 +99,14 @@ def test_roundoff_section_in_report(runs):
     md = (runs["report_twin"] / "report.md").read_text()
     section = md[md.index("## Reproducibility across machines"):]
     section = section[:section.index("\n## ", 4)]
+    # the study's method is least squares: the section says it is stable, and the twin shows it
+    for text in ("whole record at once", "round-off differences between machines stay round-off",
+                 "agree case by case"):
+        assert text in section, text
+    # the paper's CE gets its own finding
     for text in ("causal inversion", "zero outside the unit circle", "0.87 m", "e^(0.10 x)",
                  "another CPU, Numba target or BLAS", "several times", "not a bug"):
-        assert text in section, text
+        assert text in roundoff_finding("ce"), text
     assert "`../repro_roundoff.zarr`" in section and "1e-12 times its std" in section
     assert ("| uncertainty | cases | mean SSD | mean SSD, twin | median SSD ratio | largest SSD ratio | "
             "median RMS error difference (mm) | largest RMS error difference (mm) | test of the largest ratio |"
@@ -110,6 +116,7 @@ def test_roundoff_section_in_report(runs):
         assert (f"| {100 * level:g} % | 2 | {row['ssd_mean']:.4g} | {row['ssd_mean_twin']:.4g} | "
                 f"{row['ssd_ratio_median']:.4g} | {row['ssd_ratio_max']:.4g} | {row['rms_difference_median']:.4g} | "
                 f"{row['rms_difference_max']:.4g} | {row['test_max_ratio']} |") in section
+    assert all(row["ssd_ratio_max"] < 1 + 1e-6 for row in expected.values())  # least squares: round-off stays
     worst = max(expected, key=lambda v: expected[v]["ssd_ratio_max"])
     assert (f"at most {expected[worst]['ssd_ratio_max']:.3g} (test {expected[worst]['test_max_ratio']} at "
             f"{100 * worst:g} %)") in section
