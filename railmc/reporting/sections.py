@@ -113,7 +113,11 @@ def run_description(ds, store_text: str | None) -> list:
     names = [str(p) for p in ds["property"].values]
     owners = [str(o) for o in ds["owner"].values] if "owner" in ds.coords else [""] * len(names)
     items.append("Uncertain properties: " + (", ".join(f"{n} ({o})" for n, o in zip(names, owners)) or "none"))
-    for k, (label, spec) in enumerate(info.get("methods", {}).items()):
+    methods = dict(info.get("methods", {}))
+    primary = str(ds["method"].values) if "method" in ds.coords and ds["method"].ndim == 0 else None
+    if primary in methods:  # the store keeps the methods by label: the primary goes first
+        methods = {primary: methods.pop(primary), **methods}
+    for k, (label, spec) in enumerate(methods.items()):
         items.append(("Primary method (the figures and tables below, unless they say otherwise): " if k == 0
                       else "Also run on the same cases: ") + method_text(label, spec))
     items += provenance_items(ds)

@@ -64,6 +64,7 @@ def test_report_has_the_methods_section_and_its_tables(trio):
     md = report.read_text()
     assert "## Methods side by side" in md and "### Properties estimated with the profile" in md
     assert "](method_errors.png)" in md
+    assert "Primary method (the figures and tables below, unless they say otherwise): `least_squares`" in md
     csv = pd.read_csv(out / "methods.csv")
     assert len(csv) == 6 and "D1 error SD (mm)" in csv
     assert len(pd.read_csv(out / "estimation.csv")) == 2
