@@ -13,27 +13,32 @@ Run: ``python benchmarks/inference.py [--repeat 5] [--brute-length 3] [--lengths
   peak resident memory (import, record and inference). Ratios are against the 100 m run of
   the same invocation.
 
-Medians of repeated runs.
+Everything runs on one core (Numba and BLAS threads 1, set before numpy loads unless the
+environment says otherwise), as a study's workers do. Medians of repeated runs.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import os
-import subprocess
-import sys
-import tempfile
-import time
-from pathlib import Path
 
-import numpy as np
-from _timing import timed
+for _name in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
 
-import railmc
-from railmc import add_noise, infer
-from railmc.inference import AffineWindowResponse, Window, WindowSimulator
-from railmc.model import RunLayout, VTIModel
-from railmc.simulation import params_from_attrs
+import argparse  # noqa: E402
+import json  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+from _timing import timed  # noqa: E402
+
+import railmc  # noqa: E402
+from railmc import add_noise, infer  # noqa: E402
+from railmc.inference import AffineWindowResponse, Window, WindowSimulator  # noqa: E402
+from railmc.model import RunLayout, VTIModel  # noqa: E402
+from railmc.simulation import params_from_attrs  # noqa: E402
 
 
 def one_phase(measured, n_iterations=20):

@@ -78,18 +78,27 @@ def banded_inverse_band(ab):
     """
     bw = ab.shape[0] - 1
     n = ab.shape[1]
-    zb = np.zeros_like(ab)
+    # by rows, row i holding U[i, i + d] and Z[i, i + d] at d: the recurrence reads them in order
+    ur = np.empty((n, bw + 1))
+    zr = np.zeros((n, bw + 1))
+    for i in range(n):
+        for d in range(min(bw, n - 1 - i) + 1):
+            ur[i, d] = ab[bw - d, i + d]
     for i in range(n - 1, -1, -1):
-        uii = ab[bw, i]
-        top = min(n - 1, i + bw)
-        for j in range(top, i - 1, -1):
+        uii = ur[i, 0]
+        m = min(n - 1, i + bw) - i
+        for dj in range(m, -1, -1):
             acc = 0.0
-            for k in range(i + 1, top + 1):
-                lo, hi = (k, j) if k <= j else (j, k)
-                if hi - lo <= bw:
-                    acc += ab[bw + i - k, k] * zb[bw + lo - hi, hi]
-            if j == i:
-                zb[bw, i] = (1.0 / uii - acc) / uii
+            for dk in range(1, dj + 1):  # k <= j: Z[k, j]
+                acc += ur[i, dk] * zr[i + dk, dj - dk]
+            for dk in range(dj + 1, m + 1):  # k > j: Z[j, k]
+                acc += ur[i, dk] * zr[i + dj, dk - dj]
+            if dj == 0:
+                zr[i, 0] = (1.0 / uii - acc) / uii
             else:
-                zb[bw + i - j, j] = -acc / uii
+                zr[i, dj] = -acc / uii
+    zb = np.zeros_like(ab)
+    for i in range(n):
+        for d in range(min(bw, n - 1 - i) + 1):
+            zb[bw - d, i + d] = zr[i, d]
     return zb
