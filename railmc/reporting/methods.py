@@ -12,10 +12,11 @@ import pandas as pd
 import xarray as xr
 from matplotlib.figure import Figure
 
+from ..studies.store import method_error_text
 from .figures import new_figure, no_data
 from .results import as_results, level_label, levels, method_labels, ok_mask
 
-__all__ = ["METHOD_COLUMNS", "method_timings", "methods_table", "fig_method_errors", "methods_section", "estimation_table"]
+__all__ = ["METHOD_COLUMNS", "method_failures", "method_timings", "methods_table", "fig_method_errors", "methods_section", "estimation_table"]
 
 #: Columns of the methods table: store variable -> (column, statistic).
 METHOD_COLUMNS = {
@@ -52,7 +53,7 @@ def methods_table(ds) -> pd.DataFrame:
     for i, level in enumerate(levels(ds)):
         for m, label in enumerate(labels):
             row = {"uncertainty": level_label(level), "method": label, "infer method": names[m],
-                   "ok": int(ok[i].sum())}
+                   "ok": int(ok[i].sum()) - _failed_count(ds, i, m, ok)}
             for name, (column, how) in METHOD_COLUMNS.items():
                 v = _values(ds, name, i, m, ok) if name in ds else np.array([])
                 if how == "median_iqr":
@@ -68,6 +69,28 @@ def methods_table(ds) -> pd.DataFrame:
                     row[column] = float(np.median(v)) if v.size else np.nan
             rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _failed_count(ds: xr.Dataset, i: int, m: int, ok: np.ndarray) -> int:
+    errors = method_error_text(ds)
+    return 0 if errors is None else int(np.sum(errors[m, i][ok[i]] != ""))
+
+
+def method_failures(ds) -> pd.DataFrame:
+    """Methods that failed on ok cases (the primary one succeeded): per level and method, the count and a message."""
+    ds = as_results(ds, all_methods=True)
+    rows = []
+    text = method_error_text(ds)
+    if text is not None:
+        ok = ok_mask(ds)
+        for i, level in enumerate(levels(ds)):
+            for m, label in enumerate(method_labels(ds)):
+                errors = text[m, i][ok[i]]
+                failed = errors[errors != ""]
+                if failed.size:
+                    rows.append({"uncertainty": level_label(level), "method": label, "failed": int(failed.size),
+                                 "first error": str(failed[0])})
+    return pd.DataFrame(rows, columns=["uncertainty", "method", "failed", "first error"])
 
 
 def method_timings(ds) -> list[dict]:
@@ -102,7 +125,10 @@ def fig_method_errors(ds) -> Figure:
         for m, label in enumerate(method_labels(ds)):
             inferred = np.asarray(ds["inferred_profile"].isel(method=m, level=i).values, dtype=float)
             error = 1e3 * (inferred[ok[i]][:, first:last + 1] - actual)
-            ax.semilogy(x, np.sqrt(np.nanmean(error**2, axis=0)), lw=1.0, label=label)
+            error = error[np.isfinite(error).all(axis=1)]  # a method that failed on a case has no profile
+            if not len(error):
+                continue
+            ax.semilogy(x, np.sqrt(np.mean(error**2, axis=0)), lw=1.0, label=label)
         ax.set_ylabel("RMS error (mm)")
         ax.set_title(f"uncertainty {level_label(level)}: error over the {int(ok[i].sum())} ok case(s), scan by scan",
                      fontsize=9)
@@ -132,7 +158,16 @@ def methods_section(ds, table: pd.DataFrame, estimation: pd.DataFrame | None = N
                   "run, is in timings.json."),
             ("table", shown, False),
             ("figure", "method_errors", "The methods' errors along x (RMS over the ok cases at each scan)"),
-            ("p", f"Methods and their settings: `{described}`.")] + _estimation_blocks(estimation)
+            ("p", f"Methods and their settings: `{described}`.")] + _failure_blocks(ds) + _estimation_blocks(estimation)
+
+
+def _failure_blocks(ds) -> list:
+    failures = method_failures(ds)
+    if not len(failures):
+        return []
+    return [("p", "Methods that failed on cases where the primary method did not (their values are missing from "
+                  "the table above; `ok` counts the cases each method finished):"),
+            ("table", failures, False)]
 
 
 def _estimation_blocks(estimation: pd.DataFrame | None) -> list:

@@ -98,8 +98,8 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
     vehicle, track, contact, sim = study.belief_params
     vehicle, track, drawn = perturb(vehicle, track, level, study.properties,
                                     seed=study.case_seed(level_index, test_index, "properties"))
-    per_method = []
-    for variant in study.variants:
+    per_method, method_errors = [], []
+    for k, variant in enumerate(study.variants):
         seed = study.case_seed(level_index, test_index, "ce" if variant.method == "ce" else "posterior")
         options = dict(variant.options)
         if options.get("estimate"):
@@ -107,14 +107,21 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
         try:
             result = infer(measured, method=variant.method, vehicle=vehicle, track=track, contact=contact, sim=sim,
                            seed=seed, **options)
-        except Exception as exc:  # keep the drawn values: they are often why the case failed
+        except Exception as exc:
             failure = _failure(exc)
             failure["error"] = f"method {variant.label}: {failure['error']}"
-            return {**failure, "property_value": drawn.values, "wall_time": time.perf_counter() - t0}
+            if k == 0:  # the primary method makes the case; keep the drawn values: they are often why
+                return {**failure, "property_value": drawn.values, "wall_time": time.perf_counter() - t0}
+            # another method failing leaves the case, and the other methods' results, standing
+            per_method.append(_store.failed_method_record(measured.sizes["scan"], study.properties))
+            method_errors.append(failure["error"])
+            continue
         per_method.append(_store.method_record(result, study.properties))
-    out = {name: np.array([m[name] for m in per_method]) for name in per_method[0]}
+        method_errors.append("")
+    names = {name for m in per_method for name in m}
+    out = {name: np.array([m.get(name, np.nan) for m in per_method]) for name in sorted(names)}
     out.update(
-        status="ok", error="",
+        status="ok", error="", method_error=method_errors,
         measured_acceleration=measured["bogie_acceleration"].values,
         property_value=drawn.values,
         wall_time=time.perf_counter() - t0,
@@ -257,6 +264,7 @@ def describe(run: StudyRun, study: Study) -> str:
     lines = [f"railmc run {study.name}: {len(run.ran)} case(s) in {run.wall_time:.1f} s -> {run.path}"]
     ok = (ds["status"] == "ok").values
     labels = [str(m) for m in ds["method"].values]
+    method_errors = _store.method_error_text(ds)
     for i, level in enumerate(ds["level"].values):
         n = int(ds["n_tests"].values[i])
         lines.append(f"  uncertainty {100 * level:5.1f} %: {int(ok[i].sum())}/{n} ok")
@@ -266,6 +274,11 @@ def describe(run: StudyRun, study: Study) -> str:
             ssd, rms = ssd[np.isfinite(ssd)], rms[np.isfinite(rms)]
             stat = (f"SSD mean {ssd.mean():.4g}, median {np.median(ssd):.4g} mm^2/m; RMS error mean {rms.mean():.3g}, "
                     f"median {np.median(rms):.3g} mm" if ssd.size else "no case ok")
+            if method_errors is not None:
+                errors = method_errors[m, i][ok[i]]
+                failed = errors[errors != ""]
+                if failed.size:
+                    stat += f"; failed on {failed.size} case(s): {failed[0].splitlines()[-1]}"
             lines.append(f"    {label:<20s} {stat}")
     if run.failed:
         lines.append(f"  {len(run.failed)} case(s) failed:")

@@ -85,6 +85,15 @@ def recorded_channels(ds: xr.Dataset) -> list[str]:
     return [name for name in CHANNELS if name in ds.data_vars]
 
 
+def failed_method_record(n_scans: int, properties=()) -> dict:
+    """The record of a method that failed on a case whose primary method did not: NaN throughout."""
+    out = {name: np.nan for name in METHOD_SCALARS}
+    out["estimated_property_value"] = np.full(len(properties), np.nan)
+    for name in METHOD_SERIES:
+        out[name] = np.full(n_scans, np.nan)
+    return out
+
+
 def method_record(result: xr.Dataset, properties=()) -> dict:
     """What the store keeps of one method's inference (:func:`railmc.infer`'s result).
 
@@ -243,6 +252,8 @@ def _template(study, clean: xr.Dataset, perturbation: float = 0.0) -> xr.Dataset
         "n_tests": ("level", np.asarray(study.n_tests), {"long_name": "tests at the uncertainty level"}),
         "status": (("level", "test"), status, {"long_name": "case status", "flag_meanings": " ".join(STATUS)}),
         "error": (("level", "test"), np.full(case2, "", dtype=object), {"long_name": "error message of a failed case"}),
+        "method_error": (("method", "level", "test"), np.full(case3, "", dtype=object),
+                         {"long_name": "error message of a method that failed on an ok case (its values NaN)"}),
         "property_value": (("level", "test", "property"), lazy(case2 + (len(properties),), (1, 1, -1)),
                            {"long_name": "property value drawn for the optimiser's model",
                             "units": "per property: see the units coordinate"}),
@@ -311,7 +322,8 @@ def create_store(path, study, clean: xr.Dataset, *, overwrite: bool = False, per
             raise StoreError(f"{path} exists: continue it with --resume, or replace it with --overwrite")
         open_results(path)  # only ever replace a railmc store
     template = _template(study, clean, perturbation)
-    encoding = {"status": {"chunks": (1, 1)}, "error": {"chunks": (1, 1)}}
+    encoding = {"status": {"chunks": (1, 1)}, "error": {"chunks": (1, 1)},
+                "method_error": {"chunks": (template.sizes["method"], 1, 1)}}
     with atomic_output(path, overwrite=overwrite) as target:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", category=UserWarning)
@@ -332,7 +344,7 @@ class CaseWriter:
 
         group = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
         names = (*METHOD_SCALARS, *METHOD_SERIES, *CASE_SCALARS, *CASE_SERIES, "property_value",
-                 "estimated_property_value", "error", "status")
+                 "estimated_property_value", "error", "method_error", "status")
         self._arrays = {name: group[name] for name in names}
         self._n_method = group["method"].shape[0]
 
@@ -348,10 +360,20 @@ class CaseWriter:
                 arrays[name][:, i, j, :] = np.asarray(result[name], dtype=float)
             for name in CASE_SERIES:
                 arrays[name][i, j, :] = np.asarray(result[name], dtype=float)
+            errors = result.get("method_error", [""] * self._n_method)
+            arrays["method_error"][:, i, j] = np.asarray([str(e) for e in errors], dtype=object)
         if "property_value" in result:
             arrays["property_value"][i, j, :] = np.asarray(result["property_value"], dtype=float)
         arrays["error"][i, j] = str(result.get("error", ""))
         arrays["status"][i, j] = result["status"]
+
+
+def method_error_text(ds: xr.Dataset) -> np.ndarray | None:
+    """The store's ``method_error`` as Python strings, shape (method, level, test); None in a store without it."""
+    if "method_error" not in ds:
+        return None
+    values = np.asarray(ds["method_error"].values)
+    return np.array([str(v) for v in values.ravel()], dtype=object).reshape(values.shape)
 
 
 def count_status(path) -> dict[str, int]:

@@ -283,3 +283,30 @@ def test_truth_and_belief_are_both_recorded(dask_client, tmp_path):
     np.testing.assert_array_equal(ds["clean_acceleration"].values, clean["bogie_acceleration"].values)
     believed = simulate(actual_profile(study))
     assert not np.array_equal(ds["clean_acceleration"].values, believed["bogie_acceleration"].values)
+
+
+def test_a_method_failing_beside_the_primary_leaves_the_case_and_its_results(tmp_path, dask_client):
+    """Double integration refuses a record shorter than its band; least squares, the primary, stands."""
+    from railmc.reporting.methods import method_failures, methods_table
+    from railmc.studies.store import method_error_text
+
+    spec = {"name": "mixed", "seed": 9, "profile": {"length": 10.0, "seed": 2}, "levels": {"0.0": 2},
+            "method": ["least_squares", "double_integration"]}
+    store = tmp_path / "mixed.zarr"
+    run = run_study(study_from_dict(spec), dask_client, out=store)
+    assert not run.failed
+    ds = open_results(store)
+    assert (ds["status"].values[0, :2].astype(str) == "ok").all()
+    rms = ds["rms_error"].values[:, 0, :2]
+    assert np.isfinite(rms[0]).all() and np.isnan(rms[1]).all()
+    errors = method_error_text(ds)
+    assert all(e == "" for e in errors[0, 0, :2])
+    assert all("double_integration" in e and "shorter than the band" in e for e in errors[1, 0, :2])
+    table = methods_table(store)
+    assert list(table["ok"]) == [2, 0]
+    failures = method_failures(store)
+    assert list(failures["method"]) == ["double_integration"] and list(failures["failed"]) == [2]
+    # the primary failing still fails the case
+    spec = {**spec, "name": "primary", "method": ["double_integration", "least_squares"]}
+    run = run_study(study_from_dict(spec), dask_client, out=tmp_path / "primary.zarr")
+    assert len(run.failed) == 2
