@@ -3,7 +3,6 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
 
 import railmc
 from railmc.inference.response import RecordResponse, fra_prior_band, second_difference_band
