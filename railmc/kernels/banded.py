@@ -5,7 +5,7 @@ import numpy as np
 
 from .decorators import kernel
 
-__all__ = ["band_cholesky_solve", "band_cholesky_solve_vector", "diagonal_matvec_add", "banded_inverse_band"]
+__all__ = ["band_cholesky_solve", "band_cholesky_solve_vector", "band_cholesky_solve_rows", "diagonal_matvec_add", "banded_inverse_band"]
 
 
 @kernel
@@ -51,6 +51,26 @@ def band_cholesky_solve_vector(ab, diag_inv, x):
         x[j] = xj
         for k in range(1, min(j, bw) + 1):
             x[np.uintp(j - k)] -= ab[np.uintp(bw - k), np.uintp(j)] * xj
+
+
+@kernel
+def band_cholesky_solve_rows(ab, diag_inv, y, scratch):
+    """Solve ``U^T U x = y[c]`` in place for every row ``c`` of ``y`` (shape (n_rhs, n)).
+
+    One row is solved directly; several go through ``scratch`` (shape (n, n_rhs)), the
+    layout :func:`band_cholesky_solve` solves with the right-hand sides innermost.
+    """
+    nc, n = y.shape
+    if nc == 1:
+        band_cholesky_solve_vector(ab, diag_inv, y[0])
+        return
+    for c in range(nc):
+        for i in range(n):
+            scratch[i, c] = y[c, i]
+    band_cholesky_solve(ab, diag_inv, scratch)
+    for c in range(nc):
+        for i in range(n):
+            y[c, i] = scratch[i, c]
 
 
 @kernel

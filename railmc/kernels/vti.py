@@ -43,7 +43,7 @@ import math
 
 import numpy as np
 
-from .banded import band_cholesky_solve, band_cholesky_solve_vector, diagonal_matvec_add
+from .banded import band_cholesky_solve_rows, band_cholesky_solve_vector, diagonal_matvec_add
 from .decorators import kernel
 from .shape import hermite_shape
 
@@ -399,16 +399,7 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
                     r1 = _elevation(elev, c, base, t1 - wheel_offset_frac[j], grid_offset)
                     r_tau[c, j] = r0 + theta * (r1 - r0)
 
-            if nc == 1:
-                band_cholesky_solve_vector(ab, dinv, y[0])
-            else:
-                for c in range(nc):
-                    for i in range(nt):
-                        yt[i, c] = y[c, i]
-                band_cholesky_solve(ab, dinv, yt)
-                for c in range(nc):
-                    for i in range(nt):
-                        y[c, i] = yt[i, c]
+            band_cholesky_solve_rows(ab, dinv, y, yt)
 
             for c in range(nc):
                 uc, vc, ac, yc, yvc = u[c], v[c], a[c], y[c], yv[c]
@@ -583,16 +574,7 @@ def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
                     _elevation_adjoint(grad, c, base, t0 - wheel_offset_frac[j], grid_offset, (1.0 - theta) * bb[c, j])
                     _elevation_adjoint(grad, c, base, t1 - wheel_offset_frac[j], grid_offset, theta * bb[c, j])
             # y = K0^-1 F: the transposed solve (K0 is symmetric)
-            if nc == 1:
-                band_cholesky_solve_vector(ab, dinv, fb[0])
-            else:
-                for c in range(nc):
-                    for i in range(nt):
-                        ft[i, c] = fb[c, i]
-                band_cholesky_solve(ab, dinv, ft)
-                for c in range(nc):
-                    for i in range(nt):
-                        fb[c, i] = ft[i, c]
+            band_cholesky_solve_rows(ab, dinv, fb, ft)
             for c in range(nc):
                 ubc, vbc, abc, fbc = ub[c], vb[c], ab_[c], fb[c]
                 # F = M p + C q (symmetric) and p = c1 u + c2 v + ca a, q = c3 u + cb v + cc a
