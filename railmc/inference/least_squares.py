@@ -57,7 +57,7 @@ from ..params import LS_SOLVERS, REGULARISATIONS, LSParams
 from .approximations import DenseProblem, SearchProblem, StationaryModel, band_matvec
 from .response import RecordResponse, fra_prior_band, second_difference_band
 
-__all__ = ["LeastSquaresResult", "least_squares", "check_regularisation", "prior_precision"]
+__all__ = ["LeastSquaresResult", "least_squares", "check_regularisation", "prior_precision", "search_problem"]
 
 
 @dataclass
@@ -97,6 +97,24 @@ def prior_precision(settings: LSParams, n: int, dx: float, anchored: bool, end: 
         return Q, n if (anchored or end == "known") else n - 2
     corner = FRA_CLASSES[4][1]  # the FRA corner wavenumber, the same for every class
     return fra_prior_band(n, anchored, dx, corner, settings.prior_length, end), n
+
+
+def search_problem(response: RecordResponse, residual: np.ndarray, weights: np.ndarray, settings: LSParams,
+                   anchored: bool, end: str, table=None) -> SearchProblem:
+    """The banded problem on which the weight is chosen: the record's first ``search_unknowns`` unknowns.
+
+    ``residual`` is the measurement minus the response's offset, ``weights`` the channels'
+    (1 / scale); ``table`` the response's phase table when already made. A record cut short
+    has an open end whatever ``end`` says.
+    """
+    n = response.n_unknowns
+    k = min(n, settings.search_unknowns)
+    if table is None:
+        table = response.phase_table(settings.kernel_length, settings.kernel_phases)
+    Q, rank = prior_precision(settings, k, response.model.layout.dx, anchored, end if k == n else "open")
+    n_data = residual.shape[1]
+    return SearchProblem((table[0], table[1][:k], table[2][:k]), residual[:, :n_data if k == n else min(n_data, k)],
+                         weights, Q, rank)
 
 
 def _search(problem, regularisation: str, decades: float) -> tuple[float, dict]:
@@ -231,16 +249,12 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
     if solver == "cg":
         table = response.phase_table(settings.kernel_length, settings.kernel_phases)
         long_kernels = response.stationary_kernels()
-        k_search = min(n, settings.search_unknowns)
-        Q_search, rank_search = prior_precision(settings, k_search, dx, anchored, end if k_search == n else "open")
     passes = settings.channel_passes if (n_ch > 1 and noise_level is None) else 1
     for done in range(1, passes + 1):
         if solver == "dense":
             problem = DenseProblem(response, residual, weights, Q, rank_Q)
         else:
-            problem = SearchProblem((table[0], table[1][:k_search], table[2][:k_search]),
-                                    residual[:, :min(n_data, k_search if k_search < n else n_data)], weights,
-                                    Q_search, rank_search)
+            problem = search_problem(response, residual, weights, settings, anchored, end, table)
         if isinstance(regularisation, float):
             lam, search = regularisation * float(weights[0] * channel_std[0]) ** 2, {}
         else:

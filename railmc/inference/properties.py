@@ -18,8 +18,7 @@ import numpy as np
 from scipy import optimize
 
 from ..params import LSParams
-from .approximations import SearchProblem
-from .least_squares import prior_precision
+from .least_squares import search_problem
 from .uncertainty import PROPERTY_OWNER, check_properties, with_properties
 
 __all__ = ["PropertyEstimate", "estimate_properties", "Z_BOUND"]
@@ -77,13 +76,7 @@ def estimate_properties(problem_for, vehicle, track, names, uncertainty: float, 
         response = problem.record_response(channels, ends)
         measured = data_for(response)
         residual = measured - response.offset()
-        weights = 1.0 / measured.std(axis=1)
-        n = response.n_unknowns
-        k = min(n, settings.search_unknowns)
-        table = response.phase_table(settings.kernel_length, settings.kernel_phases)
-        Q, rank = prior_precision(settings, k, problem.model.layout.dx, True, ends if k == n else "open")
-        search = SearchProblem((table[0], table[1][:k], table[2][:k]), residual[:, :residual.shape[1] if k == n else k],
-                               weights, Q, rank)
+        search = search_problem(response, residual, 1.0 / measured.std(axis=1), settings, True, ends)
         return float(search.evaluate(weight, trace=False)["ml"]) + float(np.dot(z, z))
 
     d = len(names)
