@@ -178,26 +178,25 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
     def data_for(response):
         return np.stack([measured[c].values[response.first:response.data_last + 1].astype(float) for c in channels])
 
-    response = problem.record_response(channels, ends)
-    result = least_squares(response, data_for(response), regularisation=regularisation, noise_level=noise_level,
-                           anchored=True, end=ends, solver=solver, settings=settings, seed=seed)
-    found = None
-    if estimate:
-        from .properties import estimate_properties
-
+    if estimate:  # refused before any solve
         if estimate_uncertainty is None:
             raise ValueError("estimate needs estimate_uncertainty: the relative std of the properties' prior")
         estimate_uncertainty = check_fraction("estimate_uncertainty", estimate_uncertainty, high_open=True)
-        if estimate_uncertainty > 0:
-            found = estimate_properties(problem_for, model.vehicle, model.track, estimate, estimate_uncertainty,
-                                        data_for, channels=channels, ends=ends, settings=settings,
-                                        weight=result.weight)
-            vehicle, track = with_properties(model.vehicle, model.track, found.names, found.estimate)
-            problem = problem_for(vehicle, track)
-            response = problem.record_response(channels, ends)
-            result = least_squares(response, data_for(response), regularisation=regularisation,
-                                   noise_level=noise_level, anchored=True, end=ends, solver=solver,
-                                   settings=settings, seed=seed)
+
+    def solve(problem):
+        response = problem.record_response(channels, ends)
+        return least_squares(response, data_for(response), regularisation=regularisation, noise_level=noise_level,
+                             anchored=True, end=ends, solver=solver, settings=settings, seed=seed)
+
+    result = solve(problem)
+    found = None
+    if estimate and estimate_uncertainty > 0:
+        from .properties import estimate_properties
+
+        found = estimate_properties(problem_for, model.vehicle, model.track, estimate, estimate_uncertainty,
+                                    data_for, channels=channels, ends=ends, settings=settings, weight=result.weight)
+        problem = problem_for(*with_properties(model.vehicle, model.track, found.names, found.estimate))
+        result = solve(problem)
     section = slice(0, problem.last - problem.first + 1)
     profile = np.zeros(n_scans)
     profile[problem.first:problem.last + 1] = result.estimate[section]
