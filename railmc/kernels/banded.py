@@ -5,7 +5,8 @@ import numpy as np
 
 from .decorators import kernel
 
-__all__ = ["band_cholesky_solve", "band_cholesky_solve_vector", "band_cholesky_solve_rows", "diagonal_matvec_add", "banded_inverse_band"]
+__all__ = ["band_cholesky_solve", "band_cholesky_solve_vector", "band_cholesky_solve_rows", "diagonal_matvec_add",
+           "banded_inverse_band"]
 
 
 @kernel

@@ -16,7 +16,8 @@ from ..studies.store import method_error_text
 from .figures import new_figure, no_data
 from .results import as_results, level_label, levels, method_labels, ok_mask
 
-__all__ = ["METHOD_COLUMNS", "method_failures", "method_timings", "methods_table", "fig_method_errors", "methods_section", "estimation_table"]
+__all__ = ["METHOD_COLUMNS", "method_failures", "method_timings", "methods_table", "fig_method_errors",
+           "methods_section", "estimation_table"]
 
 #: Columns of the methods table: store variable -> (column, statistic).
 METHOD_COLUMNS = {
@@ -49,11 +50,12 @@ def methods_table(ds) -> pd.DataFrame:
     labels = method_labels(ds)
     names = [str(n) for n in np.atleast_1d(ds["method_name"].values)]
     ok = ok_mask(ds)
+    errors = method_error_text(ds)  # a method that failed on an ok case does not count it
     rows = []
     for i, level in enumerate(levels(ds)):
         for m, label in enumerate(labels):
             row = {"uncertainty": level_label(level), "method": label, "infer method": names[m],
-                   "ok": int(ok[i].sum()) - _failed_count(ds, i, m, ok)}
+                   "ok": int(ok[i].sum()) - (0 if errors is None else int(np.sum(errors[m, i][ok[i]] != "")))}
             for name, (column, how) in METHOD_COLUMNS.items():
                 v = _values(ds, name, i, m, ok) if name in ds else np.array([])
                 if how == "median_iqr":
@@ -69,11 +71,6 @@ def methods_table(ds) -> pd.DataFrame:
                     row[column] = float(np.median(v)) if v.size else np.nan
             rows.append(row)
     return pd.DataFrame(rows)
-
-
-def _failed_count(ds: xr.Dataset, i: int, m: int, ok: np.ndarray) -> int:
-    errors = method_error_text(ds)
-    return 0 if errors is None else int(np.sum(errors[m, i][ok[i]] != ""))
 
 
 def method_failures(ds) -> pd.DataFrame:
