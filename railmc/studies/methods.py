@@ -22,7 +22,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from ..inference.estimate import check_method_options
+from ..inference.estimate import LS_CHANNEL, check_method_options
 from ..inference.uncertainty import check_properties
 from ..model.vehicle import CHANNELS
 from ..params import ENDS, EVALUATORS, LS_SOLVERS, METHODS, REGULARISATIONS, CEParams, LSParams
@@ -175,7 +175,7 @@ def resolve_variants(entries, tables: dict[str, MethodSpec], *, ce: dict, evalua
             options["evaluator"] = given.get("evaluator", evaluator)
         elif spec.method == "least_squares":
             options["ls"] = LSParams(**{**ls, **given.get("ls", {})})
-            options["channels"] = list(given.get("channels") or channels or ["bogie_acceleration"])
+            options["channels"] = list(given.get("channels") or channels or [LS_CHANNEL])
             for key in ("ends", "regularisation", "noise_level", "solver", "estimate"):
                 if key in given:
                     options[key] = given[key]
