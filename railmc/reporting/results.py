@@ -12,7 +12,7 @@ import numpy as np
 import xarray as xr
 
 from ..errors import StoreError
-from ..studies.store import STORE_VERSION
+from ..studies.store import check_store_version
 
 #: Variables a railmc store must hold for the analysis.
 REQUIRED = ("status", "error", "n_tests", "ssd_error", "inferred_profile", "actual_profile", "property_value")
@@ -37,12 +37,7 @@ def as_results(store, *, all_methods: bool = False) -> xr.Dataset:
         return _primary(open_results(store), all_methods)
     if not isinstance(store, xr.Dataset):
         raise StoreError(f"expected a railmc store (path or xarray.Dataset), got {type(store).__name__}")
-    version = store.attrs.get("railmc_store_version")
-    if version is None:
-        raise StoreError("the Dataset is not a railmc store (no railmc_store_version attribute)")
-    if version != STORE_VERSION:
-        raise StoreError(f"the Dataset is a railmc store of version {version}; this railmc reads version "
-                         f"{STORE_VERSION}")
+    check_store_version(store, "the Dataset")
     missing = [name for name in REQUIRED if name not in store.variables]
     if missing:
         raise StoreError(f"the Dataset is not a complete railmc store: missing {missing}")

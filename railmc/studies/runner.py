@@ -172,7 +172,7 @@ def _check_target(path: Path, resume: bool, overwrite: bool) -> None:
                      if stale is not None else "")
             raise StoreError(f"{path} exists{extra}: continue it with --resume, or replace it with --overwrite")
         if overwrite:
-            _store.open_results(path)  # only ever replace a railmc store
+            _store.check_replaceable(path)
 
 
 def run_study(study: Study, client=None, *, scheduler: str | None = None, workers: int | None = None,

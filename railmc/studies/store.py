@@ -33,7 +33,8 @@ from ..provenance import provenance
 
 __all__ = ["STORE_VERSION", "STATUS", "METHOD_SCALARS", "METHOD_SERIES", "CASE_SCALARS", "CASE_SERIES", "LOCK_SUFFIX",
            "StoreLock", "lock_path", "read_lock", "check_unlocked", "store_lock", "create_store", "CaseWriter",
-           "open_results", "count_status", "method_record", "recorded_channels"]
+           "open_results", "check_replaceable", "store_version", "check_store_version", "count_status",
+           "method_record", "failed_method_record", "method_error_text", "recorded_channels"]
 
 STORE_VERSION = 2
 STATUS = ("unused", "pending", "ok", "failed")
@@ -320,7 +321,7 @@ def create_store(path, study, clean: xr.Dataset, *, overwrite: bool = False, per
     if path.exists():
         if not overwrite:
             raise StoreError(f"{path} exists: continue it with --resume, or replace it with --overwrite")
-        open_results(path)  # only ever replace a railmc store
+        check_replaceable(path)
     template = _template(study, clean, perturbation)
     encoding = {"status": {"chunks": (1, 1)}, "error": {"chunks": (1, 1)},
                 "method_error": {"chunks": (template.sizes["method"], 1, 1)}}
@@ -382,18 +383,39 @@ def count_status(path) -> dict[str, int]:
     return {name: int((status == name).sum()) for name in STATUS if name != "unused"}
 
 
-def open_results(path) -> xr.Dataset:
-    """Open a study's store as an xarray Dataset (lazily, through Dask)."""
-    path = Path(path)
+def store_version(ds: xr.Dataset, what: str) -> int:
+    """The ``railmc_store_version`` of a Dataset; StoreError, naming it as ``what``, if it has none."""
+    version = ds.attrs.get("railmc_store_version")
+    if version is None:
+        raise StoreError(f"{what} is not a railmc store (no railmc_store_version attribute)")
+    return version
+
+
+def check_store_version(ds: xr.Dataset, what: str) -> None:
+    """Refuse, naming the Dataset as ``what``, anything but a railmc store of this version."""
+    version = store_version(ds, what)
+    if version != STORE_VERSION:
+        raise StoreError(f"{what} is a railmc store of version {version}; this railmc reads version {STORE_VERSION}")
+
+
+def _open_store(path: Path) -> xr.Dataset:
     if not path.exists():
         raise StoreError(f"no such store: {str(path)!r}")
     try:
-        ds = xr.open_zarr(path, consolidated=False)
+        return xr.open_zarr(path, consolidated=False)
     except Exception as exc:  # zarr raises several kinds for a non-store
         raise StoreError(f"{path} is not a railmc store ({type(exc).__name__}: {exc})") from None
-    version = ds.attrs.get("railmc_store_version")
-    if version is None:
-        raise StoreError(f"{path} is not a railmc store (no railmc_store_version attribute)")
-    if version != STORE_VERSION:
-        raise StoreError(f"{path} is a railmc store of version {version}; this railmc reads version {STORE_VERSION}")
+
+
+def check_replaceable(path) -> None:
+    """Refuse to replace ``path`` unless it is a railmc store, of this version or an older one."""
+    path = Path(path)
+    store_version(_open_store(path), str(path))
+
+
+def open_results(path) -> xr.Dataset:
+    """Open a study's store as an xarray Dataset (lazily, through Dask)."""
+    path = Path(path)
+    ds = _open_store(path)
+    check_store_version(ds, str(path))
     return ds

@@ -14,7 +14,7 @@ import xarray as xr
 from railmc import StoreError, StoreLockedError, open_results, run_study
 from railmc.cli import main
 from railmc.studies.spec import study_from_dict
-from railmc.studies.store import StoreLock, lock_path, read_lock, store_lock
+from railmc.studies.store import STORE_VERSION, StoreLock, lock_path, read_lock, store_lock
 
 COMPARED = ("inferred_profile", "measured_acceleration", "ssd_error", "rms_error", "property_value")
 
@@ -79,6 +79,24 @@ def test_existing_store_refused_and_other_study_not_resumed(tiny_study, tiny_sto
         open_results(tmp_path)
     with pytest.raises(ValueError, match="--resume and --overwrite"):
         run_study(tiny_study, dask_client, out=tiny_store, resume=True, overwrite=True)
+
+
+def test_a_store_of_an_older_version_is_replaced_with_overwrite_only(tiny_study, tiny_store, tmp_path, dask_client):
+    import zarr
+
+    old = copy_store(tiny_store, tmp_path / "old.zarr")
+    zarr.open_group(str(old), mode="r+").attrs["railmc_store_version"] = STORE_VERSION - 1
+    with pytest.raises(StoreError, match=f"of version {STORE_VERSION - 1}"):
+        open_results(old)
+    with pytest.raises(StoreError, match="exists.*--overwrite"):
+        run_study(tiny_study, dask_client, out=old)
+    run_study(tiny_study, dask_client, out=old, overwrite=True)
+    assert open_results(old).attrs["railmc_store_version"] == STORE_VERSION
+    # anything else is never replaced
+    (tmp_path / "other.zarr").mkdir()
+    with pytest.raises(StoreError, match="not a railmc store"):
+        run_study(tiny_study, dask_client, out=tmp_path / "other.zarr", overwrite=True)
+    assert (tmp_path / "other.zarr").is_dir()
 
 
 def dead_pid() -> int:
