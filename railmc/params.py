@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 __all__ = [
     "GRAVITY", "THETA_STABLE", "METHODS", "REGULARISATIONS", "ENDS", "LS_SOLVERS", "EVALUATORS", "SIMULATION_METHODS", "INTEGRATORS", "CONTACT_LAWS", "AUTO_TRACK_WINDOW", "VehicleParams", "TrackParams", "ContactParams", "SimulationParams",
-    "CEParams", "LSParams", "parameter_info", "check_fraction",
+    "CEParams", "LSParams", "SpeedProfile", "SPEED_AXES", "parameter_info", "check_fraction",
 ]
 
 #: Standard gravity (m/s^2).
@@ -49,13 +49,80 @@ CONTACT_LAWS = ("linear", "hertz")
 AUTO_TRACK_WINDOW = {"wilson": 70.0, "newmark": 120.0}
 
 
+#: What a :class:`SpeedProfile` gives the speed over: the time from the run's start, or the position.
+SPEED_AXES = ("time", "position")
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """A vehicle speed that varies along a run: linear between knots, held beyond the last.
+
+    Parameters
+    ----------
+    over : {"time", "position"}
+        ``"time"``: ``at`` are seconds from the run's start; ``"position"``: metres of the
+        leading wheel in the profile's frame (0 at the profiled section's start).
+    at : sequence of float
+        The knots, strictly increasing (s or m).
+    speed : sequence of float
+        The speed at each knot (m/s), every one > 0: a stop has no place in a run (a
+        recording with stops is cut into pieces, see :func:`railmc.read_recording`).
+    """
+
+    over: str
+    at: tuple
+    speed: tuple
+
+    def __post_init__(self) -> None:
+        if self.over not in SPEED_AXES:
+            raise ValueError(f"SpeedProfile.over must be one of {list(SPEED_AXES)}, got {self.over!r}")
+        for name in ("at", "speed"):
+            values = getattr(self, name)
+            if isinstance(values, (str, bytes)) or not hasattr(values, "__len__"):
+                raise TypeError(f"SpeedProfile.{name} must be a sequence of numbers, got {values!r}")
+            try:
+                array = [float(v) for v in values]
+            except (TypeError, ValueError):
+                raise TypeError(f"SpeedProfile.{name} must be a sequence of numbers, got {values!r}") from None
+            if not all(math.isfinite(v) for v in array):
+                raise ValueError(f"SpeedProfile.{name} must be finite")
+            object.__setattr__(self, name, tuple(array))
+        if len(self.at) != len(self.speed) or not self.at:
+            raise ValueError(f"SpeedProfile needs as many speeds as knots (at least one), got {len(self.at)} knots "
+                             f"and {len(self.speed)} speeds")
+        if any(b <= a for a, b in zip(self.at, self.at[1:])):
+            raise ValueError("SpeedProfile.at must be strictly increasing")
+        if min(self.speed) <= 0:
+            raise ValueError(f"SpeedProfile.speed must be > 0 m/s everywhere, got a minimum of {min(self.speed)!r}")
+
+    @classmethod
+    def from_kmh(cls, over: str, at, speed_kmh) -> "SpeedProfile":
+        """Build with the speeds given in km/h."""
+        return cls(over, tuple(at), tuple(float(v) / 3.6 for v in speed_kmh))
+
+    def speed_at(self, values):
+        """The speed (m/s) at times or positions (as ``over`` says), linear between knots."""
+        import numpy as np
+
+        return np.interp(np.asarray(values, dtype=float), self.at, self.speed)
+
+    @property
+    def minimum(self) -> float:
+        return min(self.speed)
+
+    @property
+    def maximum(self) -> float:
+        return max(self.speed)
+
+
 def _param(default, unit: str, doc: str, *, low: float | None = None, low_open: bool = False,
            high: float | None = None, high_open: bool = False, integer: bool = False,
-           choices: tuple[str, ...] | None = None, optional: bool = False, keywords: tuple[str, ...] = ()):
+           choices: tuple[str, ...] | None = None, optional: bool = False, keywords: tuple[str, ...] = (),
+           speed_profile: bool = False):
     """A dataclass field with its unit, description and allowed range in the metadata."""
     return field(default=default, metadata=dict(unit=unit, doc=doc, low=low, low_open=low_open, high=high,
                                                 high_open=high_open, integer=integer, choices=choices,
-                                                optional=optional, keywords=keywords))
+                                                optional=optional, keywords=keywords, speed_profile=speed_profile))
 
 
 def _range_text(meta) -> str:
@@ -77,6 +144,14 @@ class _Params:
             if value is None and meta.get("optional"):
                 continue
             if isinstance(value, str) and value in meta.get("keywords", ()):
+                continue
+            if meta.get("speed_profile") and isinstance(value, (SpeedProfile, Mapping)):
+                if isinstance(value, Mapping):
+                    unknown = sorted(set(value) - {"over", "at", "speed"})
+                    if unknown:
+                        raise ValueError(f"{name}.{f.name}: unknown SpeedProfile field(s) {unknown}; allowed: "
+                                         "['at', 'over', 'speed']")
+                    object.__setattr__(self, f.name, SpeedProfile(**value))
                 continue
             if meta.get("choices"):
                 if value not in meta["choices"]:
@@ -244,7 +319,8 @@ class SimulationParams(_Params):
     ``"full"`` or None meshes the whole track (the model specification's literal layout).
     """
 
-    speed: float = _param(150.0 / 3.6, "m/s", "constant vehicle speed", **_NONNEG)
+    speed: "float | SpeedProfile" = _param(150.0 / 3.6, "m/s", "vehicle speed: a constant, or a SpeedProfile over time "
+                                           "or position", speed_profile=True, **_NONNEG)
     dt: float = _param(0.002, "s", "time step = scan interval", **_POS)
     theta: float = _param(1.420815, "-", "Wilson-theta factor", low=THETA_STABLE)
     lead_in: float = _param(30.0, "m", "flat track before the profiled section", **_POS)
@@ -267,13 +343,24 @@ class SimulationParams(_Params):
         return cls(speed=speed_kmh / 3.6, **kwargs)
 
     @property
+    def varies(self) -> bool:
+        """Whether the speed is a :class:`SpeedProfile` rather than a constant."""
+        return isinstance(self.speed, SpeedProfile)
+
+    @property
+    def reference_speed(self) -> float:
+        """The constant speed (m/s), or a speed profile's lowest: the one that sets the profile grid."""
+        return self.speed.minimum if self.varies else self.speed
+
+    @property
     def speed_kmh(self) -> float:
-        return self.speed * 3.6
+        """The constant speed in km/h (a speed profile's lowest)."""
+        return self.reference_speed * 3.6
 
     @property
     def scan_spacing(self) -> float:
-        """Distance (m) travelled between scans."""
-        return self.speed * self.dt
+        """Distance (m) between the profile's grid points: travelled per scan at the (lowest) speed."""
+        return self.reference_speed * self.dt
 
     @property
     def window_length(self) -> float | None:

@@ -96,7 +96,7 @@ class PreparedRun:
 
     layout: RunLayout
     model: VTIModel
-    elevations: np.ndarray  # (n_scans,) m at the scan grid
+    elevations: np.ndarray  # (n_grid,) m at the profile grid (the scans at a constant speed)
     x_start: float  # profile-frame x of the profiled section's start
 
     @property
@@ -110,10 +110,10 @@ def prepare_run(profile: xr.DataArray, vehicle, track, contact, sim, duration=No
     layout = RunLayout.build(length, vehicle, track, sim, duration)
     n_dof = 4 * (layout.n_elements + 1) + 10
     # outputs and elevations per scan; matrices, factor and inverse-column cache per DOF
-    check_memory(200.0 * layout.n_scans + 800.0 * n_dof, f"a run over {length:g} m of profile")
-    xi = layout.scan_x
+    check_memory(200.0 * layout.n_scans + 8.0 * layout.n_grid + 800.0 * n_dof, f"a run over {length:g} m of profile")
+    xi = layout.grid_x
     inside = (xi >= -1e-12) & (xi <= length + 1e-12)
-    elev = np.zeros(layout.n_scans)
+    elev = np.zeros(layout.n_grid)
     tapered = profile.values * taper_window(x - x_start, length, sim.taper_length)
     elev[inside] = np.interp(xi[inside], x - x_start, tapered)
     return PreparedRun(layout, VTIModel(layout, vehicle, track, contact, sim), elev, x_start)
@@ -127,7 +127,10 @@ def simulate(profile, *, vehicle: VehicleParams | None = None, track: TrackParam
 
     The profile is laid between flat lead-in and lead-out track, tapered in and out over
     ``sim.taper_length``, sampled at the leading wheel's scan positions (linear between
-    them); the run starts from the static equilibrium of the coupled system.
+    them); the run starts from the static equilibrium of the coupled system. At a speed
+    that varies (``sim.speed`` a :class:`railmc.params.SpeedProfile`) the scans stay ``dt``
+    apart in time, the leading wheel's positions follow the speed, and the profile is
+    sampled on a grid of the distance per scan at the lowest speed.
 
     Parameters
     ----------
@@ -145,7 +148,8 @@ def simulate(profile, *, vehicle: VehicleParams | None = None, track: TrackParam
     xarray.Dataset
         Over dim ``scan`` (coords ``x``: leading wheel position in the profile's frame, m;
         ``time``, s) and ``wheel``: ``bogie_acceleration`` and ``body_acceleration``
-        (m/s^2), ``profile`` (m, under the leading wheel), ``contact_force`` (N).
+        (m/s^2), ``profile`` (m, under the leading wheel), ``speed`` (m/s),
+        ``contact_force`` (N).
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -200,11 +204,20 @@ def simulation_dataset(run: PreparedRun, acc, force, method: str) -> xr.Dataset:
     first = lay.profile_scans
     channels = {name: ("scan", acc[:, RECORDED_DOFS.index(dof)], {"units": units, "long_name": long_name})
                 for name, (dof, units, long_name) in CHANNELS.items()}
+    sim = model.sim
+    times = sim.dt * np.arange(n)
+    if lay.varies:
+        under_lead = np.interp(lay.scan_x, lay.grid_x, run.elevations, left=0.0, right=0.0)
+        speed = sim.speed.speed_at(times if sim.speed.over == "time" else lay.scan_x)
+    else:
+        under_lead = run.elevations
+        speed = np.full(n, sim.speed)
     out_of_contact = (force <= 0).mean(axis=0) if model.hertz else np.zeros(4)
     ds = xr.Dataset(
         {
             **channels,
-            "profile": ("scan", run.elevations, {"units": "m", "long_name": "rail elevation under the leading wheel"}),
+            "profile": ("scan", under_lead, {"units": "m", "long_name": "rail elevation under the leading wheel"}),
+            "speed": ("scan", speed, {"units": "m s-1", "long_name": "vehicle speed"}),
             "contact_force": (("scan", "wheel"), force, {"units": "N", "long_name": "wheel-rail contact force (compression positive)",
                                                           "computed_as": CONTACT_FORCE_READING}),
             "contact_loss": ("wheel", out_of_contact, {"units": "1", "long_name": "fraction of scans out of contact"}),
@@ -212,7 +225,7 @@ def simulation_dataset(run: PreparedRun, acc, force, method: str) -> xr.Dataset:
         coords={
             "scan": ("scan", np.arange(n)),
             "x": ("scan", run.scan_x, {"units": "m", "long_name": "leading wheel position"}),
-            "time": ("scan", model.sim.dt * np.arange(n), {"units": "s", "long_name": "time"}),
+            "time": ("scan", times, {"units": "s", "long_name": "time"}),
             "wheel": ("wheel", np.arange(1, 5)),
             "wheel_offset": ("wheel", np.asarray(lay.wheel_offsets), {"units": "m", "long_name": "distance behind the leading wheel"}),
         },
@@ -224,6 +237,7 @@ def simulation_dataset(run: PreparedRun, acc, force, method: str) -> xr.Dataset:
             "track_length": lay.n_full_elements * lay.element_length,
             "track_window": lay.n_elements * lay.element_length,
             "profile_start": run.x_start,
+            "grid_spacing": lay.dx,
             "first_profile_scan": int(first[0]) if first.size else -1,
             "last_profile_scan": int(first[-1]) if first.size else -1,
             "min_contact_force": float(force.min()),

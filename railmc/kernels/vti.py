@@ -88,6 +88,40 @@ def window_origin(x_lead, ahead, element_length, n_window, n_full):
 
 
 @kernel
+def _lead(x0_track, dx, lead_track, s, t):
+    """Leading wheel position on the track (m) at fractional scan ``s + t`` (``0 <= t <= 1``).
+
+    At a constant speed (``lead_track`` empty) ``x0_track + (s + t) dx``; otherwise linear
+    between the positions ``lead_track`` gives at every scan.
+    """
+    if lead_track.shape[0] == 0:
+        return x0_track + (s + t) * dx
+    if t == 0.0:
+        return lead_track[s]
+    return lead_track[s] + t * (lead_track[s + 1] - lead_track[s])
+
+
+@kernel
+def _wheel_grid(x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac, s, t, base, frac):
+    """Where each wheel reads the profile at fractional scan ``s + t``: grid point ``base[j] + frac[j]``.
+
+    At a constant speed the grid points are the scans (the wheels stand whole and
+    fractional scans behind the leading one); otherwise each wheel's position over the grid.
+    """
+    if lead_track.shape[0] == 0:
+        for j in range(4):
+            base[j] = s - wheel_offset_int[j]
+            frac[j] = t - wheel_offset_frac[j]
+        return
+    lead = _lead(x0_track, dx, lead_track, s, t)
+    for j in range(4):
+        g = (lead - wheel_offsets[j] - x0_track) / dx
+        b = int(math.floor(g))
+        base[j] = b
+        frac[j] = g - b
+
+
+@kernel
 def _elevation(elev, c, base, t, grid_offset):
     """Elevation of candidate ``c`` at fractional scan ``base + t`` (``-1 < t <= 1``), linear between scans."""
     if t > 0.0:
@@ -247,7 +281,7 @@ def _shift_window(u, v, a, nt, k_nodes, node_static):
 
 @kernel
 def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
-            x0_track, dx, wheel_offsets, wheel_offset_int, wheel_offset_frac,
+            x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac,
             element_length, n_elements, n_full_elements, window_ahead, node_static, end_loads,
             m_offsets, m_diagonals, c_offsets, c_diagonals,
             chol_ab, chol_diag_inv, column_cache, cache_owner,
@@ -263,10 +297,14 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
     comp : (n_cand, 4) float64
         Each wheel's contact compression (m) at ``start_scan``; updated in place.
     elev : (n_cand, n_grid) float64
-        Profile elevations (m) at the leading wheel's scan positions; column 0 is scan
-        ``grid_offset``; scans before it read 0.
+        Profile elevations (m) at the grid points (the leading wheel's scan positions at a
+        constant speed); column 0 is grid point ``grid_offset``; points before it read 0.
     x0_track, dx : float
-        Leading wheel position on the full track (m) at scan 0, and distance per scan (m).
+        Leading wheel position on the full track (m) at scan 0, and distance per scan (m)
+        at a constant speed: grid point ``i`` lies at ``x0_track + i dx``.
+    lead_track : (n_scans,) or (0,) float64
+        At a varying speed, the leading wheel's track position (m) at every scan (linear
+        between scans); empty at a constant speed.
     wheel_offsets : (4,) float64
         Distance (m) of each wheel behind the leading wheel.
     wheel_offset_int, wheel_offset_frac : (4,) int64, float64
@@ -339,13 +377,17 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
     J = np.empty((4, 4))
     Jinv = np.empty((4, 4))
     inv_k = 1.0 / k_hertz
+    base0 = np.empty(4, dtype=np.int64)
+    base1 = np.empty(4, dtype=np.int64)
+    frac0 = np.empty(4)
+    frac1 = np.empty(4)
 
-    origin = window_origin(x0_track + start_scan * dx, window_ahead, element_length, n_elements,
-                           n_full_elements)
+    origin = window_origin(_lead(x0_track, dx, lead_track, start_scan, 0.0), window_ahead, element_length,
+                           n_elements, n_full_elements)
     for step in range(n_steps):
         s = start_scan + step
-        new_origin = window_origin(x0_track + (s + 1) * dx, window_ahead, element_length, n_elements,
-                                   n_full_elements)
+        new_origin = window_origin(_lead(x0_track, dx, lead_track, s + 1, 0.0), window_ahead, element_length,
+                                   n_elements, n_full_elements)
         if new_origin != origin:
             _shift_window(u, v, a, nt, new_origin - origin, node_static)
             origin = new_origin
@@ -360,10 +402,14 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
         for sub in range(substeps):
             t1 = (sub + 1.0) / substeps  # the sub-step ends at fractional scan s + t1
             t0 = sub / substeps
-            _couplings(x0_track + (s + t1) * dx - origin * element_length, wheel_offsets, element_length,
-                       n_elements, ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
+            _couplings(_lead(x0_track, dx, lead_track, s, t1) - origin * element_length, wheel_offsets,
+                       element_length, n_elements, ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
             if law == LAW_LINEAR:
                 _invert4(S, Sinv)
+            _wheel_grid(x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac, s, t0,
+                        base0, frac0)
+            _wheel_grid(x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac, s, t1,
+                        base1, frac1)
 
             # effective load without the contact: F^ = g + M (c1 u + c2 v + ca a) + C (c3 u + cb v + cc a)
             for c in range(nc):
@@ -394,9 +440,8 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
                 # irregularity under the wheels at the equations' time: the profile's values at the
                 # sub-step's start and end, blended by theta as Wilson-theta blends the loads
                 for j in range(4):
-                    base = s - wheel_offset_int[j]
-                    r0 = _elevation(elev, c, base, t0 - wheel_offset_frac[j], grid_offset)
-                    r1 = _elevation(elev, c, base, t1 - wheel_offset_frac[j], grid_offset)
+                    r0 = _elevation(elev, c, base0[j], frac0[j], grid_offset)
+                    r1 = _elevation(elev, c, base1[j], frac1[j], grid_offset)
                     r_tau[c, j] = r0 + theta * (r1 - r0)
 
             band_cholesky_solve_rows(ab, dinv, y, yt)
@@ -467,8 +512,8 @@ def _elevation_adjoint(grad, c, base, t, grid_offset, value):
 
 
 @kernel
-def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
-                x0_track, dx, wheel_offsets, wheel_offset_int, wheel_offset_frac,
+def vti_adjoint(ybar, grad, state_adjoint, grid_offset, start_scan, n_steps,
+                x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac,
                 element_length, n_elements, n_full_elements, window_ahead,
                 m_offsets, m_diagonals, c_offsets, c_diagonals,
                 chol_ab, chol_diag_inv, column_cache, cache_owner,
@@ -485,7 +530,10 @@ def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
     ybar : (n_cand, n_steps, n_rec) float64
         Weights of the recorded accelerations at scans ``start_scan + 1 ..``.
     grad : (n_cand, n_grid) float64
-        Accumulates ``G^T ybar`` over the elevations, column 0 at scan ``grid_offset``.
+        Accumulates ``G^T ybar`` over the elevations, column 0 at grid point ``grid_offset``.
+    state_adjoint : (n_cand, n_dof) float64
+        Set to the adjoint of the displacement at ``start_scan``: the transpose of the map
+        from a start displacement (at rest) to the recorded accelerations, applied to ``ybar``.
     Others
         As for :func:`vti_run` (the same layout, matrices and scheme).
     """
@@ -511,10 +559,15 @@ def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
     Sinv = np.empty((4, 4))
     Hm = np.empty((4, 4))
     inv_k = 1.0 / k_hertz
+    base0 = np.empty(4, dtype=np.int64)
+    base1 = np.empty(4, dtype=np.int64)
+    frac0 = np.empty(4)
+    frac1 = np.empty(4)
 
     for step in range(n_steps - 1, -1, -1):
         s = start_scan + step
-        origin = window_origin(x0_track + (s + 1) * dx, window_ahead, element_length, n_elements, n_full_elements)
+        origin = window_origin(_lead(x0_track, dx, lead_track, s + 1, 0.0), window_ahead, element_length,
+                               n_elements, n_full_elements)
         k = step_matrix[s + 1]
         co = coefficients[k]
         hs, theta, c1, c2, ca, c3, cb, cc, beta = co[0], co[1], co[2], co[3], co[4], co[5], co[6], co[7], co[8]
@@ -530,9 +583,13 @@ def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
         for sub in range(substeps - 1, -1, -1):
             t1 = (sub + 1.0) / substeps
             t0 = sub / substeps
-            _couplings(x0_track + (s + t1) * dx - origin * element_length, wheel_offsets, element_length,
-                       n_elements, ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
+            _couplings(_lead(x0_track, dx, lead_track, s, t1) - origin * element_length, wheel_offsets,
+                       element_length, n_elements, ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
             _invert4(S, Sinv)
+            _wheel_grid(x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac, s, t0,
+                        base0, frac0)
+            _wheel_grid(x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac, s, t1,
+                        base1, frac1)
             for c in range(nc):
                 ubc, vbc, abc = ub[c], vb[c], ab_[c]
                 # v' = v + h (a' + a) / 2 and u' = u + h v + h^2 (beta a' + (1/2 - beta) a)
@@ -570,9 +627,8 @@ def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
                     fbv[c, i] = acc_v
                 # the irregularity's share: r_tau = (1 - theta) r0 + theta r1 under each wheel
                 for j in range(4):
-                    base = s - wheel_offset_int[j]
-                    _elevation_adjoint(grad, c, base, t0 - wheel_offset_frac[j], grid_offset, (1.0 - theta) * bb[c, j])
-                    _elevation_adjoint(grad, c, base, t1 - wheel_offset_frac[j], grid_offset, theta * bb[c, j])
+                    _elevation_adjoint(grad, c, base0[j], frac0[j], grid_offset, (1.0 - theta) * bb[c, j])
+                    _elevation_adjoint(grad, c, base1[j], frac1[j], grid_offset, theta * bb[c, j])
             # y = K0^-1 F: the transposed solve (K0 is symmetric)
             band_cholesky_solve_rows(ab, dinv, fb, ft)
             for c in range(nc):
@@ -596,7 +652,8 @@ def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
                     vbc[i] += c2 * pb[i] + cb * qb[i]
                     abc[i] += ca * pb[i] + cc * qb[i]
         # the window's move before this step: the kept nodes' adjoints go back where they came from
-        previous = window_origin(x0_track + s * dx, window_ahead, element_length, n_elements, n_full_elements)
+        previous = window_origin(_lead(x0_track, dx, lead_track, s, 0.0), window_ahead, element_length, n_elements,
+                                 n_full_elements)
         if previous != origin:
             shift = 4 * (origin - previous)
             keep = max(0, nt - shift)
@@ -605,3 +662,6 @@ def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
                     row = X[c]
                     for i in range(nt - 1, -1, -1):
                         row[i] = row[i - shift] if i >= shift and i - shift < keep else 0.0
+    for c in range(nc):
+        for i in range(n_dof):
+            state_adjoint[c, i] = ub[c, i]

@@ -200,17 +200,27 @@ class VTIModel:
 
     def _check_run(self, n_grid: int, start_scan: int, n_steps: int, grid_offset: int) -> None:
         lay = self.layout
-        need = start_scan + n_steps - grid_offset + 1
+        if lay.varies:
+            need = int(math.floor(lay.grid_position(start_scan + n_steps) + 1e-9)) + 2 - grid_offset
+        else:
+            need = start_scan + n_steps - grid_offset + 1
         if n_grid < need:
             raise ValueError(f"elevations cover {n_grid} scans, the run needs {need}")
         if start_scan + n_steps > lay.n_scans - 1 and lay.dx > 0:
             raise ValueError(f"run to scan {start_scan + n_steps} leaves the layout's {lay.n_scans} scans")
 
-    def _kernel_layout(self):
+    @cached_property
+    def _kernel_layout_arrays(self):
         lay = self.layout
-        oi, of = lay.wheel_offset_scans()
-        return (lay.x0_track, lay.dx, np.asarray(lay.wheel_offsets, dtype=np.float64), oi, of, lay.element_length,
-                lay.n_elements, lay.n_full_elements, lay.window_ahead)
+        if lay.varies:
+            oi, of = np.zeros(4, dtype=np.int64), np.zeros(4)
+        else:
+            oi, of = lay.wheel_offset_scans()
+        return (lay.x0_track, lay.dx, lay.kernel_motion, np.asarray(lay.wheel_offsets, dtype=np.float64), oi, of,
+                lay.element_length, lay.n_elements, lay.n_full_elements, lay.window_ahead)
+
+    def _kernel_layout(self):
+        return self._kernel_layout_arrays
 
     def run(self, u, v, a, comp, elevations, start_scan: int, n_steps: int, grid_offset: int = 0, *,
             homogeneous: bool = False):
@@ -237,24 +247,29 @@ class VTIModel:
             int(self.sim.substeps), LAW_HERTZ if self.hertz else LAW_LINEAR, self.k_hertz, self.contact.G,
             0.0 if zero else self.compression_offset, self.record_dofs)
 
-    def linear_response(self, elevations, start_scan: int, n_steps: int, grid_offset: int = 0) -> np.ndarray:
+    def linear_response(self, elevations, start_scan: int, n_steps: int, grid_offset: int = 0,
+                        start_displacement=None) -> np.ndarray:
         """``G x``: the recorded accelerations (n_cand, n_steps, 6) due to the elevations alone.
 
         A homogeneous run from rest at ``start_scan`` (see :meth:`run`); linear contact only.
+        ``start_displacement`` (n_cand, n_dof), default zero, is where the run starts from
+        (at rest), in the window of ``start_scan``.
         """
         self._refuse_nonlinear("linear_response")
         elevations = np.atleast_2d(elevations)
         nc = elevations.shape[0]
-        U = np.zeros((nc, self.n_dof))
+        U = np.zeros((nc, self.n_dof)) if start_displacement is None else np.array(start_displacement, dtype=float)
         acc, _ = self.run(U, np.zeros_like(U), np.zeros_like(U), np.zeros((nc, 4)), elevations, start_scan,
                           n_steps, grid_offset, homogeneous=True)
         return acc
 
-    def adjoint_response(self, weights, start_scan: int, n_steps: int, grid_offset: int, n_grid: int) -> np.ndarray:
+    def adjoint_response(self, weights, start_scan: int, n_steps: int, grid_offset: int, n_grid: int, *,
+                         with_start: bool = False):
         """``G^T y``: the transpose of :meth:`linear_response` (see :func:`railmc.kernels.vti_adjoint`).
 
         ``weights`` (n_cand, n_steps, 6) weigh the recorded accelerations at scans
-        ``start_scan + 1 ..``; returns (n_cand, n_grid) over the elevations from ``grid_offset``.
+        ``start_scan + 1 ..``; returns (n_cand, n_grid) over the elevations from ``grid_offset``,
+        and with ``with_start`` also the transpose for the start displacement, (n_cand, n_dof).
         """
         self._refuse_nonlinear("adjoint_response")
         weights = np.ascontiguousarray(weights, dtype=np.float64)
@@ -263,13 +278,47 @@ class VTIModel:
         self._check_run(n_grid, start_scan, n_steps, grid_offset)
         f = self.fast_arrays
         grad = np.zeros((weights.shape[0], int(n_grid)))
+        start = np.zeros((weights.shape[0], self.n_dof))
         lay = self._kernel_layout()
-        vti_adjoint(weights, grad, int(grid_offset), int(start_scan), int(n_steps), *lay,
+        vti_adjoint(weights, grad, start, int(grid_offset), int(start_scan), int(n_steps), *lay,
                     f["m_offsets"], f["m_diagonals"], f["c_offsets"], f["c_diagonals"],
                     f["chol_ab"], f["chol_diag_inv"], f["column_cache"], f["cache_owner"], f["mv"], f["cv"],
                     f["av0_inv"], f["coefficients"], self._step_matrix, int(self.sim.substeps), self.k_hertz,
                     self.record_dofs)
-        return grad
+        return (grad, start) if with_start else grad
+
+    def static_response(self, scan: int = 0) -> np.ndarray:
+        """``d u / d r`` (n_dof, 4): the static displacement per metre of elevation under each wheel at a scan.
+
+        The static equilibrium is affine in the wheels' elevations ``r``:
+        ``u = static_state(flat) + static_response() @ r`` (linear contact).
+        """
+        self._refuse_nonlinear("static_response")
+        _, _, K = self.global_matrices()
+        G = self.coupling(scan)
+        Kc = (K + self.k_hertz * (G @ G.T)).tocsc()
+        return np.column_stack([spla.spsolve(Kc, -self.k_hertz * G[:, [j]].toarray().ravel()) for j in range(4)])
+
+    def wheel_grid(self, scan: float) -> tuple[np.ndarray, np.ndarray]:
+        """Where each wheel reads the profile grid at a (fractional) scan: lower point ``i0`` and weight ``w1`` of the next.
+
+        The elevation under wheel j is ``(1 - w1[j]) elev[i0[j]] + w1[j] elev[i0[j] + 1]``, as the kernel reads it.
+        """
+        lay = self.layout
+        i0 = np.zeros(4, dtype=np.int64)
+        w = np.zeros(4)
+        if lay.varies:
+            for j in range(4):
+                p = lay.grid_position(scan, lay.wheel_offsets[j])
+                i0[j] = int(math.floor(p))
+                w[j] = p - i0[j]
+            return i0, w
+        oi, of = lay.wheel_offset_scans()
+        for j in range(4):
+            p = scan - oi[j] - of[j]
+            i0[j] = int(math.floor(p + 1e-12))
+            w[j] = p - i0[j] if p - i0[j] > 1e-12 else 0.0
+        return i0, w
 
     def _refuse_nonlinear(self, what: str) -> None:
         if self.hertz:
@@ -279,14 +328,12 @@ class VTIModel:
     def wheel_elevations(self, elevations: np.ndarray, scan: float) -> np.ndarray:
         """Elevation (m) under each wheel at a (fractional) scan, from elevations at the scan grid.
 
-        The profile is linear between scans; scans before 0 or past the grid read 0.
+        The profile is linear between grid points; points before 0 or past the grid read 0.
         """
-        oi, of = self.layout.wheel_offset_scans()
+        index, weight = self.wheel_grid(scan)
         out = np.zeros(4)
         for j in range(4):
-            p = scan - oi[j] - of[j]
-            i0 = int(math.floor(p + 1e-12))
-            w1 = p - i0 if p - i0 > 1e-12 else 0.0
+            i0, w1 = int(index[j]), float(weight[j])
             v0 = elevations[i0] if 0 <= i0 < elevations.size else 0.0
             v1 = elevations[i0 + 1] if 0 <= i0 + 1 < elevations.size else 0.0
             out[j] = (1 - w1) * v0 + w1 * v1

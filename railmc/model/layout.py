@@ -3,17 +3,53 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..kernels.vti import window_origin
-from ..params import SimulationParams, TrackParams, VehicleParams
+from ..params import SimulationParams, SpeedProfile, TrackParams, VehicleParams
 
-__all__ = ["RunLayout", "MIN_WINDOW_MARGIN"]
+__all__ = ["RunLayout", "MIN_WINDOW_MARGIN", "lead_positions"]
 
 #: Least track (m) a window keeps on either side of the car.
 MIN_WINDOW_MARGIN = 5.0
+
+
+#: Points per scan of the table a speed profile is integrated on.
+_MOTION_TABLE_DENSITY = 16
+
+
+def lead_positions(profile: SpeedProfile, first_x: float, dt: float, last_x: float) -> np.ndarray:
+    """Positions (m, profile frame) of the leading wheel at every scan of a run at a varying speed.
+
+    The run starts at ``first_x`` at time 0 and ends at the last scan before the leading
+    wheel passes ``last_x``. Over time the speed is linear between knots, so the position
+    is its exact integral (trapezoids on a table holding every knot); over position the
+    time is the integral of ``1 / v`` on a fine table (16 points per scan), inverted by
+    linear interpolation (an error below 1e-9 m for speeds that change by less than a
+    few m/s per scan).
+    """
+    span = last_x - first_x
+    if not span > 0:
+        return np.array([first_x])
+    slowest = profile.minimum
+    if profile.over == "time":
+        t_end = span / slowest + 2 * dt
+        t = np.union1d(np.linspace(0.0, t_end, int(math.ceil(t_end / dt)) * _MOTION_TABLE_DENSITY + 1),
+                       [a for a in profile.at if 0.0 < a < t_end])
+        v = profile.speed_at(t)
+        x = first_x + np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+        steps = np.arange(int(math.floor(t_end / dt)) + 1) * dt
+        positions = np.interp(steps, t, x)
+    else:
+        n_table = int(math.ceil(span / (slowest * dt))) * _MOTION_TABLE_DENSITY + 1
+        xs = np.union1d(np.linspace(first_x, last_x, n_table), [a for a in profile.at if first_x < a < last_x])
+        inv = 1.0 / profile.speed_at(xs)
+        t = np.concatenate([[0.0], np.cumsum(0.5 * (inv[1:] + inv[:-1]) * np.diff(xs))])
+        steps = np.arange(int(math.floor(t[-1] / dt)) + 1) * dt
+        positions = np.interp(steps, t, xs)
+    return positions[positions <= last_x + 1e-9]
 
 
 @dataclass(frozen=True)
@@ -28,6 +64,12 @@ class RunLayout:
     The model meshes ``n_elements`` elements: the whole track (``n_full_elements``) or a
     window of it that moves with the car by whole elements, keeping ``window_ahead`` m of
     track in front of the leading wheel (see :func:`railmc.kernels.window_origin`).
+
+    At a varying speed (``lead_x`` given: the leading wheel's position at every scan, the
+    scans ``dt`` apart in time) the profile is held on its own grid, ``first_x + i dx`` for
+    grid point ``i`` (``dx`` the distance per scan at the lowest speed), and each wheel
+    reads it linearly between grid points; between two scans the wheels move linearly. At
+    a constant speed the grid points are the scans.
     """
 
     profile_length: float
@@ -41,6 +83,7 @@ class RunLayout:
     wheel_offsets: tuple[float, float, float, float]
     n_full_elements: int
     window_ahead: float
+    lead_x: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     @classmethod
     def build(cls, profile_length: float, vehicle: VehicleParams, track: TrackParams,
@@ -60,11 +103,16 @@ class RunLayout:
                 f"SimulationParams.lead_out = {sim.lead_out} m must exceed the end clearance "
                 f"({sim.end_clearance} m)"
             )
+        lead_x = None
         if dx > 0:
             n_before = math.floor((sim.lead_in - need) / dx)
             first_x = -n_before * dx
             last_x = profile_length + sim.lead_out - sim.end_clearance
-            n_scans = math.floor((last_x - first_x) / dx + 1e-9) + 1
+            if sim.varies:
+                lead_x = lead_positions(sim.speed, first_x, sim.dt, last_x)
+                n_scans = lead_x.size
+            else:
+                n_scans = math.floor((last_x - first_x) / dx + 1e-9) + 1
         else:
             first_x = -(sim.lead_in - need)
             n_scans = 0
@@ -78,6 +126,8 @@ class RunLayout:
                     f"{(n_scans - 1) * sim.dt:.3f} s fit"
                 )
             n_scans = n_dur
+            if lead_x is not None:
+                lead_x = lead_x[:n_scans]
         if n_scans < 2:
             raise ValueError("the run has fewer than two scans: give a duration at zero speed")
         track_length = sim.lead_in + profile_length + sim.lead_out
@@ -93,25 +143,85 @@ class RunLayout:
                     f"({vehicle.length:.2f} m) needs at least {MIN_WINDOW_MARGIN} m of track on either side")
             ahead = margin
         return cls(float(profile_length), sim.lead_in, sim.lead_out, dx, first_x, int(n_scans),
-                   int(n_window), track.Ls, vehicle.wheel_offsets, int(n_full), ahead)
+                   int(n_window), track.Ls, vehicle.wheel_offsets, int(n_full), ahead, lead_x)
 
     def with_grid(self, first_x: float, n_scans: int) -> "RunLayout":
         """The same track with another scan grid (e.g. a measurement's), checked to fit."""
+        if self.varies:
+            if not (math.isclose(first_x, self.first_x, abs_tol=1e-9) and n_scans == self.n_scans):
+                raise ValueError("a run at a varying speed keeps its own scans: give its motion with with_motion")
+            return self
         lay = dataclasses.replace(self, first_x=float(first_x), n_scans=int(n_scans))
+        lay._check_fits()
+        return lay
+
+    def with_motion(self, lead_x) -> "RunLayout":
+        """The same track and profile grid with another motion: the leading wheel's position at every scan."""
+        lead_x = np.asarray(lead_x, dtype=float)
+        if lead_x.ndim != 1 or lead_x.size < 2 or not np.all(np.diff(lead_x) >= 0):
+            raise ValueError("lead_x must be a non-decreasing 1-D array of at least two positions (m)")
+        lay = dataclasses.replace(self, first_x=float(lead_x[0]), n_scans=int(lead_x.size), lead_x=lead_x)
+        lay._check_fits()
+        return lay
+
+    def _check_fits(self) -> None:
+        lay = self
         track_length = lay.n_full_elements * lay.element_length
         rear = lay.x0_track - lay.wheel_offsets[-1]
-        front = lay.x0_track + (lay.n_scans - 1) * lay.dx
+        front = lay.lead_track(lay.n_scans - 1)
         if rear < 0 or front > track_length:
             raise ValueError(
                 f"the scan grid puts wheels off the track ({rear:.2f} m to {front:.2f} m on a "
                 f"{track_length:.2f} m track)"
             )
-        return lay
+
+    @property
+    def varies(self) -> bool:
+        """Whether the speed varies (the wheels' motion is given scan by scan)."""
+        return self.lead_x is not None
 
     @property
     def scan_x(self) -> np.ndarray:
         """Leading wheel position (m, profile frame) at every scan."""
+        if self.varies:
+            return np.array(self.lead_x)
         return self.first_x + self.dx * np.arange(self.n_scans)
+
+    @property
+    def n_grid(self) -> int:
+        """Points of the profile grid that the run reads (the scans, at a constant speed)."""
+        if not self.varies:
+            return self.n_scans
+        return int(math.floor((self.lead_x[-1] - self.first_x) / self.dx + 1e-9)) + 2
+
+    @property
+    def grid_x(self) -> np.ndarray:
+        """Profile-frame position (m) of every grid point."""
+        return self.first_x + self.dx * np.arange(self.n_grid)
+
+    @property
+    def kernel_motion(self) -> np.ndarray:
+        """The leading wheel's track position (m) at every scan for the kernel (empty at a constant speed)."""
+        if not self.varies:
+            return np.zeros(0)
+        return np.ascontiguousarray(self.lead_x + self.lead_in, dtype=np.float64)
+
+    def lead_track(self, scan: float) -> float:
+        """Leading wheel position on the track (m from its start) at a (fractional) scan, as the kernel moves it."""
+        if not self.varies:
+            return self.x0_track + scan * self.dx
+        s = int(math.floor(scan + 1e-12))
+        t = scan - s
+        lead = self.lead_x[s] + self.lead_in
+        if t <= 1e-12:
+            return float(lead)
+        return float(lead + t * (self.lead_x[s + 1] + self.lead_in - lead))
+
+    def grid_position(self, scan: float, offset: float = 0.0) -> float:
+        """Fractional grid point under a point ``offset`` m behind the leading wheel at a (fractional) scan."""
+        if not self.varies:
+            return scan - offset / self.dx if self.dx > 0 else 0.0
+        return (self.lead_track(scan) - offset - self.x0_track) / self.dx
 
     @property
     def x0_track(self) -> float:
@@ -125,7 +235,9 @@ class RunLayout:
         return np.flatnonzero((x >= -1e-9) & (x <= self.profile_length + 1e-9))
 
     def wheel_offset_scans(self) -> tuple[np.ndarray, np.ndarray]:
-        """Offsets of the wheels behind the leading one in scans, split in whole and fraction."""
+        """Offsets of the wheels behind the leading one in scans, split in whole and fraction (constant speed)."""
+        if self.varies:
+            raise ValueError("at a varying speed the wheels' offsets in scans change along the run")
         if self.dx == 0:
             # standing still: the trailing wheels stand on the flat lead-in
             return np.array([0, 10**9, 10**9, 10**9], dtype=np.int64), np.zeros(4)
@@ -140,9 +252,9 @@ class RunLayout:
 
     def wheel_x_track(self, scan: float) -> np.ndarray:
         """Track positions (m from the full track's start) of the four wheels at a (fractional) scan."""
-        return self.x0_track + scan * self.dx - np.asarray(self.wheel_offsets)
+        return self.lead_track(scan) - np.asarray(self.wheel_offsets)
 
     def window_origin(self, scan: int) -> int:
         """First element of the track window at a scan (0 for the full track)."""
-        return int(window_origin(self.x0_track + scan * self.dx, self.window_ahead, self.element_length,
+        return int(window_origin(self.lead_track(scan), self.window_ahead, self.element_length,
                                  self.n_elements, self.n_full_elements))
