@@ -16,39 +16,52 @@ __all__ = ["RunLayout", "MIN_WINDOW_MARGIN", "lead_positions"]
 MIN_WINDOW_MARGIN = 5.0
 
 
-#: Points per scan of the table a speed profile is integrated on.
-_MOTION_TABLE_DENSITY = 16
-
-
 def lead_positions(profile: SpeedProfile, first_x: float, dt: float, last_x: float) -> np.ndarray:
     """Positions (m, profile frame) of the leading wheel at every scan of a run at a varying speed.
 
     The run starts at ``first_x`` at time 0 and ends at the last scan before the leading
-    wheel passes ``last_x``. Over time the speed is linear between knots, so the position
-    is its exact integral (trapezoids on a table holding every knot); over position the
-    time is the integral of ``1 / v`` on a fine table (16 points per scan), inverted by
-    linear interpolation (an error below 1e-9 m for speeds that change by less than a
-    few m/s per scan).
+    wheel passes ``last_x``. The positions are the exact integral of the speed: over time,
+    trapezoids on the scans and the knots (the speed is linear between them); over
+    position, ``x = x_i + v_i expm1(k_i (t - t_i)) / k_i`` on each piece of slope ``k_i``.
     """
     span = last_x - first_x
     if not span > 0:
         return np.array([first_x])
-    slowest = profile.minimum
+    n_max = int(math.floor(span / (profile.minimum * dt))) + 2
+    steps = np.arange(n_max + 1) * dt
     if profile.over == "time":
-        t_end = span / slowest + 2 * dt
-        t = np.union1d(np.linspace(0.0, t_end, int(math.ceil(t_end / dt)) * _MOTION_TABLE_DENSITY + 1),
-                       [a for a in profile.at if 0.0 < a < t_end])
+        t = np.union1d(steps, [a for a in profile.at if 0.0 < a < steps[-1]])
         v = profile.speed_at(t)
         x = first_x + np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
-        steps = np.arange(int(math.floor(t_end / dt)) + 1) * dt
-        positions = np.interp(steps, t, x)
+        positions = x[np.searchsorted(t, steps)]
     else:
-        n_table = int(math.ceil(span / (slowest * dt))) * _MOTION_TABLE_DENSITY + 1
-        xs = np.union1d(np.linspace(first_x, last_x, n_table), [a for a in profile.at if first_x < a < last_x])
-        inv = 1.0 / profile.speed_at(xs)
-        t = np.concatenate([[0.0], np.cumsum(0.5 * (inv[1:] + inv[:-1]) * np.diff(xs))])
-        steps = np.arange(int(math.floor(t[-1] / dt)) + 1) * dt
-        positions = np.interp(steps, t, xs)
+        # pieces of linear speed: before the first knot, between knots, after the last
+        at = np.asarray(profile.at, dtype=float)
+        v_at = np.asarray(profile.speed, dtype=float)
+        edges = np.concatenate([[min(first_x, at[0]) - 1.0], at, [max(last_x, at[-1]) + 1.0]])
+        v_edges = np.concatenate([[v_at[0]], v_at, [v_at[-1]]])
+        slope = np.diff(v_edges) / np.diff(edges)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            duration = np.where(slope != 0, np.log(v_edges[1:] / v_edges[:-1]) / slope, np.diff(edges) / v_edges[:-1])
+        k0 = int(np.searchsorted(edges, first_x, side="right")) - 1
+        # time at each edge, 0 at first_x
+        v_start = v_edges[k0] + slope[k0] * (first_x - edges[k0])
+        t_edges = np.full(edges.size, np.nan)
+        t_edges[k0 + 1] = (np.log(v_edges[k0 + 1] / v_start) / slope[k0] if slope[k0] != 0
+                           else (edges[k0 + 1] - first_x) / v_start)
+        for i in range(k0 + 1, edges.size - 1):
+            t_edges[i + 1] = t_edges[i] + duration[i]
+        starts_x = edges.copy()
+        starts_t = t_edges.copy()
+        starts_x[k0], starts_t[k0] = first_x, 0.0
+        v_starts = v_edges.copy()
+        v_starts[k0] = v_start
+        piece = np.clip(np.searchsorted(starts_t[k0:-1], steps, side="right") - 1 + k0, k0, edges.size - 2)
+        dtp = steps - starts_t[piece]
+        kp = slope[piece]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            positions = np.where(kp != 0, starts_x[piece] + v_starts[piece] * np.expm1(kp * dtp) / kp,
+                                 starts_x[piece] + v_starts[piece] * dtp)
     return positions[positions <= last_x + 1e-9]
 
 
