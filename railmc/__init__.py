@@ -28,6 +28,9 @@ _LAYERS = {
     "simulation": {
         "simulate": "simulation",
     },
+    "recordings": {
+        "read_recording": "recording", "write_recording": "recording",
+    },
     "inference": {
         "infer": "inference.estimate", "add_noise": "inference.measurement", "perturb": "inference.uncertainty",
         "ssd_error": "inference.metrics", "profile_errors": "inference.metrics",
@@ -53,6 +56,8 @@ __all__ = [
     "vehicle_matrices", "track_matrices", "hertz_stiffness", "fra_psd", "fra_profile",
     # simulation
     "simulate",
+    # recordings
+    "read_recording", "write_recording",
     # inference
     "infer", "add_noise", "perturb", "ssd_error", "profile_errors", "track_quality", "quality_limits",
     "limit_class", "QualityLimits", "double_integration",

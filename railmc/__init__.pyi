@@ -12,6 +12,8 @@ from .model.contact import hertz_stiffness
 from .model.irregularity import fra_psd, fra_profile
 # simulation
 from .simulation import simulate
+# recordings
+from .recording import read_recording, write_recording
 # inference
 from .inference.estimate import infer
 from .inference.measurement import add_noise
