@@ -200,11 +200,15 @@ class StationaryModel:
         there: the record's end).
     Q : (3, n_unknowns) array
         The prior's precision (upper banded).
+    row_weight : (n_data,) array, optional
+        A weight of each data row, as the exact response has them (a recording's start).
     """
 
     def __init__(self, kernels: np.ndarray, weights: np.ndarray, n_unknowns: int, n_data: int, Q: np.ndarray,
-                 dense_limit: int = 0):
+                 dense_limit: int = 0, row_weight=None):
         self.n, self.n_data = int(n_unknowns), int(n_data)
+        self.row_weight = None if row_weight is None or np.all(np.asarray(row_weight) == 1.0) else (
+            np.asarray(row_weight, dtype=float))
         self.Q = Q
         g = np.asarray(weights, dtype=float)[:, None] * np.asarray(kernels, dtype=float)
         self.kernels = g
@@ -231,6 +235,8 @@ class StationaryModel:
                 m = min(g.size, self.n_data)
                 column[:m] = g[:m]
                 G = sla.toeplitz(column, np.zeros(self.n))
+                if self.row_weight is not None:
+                    G *= self.row_weight[:, None]
                 normal += G.T @ G
             normal += self.lam * _dense_from_band(self.Q)
             self._dense = sla.cho_factor(normal, lower=False, check_finite=False)
@@ -250,10 +256,13 @@ class StationaryModel:
     def forward(self, x: np.ndarray) -> np.ndarray:
         """``W G_s x``: (n_channels, n_data) for x (n,), or (..., n_channels, n_data) for a batch."""
         X = fft.rfft(x, self.size, axis=-1)[..., None, :]
-        return fft.irfft(self.spectra * X, self.size, axis=-1)[..., :self.n_data]
+        out = fft.irfft(self.spectra * X, self.size, axis=-1)[..., :self.n_data]
+        return out if self.row_weight is None else out * self.row_weight
 
     def adjoint(self, y: np.ndarray) -> np.ndarray:
         """``G_s^T W y`` for y (..., n_channels, n_data)."""
+        if self.row_weight is not None:
+            y = y * self.row_weight
         Y = fft.rfft(y, self.size, axis=-1)
         return fft.irfft(np.sum(np.conj(self.spectra) * Y, axis=-2), self.size, axis=-1)[..., :self.n]
 

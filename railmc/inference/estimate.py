@@ -9,6 +9,7 @@ profile is known, the errors of :func:`railmc.profile_errors`.
 from __future__ import annotations
 
 
+import dataclasses
 import json
 import math
 import time
@@ -26,16 +27,31 @@ from ..seeding import as_generator
 from ..simulation import params_attrs, params_from_attrs, resolve_params
 from .ce import EVALUATORS, cross_entropy
 from .least_squares import check_regularisation, least_squares
-from .response import RecordResponse
+from .response import RecordingResponse, RecordResponse
 from .metrics import profile_errors
 from .uncertainty import PROPERTY_OWNER, check_properties, with_properties
 
-__all__ = ["METHODS", "METHOD_OPTIONS", "LS_CHANNEL", "InferenceProblem", "check_method_options", "infer"]
+__all__ = ["METHODS", "METHOD_OPTIONS", "LS_CHANNEL", "SETTLING_LENGTH", "RECORDING_LEAD_IN", "InferenceProblem",
+           "is_recording", "check_method_options", "infer"]
 
 _REQUIRED = ("bogie_acceleration",)
 #: The channel of the paper's sensor, the default of least squares.
 LS_CHANNEL = "bogie_acceleration"
 _REQUIRED_ATTRS = ("sim", "profile_length", "profile_start", "first_profile_scan", "last_profile_scan")
+#: The stretch (m) at a recording's start reported as not inferred by default: the believed model starts
+#: from rest on level track there while the train was running on rough track.
+SETTLING_LENGTH = 60.0
+#: The data of a recording's first metres are brought in over this length (m, a raised cosine from 0): there
+#: the believed start (at rest on level track) is wrong by far more than the noise.
+START_TAPER = 20.0
+#: Track (m) the believed model of a recording lays behind its rear wheel at the first scan, so that the
+#: free end of the meshed track lies far from the car.
+RECORDING_LEAD_IN = 25.0
+
+
+def is_recording(measured) -> bool:
+    """Whether a measurement is a recording (:func:`railmc.read_recording`): it starts anywhere, in motion."""
+    return isinstance(measured, xr.Dataset) and measured.attrs.get("start") == "unknown"
 
 
 @dataclass
@@ -46,6 +62,10 @@ class InferenceProblem:
     acceleration: np.ndarray  #: measured leading-bogie acceleration at every scan (m/s^2)
     first: int  #: first scan of the inferred section
     last: int  #: last scan of the inferred section
+    #: a recording's scans in time steps of the model from its first scan (None: the scans are the steps)
+    scan_steps: np.ndarray | None = None
+    #: a recording's weight of each datum from scan ``first`` (None: all 1)
+    row_weight: np.ndarray | None = None
 
     @classmethod
     def from_measurement(cls, measured: xr.Dataset, vehicle=None, track=None, contact=None,
@@ -65,6 +85,11 @@ class InferenceProblem:
         """
         if ends not in ENDS:
             raise ValueError(f"ends must be one of {ENDS}, got {ends!r}")
+        if self.scan_steps is not None:
+            if ends != "open":
+                raise ValueError("a recording's ends are open: nothing is known beyond it (ends='open')")
+            return RecordingResponse(self.model, self.scan_steps, self.first, self.last, self.last, tuple(channels),
+                                     self.row_weight)
         n_scans = self.acceleration.size
         data_last = n_scans - 1
         last_unknown = data_last if ends == "open" else self.last
@@ -87,11 +112,77 @@ def _check_measured(measured) -> None:
         raise ValueError(f"bogie_acceleration has {bad} non-finite value(s)")
 
 
+def _check_recording(measured) -> None:
+    if not isinstance(measured, xr.Dataset):
+        raise TypeError(f"measured must be an xarray.Dataset, got {type(measured).__name__}")
+    missing = [v for v in _REQUIRED if v not in measured] + [c for c in ("x", "time") if c not in measured.coords]
+    if missing:
+        raise ValueError(f"recording lacks {missing}: read it with railmc.read_recording")
+    for name in ("bogie_acceleration", "x", "time"):
+        values = measured[name]
+        if values.dims != ("scan",):
+            raise ValueError(f"{name} must be over dim 'scan', got {values.dims}")
+        bad = int(np.count_nonzero(~np.isfinite(values.values)))
+        if bad:
+            raise ValueError(f"{name} has {bad} non-finite value(s)")
+    if measured.sizes["scan"] < 16:
+        raise ValueError(f"the recording has {measured.sizes['scan']} scans: too short to infer")
+    if not np.all(np.diff(measured["time"].values) > 0):
+        raise ValueError("the recording's time must increase from scan to scan")
+
+
+def _recording_problem(measured, vehicle, track, contact, sim, sleeper_phase: float = 0.0) -> InferenceProblem:
+    """A recording laid on the believed model: the model runs in steps of ``sim.dt`` as the recording moves.
+
+    ``sleeper_phase`` (m, in ``[0, Ls)``) is where the first sleeper lies after the recording's first scan.
+    """
+    from .quality import uniform_spacing
+
+    if sim is not None and not isinstance(sim, SimulationParams):
+        raise TypeError(f"sim must be a SimulationParams or None, got {type(sim).__name__}")
+    if sim is not None and sim.varies:
+        raise ValueError("sim.speed must not be a SpeedProfile for a recording: the recording gives the motion")
+    vehicle, track, contact, sim = resolve_params(vehicle, track, contact, sim)
+    x = measured["x"].values.astype(float)
+    tau = measured["time"].values.astype(float)
+    spacing = uniform_spacing(x)
+    if spacing is None or not spacing > 0:
+        raise ValueError("the recording's x must increase uniformly from scan to scan (read it with "
+                         "railmc.read_recording, which puts it on a uniform position grid)")
+    duration = tau[-1] - tau[0]
+    n_steps = int(math.floor(duration / sim.dt + 1e-9)) + 1
+    lead = np.interp(tau[0] + sim.dt * np.arange(n_steps), tau, x - x[0])
+    mean_speed = float((x[-1] - x[0]) / duration)
+    lead_in = vehicle.length + sim.end_clearance + RECORDING_LEAD_IN
+    # sleepers lie at whole bays from the track's start: put the first one sleeper_phase after the first scan
+    lead_in += (-(lead_in + sleeper_phase)) % track.Ls
+    geometry = dataclasses.replace(sim, speed=spacing / sim.dt, lead_in=lead_in,
+                                   lead_out=sim.end_clearance + 1.0)
+    layout = RunLayout.build(float(x[-1] - x[0]), vehicle, track, geometry)
+    layout = dataclasses.replace(layout, dx=float(spacing)).with_motion(lead)
+    model = VTIModel(layout, vehicle, track, contact, dataclasses.replace(sim, speed=mean_speed))
+    steps = (tau - tau[0]) / sim.dt
+    first = int(np.searchsorted(steps, 1.0 - 1e-9))
+    last = int(np.searchsorted(steps, layout.n_scans - 3 + 1e-9, side="right")) - 1
+    if not 0 < first < last:
+        raise ValueError("the recording is too short to infer")
+    along = x[first:last + 1] - x[0]
+    row_weight = np.where(along < START_TAPER, 0.5 * (1.0 - np.cos(np.pi * np.clip(along / START_TAPER, 0, 1))), 1.0)
+    return InferenceProblem(model, measured["bogie_acceleration"].values.astype(float), first, last, steps,
+                            row_weight)
+
+
 def _problem(measured, vehicle, track, contact, sim) -> InferenceProblem:
+    if is_recording(measured):
+        return _recording_problem(measured, vehicle, track, contact, sim)
     m_vehicle, m_track, m_contact, m_sim = params_from_attrs(measured.attrs)
     vehicle, track, contact, sim = resolve_params(vehicle or m_vehicle, track or m_track,
                                                   contact or m_contact, sim or m_sim)
-    if not (math.isclose(sim.dt, m_sim.dt) and math.isclose(sim.speed, m_sim.speed)):
+    if m_sim.varies:
+        raise ValueError("the measurement was simulated at a varying speed: write it as a recording "
+                         "(railmc.write_recording) and read it back (railmc.read_recording), which puts it on a "
+                         "uniform position grid, to infer it")
+    if sim.varies or not (math.isclose(sim.dt, m_sim.dt) and math.isclose(sim.speed, m_sim.speed)):
         raise ValueError(f"sim must have the measurement's dt ({m_sim.dt} s) and speed ({m_sim.speed} m/s), "
                          f"got {sim.dt} s and {sim.speed} m/s")
     attrs = measured.attrs
@@ -155,7 +246,7 @@ def _solve_double_integration(problem: InferenceProblem, *, band) -> tuple[np.nd
 
 def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, channels, regularisation, noise_level,
                          ends, solver, settings, seed, estimate=None, estimate_uncertainty=None,
-                         problem_for=None) -> tuple[np.ndarray, dict, dict]:
+                         problem_for=None, settling: float = 0.0) -> tuple[np.ndarray, dict, dict]:
     """Regularised least squares over the whole record (:mod:`railmc.inference.least_squares`)."""
     model = problem.model
     if model.hertz:
@@ -176,7 +267,14 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
     n_scans = problem.acceleration.size
 
     def data_for(response):
-        return np.stack([measured[c].values[response.first:response.data_last + 1].astype(float) for c in channels])
+        data = np.stack([measured[c].values[response.first:response.data_last + 1].astype(float) for c in channels])
+        return response.weigh(data) if hasattr(response, "weigh") else data
+
+    recording = problem.scan_steps is not None
+    skip = 0
+    if recording:
+        x = measured["x"].values
+        skip = int(np.searchsorted(x - x[0], settling)) - problem.first
 
     if estimate:  # refused before any solve
         if estimate_uncertainty is None:
@@ -186,7 +284,8 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
     def solve(problem):
         response = problem.record_response(channels, ends)
         return least_squares(response, data_for(response), regularisation=regularisation, noise_level=noise_level,
-                             anchored=True, end=ends, solver=solver, settings=settings, seed=seed)
+                             anchored=not recording, end=ends, solver=solver, settings=settings, seed=seed,
+                             search_skip=max(skip, 0))
 
     result = solve(problem)
     found = None
@@ -273,13 +372,17 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
           ce: CEParams | None = None, evaluator: str | None = None, history: bool = False,
           channels=None, regularisation="ml", noise_level: float | None = None, ends: str = "open",
           solver: str = "cg", ls: LSParams | None = None, estimate=None, estimate_uncertainty: float | None = None,
-          band=(1.0, 50.0)) -> xr.Dataset:
+          band=(1.0, 50.0), settling: float | None = None) -> xr.Dataset:
     """Infer the rail profile from a measured train's accelerations.
 
     Parameters
     ----------
     measured : xarray.Dataset
-        A :func:`railmc.simulate` output, usually through :func:`railmc.add_noise`.
+        A :func:`railmc.simulate` output, usually through :func:`railmc.add_noise`; or a
+        recording (:func:`railmc.read_recording`: scans on a uniform position grid, with
+        their times), which starts anywhere, in motion, and is inferred by least squares
+        alone: the believed model runs in steps of ``sim.dt`` as the recording moves, from
+        rest on level track at its first scan.
     method : {"ce", "least_squares", "double_integration"}
         ``"ce"``: the paper's phased Cross Entropy; ``"least_squares"``: regularised least
         squares over the whole record (:mod:`railmc.inference.least_squares`);
@@ -322,6 +425,10 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     estimate_uncertainty : float, optional
     band : (float, float)
         Double integration: the wavelengths (m) kept.
+    settling : float, optional
+        A recording's first stretch (m) reported as not inferred (NaN): the believed start
+        (at rest on level track) is wrong there, and the error it causes settles out over it.
+        Default :data:`SETTLING_LENGTH` for a recording; a simulation's start is known (0).
 
     Returns
     -------
@@ -340,7 +447,22 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     check_method_options(method, dict(ce=ce, evaluator=evaluator, history=history, channels=channels,
                                       regularisation=regularisation, noise_level=noise_level, ends=ends, solver=solver,
                                       ls=ls, estimate=estimate, estimate_uncertainty=estimate_uncertainty, band=band))
-    _check_measured(measured)
+    recording = is_recording(measured)
+    if recording:
+        _check_recording(measured)
+        if method != "least_squares":
+            raise ValueError(f"a recording is inferred by method 'least_squares' only, got {method!r}: the "
+                             "others need a railmc simulation's scans (constant speed, a known flat lead-in)")
+        settling = SETTLING_LENGTH if settling is None else settling
+    else:
+        _check_measured(measured)
+        settling = 0.0 if settling is None else settling
+    if isinstance(settling, bool) or not isinstance(settling, (int, float)) or not (
+            math.isfinite(settling) and settling >= 0):
+        raise ValueError(f"settling must be a finite length >= 0 m, got {settling!r}")
+    if settling and not recording:
+        raise ValueError("settling is for recordings: a simulation starts at rest on its known flat lead-in")
+    settling = float(settling)
     problem = _problem(measured, vehicle, track, contact, sim)
     t_start = time.perf_counter()
     if method == "ce":
@@ -352,7 +474,7 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
             noise_level=noise_level, ends=ends, solver=solver, settings=ls if ls is not None else LSParams(), seed=seed,
             estimate=None if estimate is None else list(check_properties(estimate)),
             estimate_uncertainty=estimate_uncertainty,
-            problem_for=lambda v, t: _problem(measured, v, t, contact, sim))
+            problem_for=lambda v, t: _problem(measured, v, t, contact, sim), settling=settling)
     else:
         estimate, data, method_attrs = _solve_double_integration(problem, band=band)
     wall = time.perf_counter() - t_start
@@ -360,6 +482,12 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     first, last = problem.first, problem.last
     inferred = np.full(problem.acceleration.size, np.nan)
     inferred[first:last + 1] = estimate[first:last + 1]
+    if recording:
+        x = measured["x"].values
+        settled = x - x[0] < settling
+        inferred[settled] = np.nan
+        if "inferred_profile_std" in data:
+            data["inferred_profile_std"][1][settled] = np.nan
     coords = {c: measured.coords[c] for c in ("scan", "x", "time") if c in measured.coords}
     data = {
         "inferred_profile": ("scan", inferred, {"units": "m", "long_name": "inferred rail elevation"}),
@@ -376,4 +504,10 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     ds.attrs.update(params_attrs(model.vehicle, model.track, model.contact, model.sim))
     ds.attrs.update(method=method, **method_attrs, wall_time=wall, first_profile_scan=first,
                     last_profile_scan=last, noise_level=float(measured.attrs.get("noise_level", 0.0)))
+    if recording:
+        ds.attrs.update(start="unknown", settling_length=settling,
+                        start_note="the believed model starts at rest on level track at the first scan; the first "
+                                   f"{settling:g} m are reported as not inferred")
+        if "speed" in measured:
+            ds["speed"] = measured["speed"]
     return ds

@@ -100,21 +100,25 @@ def prior_precision(settings: LSParams, n: int, dx: float, anchored: bool, end: 
 
 
 def search_problem(response: RecordResponse, residual: np.ndarray, weights: np.ndarray, settings: LSParams,
-                   anchored: bool, end: str, table=None) -> SearchProblem:
-    """The banded problem on which the weight is chosen: the record's first ``search_unknowns`` unknowns.
+                   anchored: bool, end: str, table=None, skip: int = 0) -> SearchProblem:
+    """The banded problem on which the weight is chosen: ``search_unknowns`` unknowns of the record.
 
     ``residual`` is the measurement minus the response's offset, ``weights`` the channels'
-    (1 / scale); ``table`` the response's phase table when already made. A record cut short
-    has an open end whatever ``end`` says.
+    (1 / scale); ``table`` the response's phase table when already made. The unknowns
+    searched are the first ones, or those after the first ``skip`` (a recording's settling
+    stretch, where the believed start is wrong), as far as the record allows. A record cut
+    short has an open end whatever ``end`` says, and one entered after ``skip`` an open start.
     """
     n = response.n_unknowns
     k = min(n, settings.search_unknowns)
+    skip = max(0, min(int(skip), n - k))
     if table is None:
         table = response.phase_table(settings.kernel_length, settings.kernel_phases)
-    Q, rank = prior_precision(settings, k, response.model.layout.dx, anchored, end if k == n else "open")
+    Q, rank = prior_precision(settings, k, response.model.layout.dx, anchored and skip == 0,
+                              end if skip + k == n else "open")
     n_data = residual.shape[1]
-    return SearchProblem((table[0], table[1][:k], table[2][:k]), residual[:, :n_data if k == n else min(n_data, k)],
-                         weights, Q, rank)
+    rows = residual[:, skip:n_data if skip + k == n else min(n_data, skip + k)]
+    return SearchProblem((table[0], table[1][skip:skip + k], table[2][skip:skip + k]), rows, weights, Q, rank)
 
 
 def _search(problem, regularisation: str, decades: float) -> tuple[float, dict]:
@@ -202,7 +206,7 @@ def _pcg(response: RecordResponse, c: np.ndarray, weights: np.ndarray, Q: np.nda
 
 def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisation="ml", noise_level=None,
                   anchored: bool = True, end: str = "open", solver: str = "cg",
-                  settings: LSParams | None = None, seed=0) -> LeastSquaresResult:
+                  settings: LSParams | None = None, seed=0, search_skip: int = 0) -> LeastSquaresResult:
     """The regularised least-squares estimate of a record's unknown elevations.
 
     Parameters
@@ -228,6 +232,8 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
     settings : LSParams, optional
     seed : int, SeedSequence or Generator
         Source of the posterior samples (``"cg"``).
+    search_skip : int
+        Unknowns at the record's start left out of the weight's search (see :func:`search_problem`).
     """
     from ..seeding import as_generator
 
@@ -254,7 +260,7 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
         if solver == "dense":
             problem = DenseProblem(response, residual, weights, Q, rank_Q)
         else:
-            problem = search_problem(response, residual, weights, settings, anchored, end, table)
+            problem = search_problem(response, residual, weights, settings, anchored, end, table, search_skip)
         if isinstance(regularisation, float):
             lam, search = regularisation * float(weights[0] * channel_std[0]) ** 2, {}
         else:
@@ -264,7 +270,8 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
             x, iterations, converged = factor.solve(problem.c), 0, True
             res = (weights[:, None] * residual) - (problem.G @ x).reshape(residual.shape)
         else:
-            stationary = StationaryModel(long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns)
+            stationary = StationaryModel(long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
+                                         row_weight=getattr(response, "row_weight", None))
             stationary.set_weight(lam)
             c = response.rmatvec((weights**2)[:, None] * residual)
             x, iterations, converged = _pcg(response, c, weights, Q, lam, settings, stationary)

@@ -29,7 +29,8 @@ import scipy.linalg as sla
 from ..model.coupled import VTIModel
 from ..model.vehicle import CHANNELS, RECORDED_DOFS
 
-__all__ = ["RecordResponse", "channel_columns", "second_difference_band", "fra_prior_band", "KERNEL_PHASES"]
+__all__ = ["RecordResponse", "RecordingResponse", "scan_interpolation", "channel_columns", "second_difference_band",
+           "fra_prior_band", "KERNEL_PHASES"]
 
 #: Phases between two sleepers at which the unit response is tabled (interpolated between).
 KERNEL_PHASES = 16
@@ -82,6 +83,11 @@ class RecordResponse:
         self.start = self.first - 1  # the linear runs start from rest here: nothing moves before
         self.n_steps = self.data_last - self.start
         self.n_unknowns = self.last - self.first + 1
+
+    @property
+    def data_scans(self) -> slice:
+        """The measurement's scans that are the data, ``first .. data_last``."""
+        return slice(self.first, self.data_last + 1)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -179,6 +185,148 @@ class RecordResponse:
         return np.ascontiguousarray(table), lo, position - np.floor(position)
 
 
+def scan_interpolation(step_of_scan: np.ndarray, n_steps: int):
+    """The sparse map from a run's accelerations at its steps to the measurement's scans.
+
+    ``step_of_scan`` holds each scan's time in steps from the run's start (fractional);
+    each scan reads the four steps around it by cubic Lagrange interpolation (exact for a
+    cubic, an error of about ``(omega dt)^4 / 24`` of a tone's amplitude). Every scan needs
+    ``1 <= step <= n_steps - 2``. Returns a CSR matrix (n_scans, n_steps + 1) over steps ``0 .. n_steps``.
+    """
+    import scipy.sparse as sp
+
+    p = np.asarray(step_of_scan, dtype=float)
+    base = np.floor(p + 1e-9).astype(np.int64)
+    u = np.clip(p - base, 0.0, 1.0)
+    if p.size and (base.min() < 1 or base.max() > n_steps - 2):
+        raise ValueError("a scan lies too close to the run's ends for the interpolation")
+    w = np.stack([-u * (u - 1) * (u - 2) / 6, (u + 1) * (u - 1) * (u - 2) / 2,
+                  -(u + 1) * u * (u - 2) / 2, (u + 1) * u * (u - 1) / 6], axis=1)
+    cols = base[:, None] + np.arange(-1, 3)[None, :]
+    rows = np.repeat(np.arange(p.size), 4)
+    return sp.csr_matrix((w.ravel(), (rows, cols.ravel())), shape=(p.size, n_steps + 1))
+
+
+class RecordingResponse(RecordResponse):
+    """The affine response of a recording: scans on a uniform position grid, the run in uniform time steps.
+
+    The believed model runs in steps of ``sim.dt`` from the recording's first scan, its
+    leading wheel moving as the recording says (``layout.lead_x``); its profile grid is the
+    recording's scans. Its accelerations at the steps are interpolated to the scans' times
+    (:func:`scan_interpolation`), so ``G`` is that interpolation of the run's response, and
+    ``G^T`` the adjoint run of the interpolation's transpose. The run starts at step 0 from
+    the static equilibrium on level track: the track behind the recording's first scan, and
+    its elevations up to scan ``first``, are taken as level (the start is unknown; what that
+    costs settles out over the first stretch of the record).
+
+    Parameters
+    ----------
+    model : VTIModel
+        Laid on the recording's motion (``layout.varies``), grid point ``i`` at scan ``i``.
+    scan_steps : (n_scans,) array
+        Each scan's time in steps from the first scan (``(time - time[0]) / dt``).
+    first, last, data_last : int
+        Scans of the first and last unknown and of the last datum (the data start at ``first``).
+    channels : sequence of str
+    row_weight : (data_last - first + 1,) array, optional
+        A weight of each datum (default 1): the data at a recording's very start, where the
+        believed start is wrong by far more than the noise, are brought in gradually
+        (:meth:`weigh` applies the same weights to the measurement).
+    """
+
+    def __init__(self, model: VTIModel, scan_steps: np.ndarray, first: int, last: int, data_last: int, channels,
+                 row_weight=None):
+        self.model = model
+        self.scan_steps = np.asarray(scan_steps, dtype=float)
+        self.known = np.zeros(self.scan_steps.size)
+        self.first, self.last, self.data_last = int(first), int(last), int(data_last)
+        self.channels = tuple(channels)
+        self.columns = channel_columns(self.channels)
+        if not (0 < self.first <= self.last <= self.data_last < self.scan_steps.size):
+            raise ValueError(f"unknown scans {self.first}..{self.last} and data up to {self.data_last} do not fit "
+                             f"the recording's {self.scan_steps.size} scans")
+        self.start = 0
+        self.n_steps = model.layout.n_scans - 1
+        self.n_unknowns = self.last - self.first + 1
+        self.n_data = self.data_last - self.first + 1
+        self.interpolation = scan_interpolation(self.scan_steps[self.first:self.data_last + 1], self.n_steps)
+        self.row_weight = np.ones(self.n_data) if row_weight is None else np.asarray(row_weight, dtype=float)
+        if self.row_weight.shape != (self.n_data,):
+            raise ValueError(f"row_weight must have one weight per datum ({self.n_data}), got {self.row_weight.shape}")
+        if not np.all(self.row_weight == 1.0):
+            import scipy.sparse as sp
+
+            self.interpolation = sp.diags(self.row_weight) @ self.interpolation
+        self.interpolation = self.interpolation.tocsr()
+        # the unit responses that table the kernels start where every datum they reach has its full weight
+        self.table_start = int(np.argmax(self.row_weight >= 1.0)) if np.any(self.row_weight >= 1.0) else 0
+        self.n_grid = max(self.last + 2, model.layout.n_grid)
+
+    def weigh(self, data: np.ndarray) -> np.ndarray:
+        """The measurement's data (n_channels, n_data) with the rows weighted as the response's."""
+        return np.asarray(data, dtype=float) * self.row_weight[None, :]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return len(self.columns) * self.n_data, self.n_unknowns
+
+    def _at_scans(self, acc: np.ndarray, interpolation=None) -> np.ndarray:
+        """(n_cand, n_channels, n_scans) from a run's (n_cand, n_steps, 6), step 0 at rest."""
+        R = self.interpolation if interpolation is None else interpolation
+        steps = acc[:, :R.shape[1] - 1, :][:, :, self.columns]
+        out = np.empty((acc.shape[0], len(self.columns), R.shape[0]))
+        for c in range(acc.shape[0]):
+            out[c] = (R[:, 1:] @ steps[c]).T
+        return out
+
+    def _unknown_grid(self, x: np.ndarray) -> np.ndarray:
+        x = np.atleast_2d(x)
+        grid = np.zeros((x.shape[0], self.n_grid))
+        grid[:, self.first:self.last + 1] = x
+        return grid
+
+    def offset(self) -> np.ndarray:
+        model = self.model
+        elev = np.zeros(self.n_grid)
+        u0 = model.static_state(elev)
+        U = u0[None].copy()
+        D = model.compression(u0, elev, 0)[None].copy()
+        acc, _ = model.run(U, np.zeros_like(U), np.zeros_like(U), D, elev[None], 0, self.n_steps)
+        return self._at_scans(acc)[0]
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        acc = self.model.linear_response(self._unknown_grid(x), 0, self.n_steps, grid_offset=0)
+        out = self._at_scans(acc)
+        return out[0] if np.ndim(x) == 1 else out
+
+    def rmatvec(self, y: np.ndarray) -> np.ndarray:
+        steps = np.asarray((self.interpolation.T @ np.asarray(y, dtype=float).T))  # (n_steps + 1, n_channels)
+        weights = np.zeros((1, self.n_steps, len(RECORDED_DOFS)))
+        weights[0][:, self.columns] = steps[1:]
+        grad = self.model.adjoint_response(weights, 0, self.n_steps, 0, self.n_grid)
+        return grad[0, self.first:self.last + 1]
+
+    def phase_table(self, length: int, n_phases: int = KERNEL_PHASES, pool: int = 64):
+        phases = self.phases()
+        offset = min(self.table_start, max(0, self.n_unknowns - pool))
+        pool = max(1, min(pool, self.n_unknowns - offset))
+        length = max(1, min(length, self.n_data - offset - pool + 1))
+        centres = np.arange(n_phases) / n_phases
+        gap = np.abs(phases[offset:offset + pool, None] - centres[None, :])
+        chosen = offset + np.argmin(np.minimum(gap, 1.0 - gap), axis=0)
+        rows = int(chosen.max()) + length
+        R = self.interpolation[:rows]
+        n_steps = min(self.n_steps, int(R.indices.max()) + 1 if R.nnz else 1)
+        grid = np.zeros((n_phases, self.n_grid))
+        grid[np.arange(n_phases), self.first + chosen] = 1.0
+        acc = self.model.linear_response(grid, 0, n_steps, grid_offset=0)
+        at = self._at_scans(acc, R[:, :n_steps + 1])
+        table = np.stack([at[b][:, chosen[b]:chosen[b] + length] for b in range(n_phases)], axis=1)
+        position = phases * n_phases
+        lo = np.floor(position).astype(np.int64) % n_phases
+        return np.ascontiguousarray(table), lo, position - np.floor(position)
+
+
 def _difference_gram(n: int, weights, anchored: bool, anchored_end: bool = False) -> np.ndarray:
     """``D^T D`` (upper banded, (3, n)) of the difference whose rows are ``sum_a weights[a] x[s + a]``.
 
@@ -265,6 +413,11 @@ def fra_prior_band(n: int, anchored: bool, dx: float, corner: float, length: flo
     the last unknown) keeps the rows that reach into it, as ``anchored`` does at the start.
     """
     band = _rows_gram(n, _fra_rows(dx, corner, length), anchored, end == "known")
+    if not anchored and n >= 2:  # an open start: the track before it integrated out, as at an open end
+        c = _open_end_correction(float(dx), float(corner), float(length))
+        band[2, 0] += c[1, 1]
+        band[2, 1] += c[0, 0]
+        band[1, 1] += c[0, 1]
     if end == "open" and n >= 2:
         c = _open_end_correction(float(dx), float(corner), float(length))
         band[2, n - 2] += c[0, 0]
