@@ -14,5 +14,30 @@ Modules:
 - :mod:`~railmc.reporting.document`: Markdown and HTML rendering of a list of blocks;
 - :mod:`~railmc.reporting.sections`: the sections of the written report;
 - :mod:`~railmc.reporting.report`: :func:`~railmc.reporting.report.write_report`, which
-  writes it all into a directory.
+  writes it all into a directory;
+- :mod:`~railmc.reporting.survey`: the track quality of a surveyed line (a stitched
+  inferred profile over km) per segment: statistics, EN 13848-5 classes, the segment CSV,
+  detection counts against the truth;
+- :mod:`~railmc.reporting.survey_defects`: a line's known defects, found or not;
+- :mod:`~railmc.reporting.survey_report`: the line's strip map, and
+  :func:`~railmc.reporting.survey_report.write_survey`, which writes the survey into a
+  directory.
+
+The survey's public functions are also importable from here (loaded on first use, so that
+importing a light module of the package does not load matplotlib).
 """
+
+#: Public functions of the survey importable from this package: name -> module.
+_SURVEY_NAMES = {"survey_segments": "survey", "write_segments_csv": "survey", "detection_table": "survey",
+                 "defect_detection": "survey_defects", "fig_strip_map": "survey_report", "strip_map": "survey_report",
+                 "write_survey": "survey_report"}
+
+__all__ = list(_SURVEY_NAMES)
+
+
+def __getattr__(name):
+    if name in _SURVEY_NAMES:
+        from importlib import import_module
+
+        return getattr(import_module(f".{_SURVEY_NAMES[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,397 @@
+"""The track quality of a surveyed line, per segment: statistics, classes, the CSV, detection counts.
+
+A *line* is an :class:`xarray.Dataset` over dim ``x`` (coordinate ``x``, m along the line,
+uniformly spaced): ``inferred_profile`` (m; NaN over what was not inferred, the settling
+length at the start and possibly the very end), ``inferred_profile_std`` (m, posterior
+standard deviation), optionally ``actual_profile`` (m, the truth of a simulated line),
+``speed`` (m/s) and a ``time`` coordinate (s); its attrs may hold ``defects`` (a JSON list,
+see :mod:`~railmc.reporting.survey_defects`) and ``settling_length`` (m).
+
+Segments
+    Segments of ``L`` = the limits' ``std_segment_length`` (200 m) anchored at ``x[0]``,
+    whatever was inferred: segment ``k`` holds ``x[0] + k L <= x < x[0] + (k + 1) L``, the
+    last ends at the last sample and may be shorter (the rule of
+    :func:`railmc.track_quality`). D1, D2 and the chord are those of
+    :func:`railmc.track_quality` of the whole inferred section; each segment's statistics
+    (population std; mean to peak, ``max |D - mean(D)|``) are taken over its inferred
+    samples only, so a partly inferred segment is classified from its inferred part by the
+    same limits (``inferred_fraction`` says how much), and a segment with no inferred sample
+    is left out. The actual profile is band-passed over the whole line and its statistics
+    taken over the same samples, so that ``*_error`` measures the inference, not the coverage.
+
+Posterior band
+    ``profile_std`` is the mean posterior std of the elevations in a segment. No interval is
+    given for ``D1_std``: the line holds each elevation's marginal std only, and the spread
+    of a band-passed level depends on the posterior correlation of elevations 3 to 25 m
+    apart (strong, not recorded), so it cannot be propagated honestly from these data.
+
+:func:`~railmc.reporting.survey_defects.defect_detection` and the strip map and report of
+:mod:`~railmc.reporting.survey_report` are importable from here too.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from ..errors import DataFileError
+from ..inference.quality import (CHORD_HALF_LENGTH, LEVEL_BANDS, LIMIT_CLASSES, QualityLimits, limit_class,
+                                 quality_limits, track_quality)
+from ..io import atomic_output
+
+__all__ = ["CSV_COLUMNS", "DETECTION_CLASSES", "DEFAULT_SPEED_KMH", "MM_PER_M", "NOT_INFERRED", "check_line",
+           "line_quality", "segments_limits", "class_rank", "check_new_files", "survey_segments", "segments_frame",
+           "write_segments_csv", "detection_table"]
+
+#: First columns of ``segments.csv``, in this order (positions in m, lengths in mm).
+CSV_COLUMNS = ("segment_start", "segment_end", "D1_std", "D2_std", "D1_max", "D2_max", "limit_class")
+#: Classes :func:`detection_table` counts "at or above".
+DETECTION_CLASSES = LIMIT_CLASSES[1:]
+#: Running speed (km/h) the limits are taken for when the line has no speed.
+DEFAULT_SPEED_KMH = 150.0
+#: Millimetres per metre: the unit of the tables.
+MM_PER_M = 1e3
+#: The class of something not inferred at all (never a segment's: those are left out).
+NOT_INFERRED = "not_inferred"
+# the names this module passes on from the survey's other modules (imported on first use)
+_ELSEWHERE = {"defect_detection": "survey_defects", "fig_strip_map": "survey_report", "strip_map": "survey_report",
+              "write_survey": "survey_report"}
+
+_RANK = {name: rank for rank, name in enumerate(LIMIT_CLASSES)}
+_STATS = ("D1_std", "D2_std", "D1_max", "D2_max", "chord_max")
+_DESCRIPTIONS = {
+    "D1_std": "standard deviation of D1 (3-25 m) in the segment",
+    "D2_std": "standard deviation of D2 (25-70 m) in the segment",
+    "D1_max": "mean to peak of D1 in the segment, max |D1 - mean(D1)|",
+    "D2_max": "mean to peak of D2 in the segment, max |D2 - mean(D2)|",
+    "chord_max": f"largest |mid-ordinate| of a {2 * CHORD_HALF_LENGTH:g} m chord in the segment",
+}
+
+
+def __getattr__(name):
+    if name in _ELSEWHERE:
+        from importlib import import_module
+
+        return getattr(import_module(f".{_ELSEWHERE[name]}", __package__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+# -- the line --------------------------------------------------------------------------
+
+def check_line(line) -> None:
+    """Refuse a line that breaks the contract (see the module), naming the variable."""
+    if not isinstance(line, xr.Dataset):
+        raise TypeError(f"line must be an xarray.Dataset, got {type(line).__name__}")
+    if "x" not in line.dims or "x" not in line.coords:
+        raise ValueError(f"line must have a dim 'x' with an 'x' coordinate (m), got dims {tuple(line.dims)}")
+    for name in ("inferred_profile", "inferred_profile_std"):
+        if name not in line.data_vars:
+            raise ValueError(f"line has no {name!r}; a line holds inferred_profile and inferred_profile_std "
+                             "(m over x), optionally actual_profile and speed")
+    for name in ("inferred_profile", "inferred_profile_std", "actual_profile", "speed"):
+        if name in line.variables and line[name].dims != ("x",):
+            raise ValueError(f"line's {name!r} must lie over dim 'x' alone, got dims {line[name].dims}")
+
+
+def _array(line, name) -> np.ndarray:
+    return np.asarray(line[name].values, dtype=float)
+
+
+def _profile(line, name) -> xr.DataArray:
+    return xr.DataArray(_array(line, name), dims="x", coords={"x": _array(line, "x")}, name=name)
+
+
+def line_quality(line, name) -> xr.Dataset:
+    """:func:`railmc.track_quality` of one of the line's profiles; its errors name the variable."""
+    try:
+        return track_quality(_profile(line, name))
+    except ValueError as exc:
+        raise ValueError(f"line's {name}: {exc}") from None
+
+
+def _speed_range_kmh(line):
+    """(min, max) of the line's finite ``speed`` in km/h, or None."""
+    if "speed" not in line.variables:
+        return None
+    v = _array(line, "speed")
+    v = v[np.isfinite(v)]
+    return (3.6 * float(v.min()), 3.6 * float(v.max())) if v.size else None
+
+
+def _limits_for(line, limits, speed_kmh):
+    """The limits and a sentence saying where they come from."""
+    if limits is not None:
+        if speed_kmh is not None:
+            raise ValueError("give limits or speed_kmh, not both: limits already name their speed")
+        if not isinstance(limits, QualityLimits):
+            raise TypeError(f"limits must be a QualityLimits (see railmc.quality_limits), got {type(limits).__name__}")
+        return limits, f"given by the caller (for {limits.speed_kmh:g} km/h)"
+    if speed_kmh is not None:
+        speed, origin = speed_kmh, f"for the given speed of {speed_kmh:g} km/h"
+    else:
+        speeds = _speed_range_kmh(line)
+        if speeds is None:
+            speed = DEFAULT_SPEED_KMH
+            origin = f"for {speed:g} km/h, the default (the line has no speed)"
+        else:
+            if not speeds[1] > 0:
+                raise ValueError(f"the line's speed is never above 0 (max {speeds[1]:g} km/h): pass speed_kmh "
+                                 "or limits")
+            # the tolerance keeps 150 km/h stored as 41.666... m/s from rounding up to 160
+            speed = 10.0 * math.ceil(speeds[1] / 10.0 - 1e-9)
+            origin = (f"for {speed:g} km/h, the line's maximum speed ({speeds[1]:.1f} km/h) rounded up to a whole "
+                      "10 km/h")
+    try:
+        return quality_limits(speed), origin
+    except DataFileError as exc:
+        raise DataFileError(f"{exc}; the limits were looked up {origin}: pass speed_kmh or limits") from None
+
+
+def segments_limits(segments) -> QualityLimits:
+    """The limits a :func:`survey_segments` Dataset was classified with (from its ``limit_*`` attrs)."""
+    try:
+        return QualityLimits(**{f.name: segments.attrs[f"limit_{f.name}"] for f in fields(QualityLimits)})
+    except KeyError as exc:
+        raise ValueError(f"segments has no limit attr {exc.args[0]!r}: pass limits, or use the output of "
+                         "survey_segments") from None
+
+
+def _line_segments(x, segment_length):
+    """Segment index of every sample and each segment's start and end (m), anchored at ``x[0]``."""
+    span = x[-1] - x[0]
+    n_segments = max(1, math.ceil(span / segment_length - 1e-9))
+    starts = x[0] + segment_length * np.arange(n_segments)
+    ends = np.append(starts[1:], x[-1])
+    index = np.minimum(np.floor((x - x[0]) / segment_length + 1e-9).astype(int), n_segments - 1)
+    return index, starts, ends
+
+
+def _statistics(quality: xr.Dataset, mask, spans) -> dict:
+    """D1/D2 std and mean to peak, and the largest |chord|, over ``mask`` in each ``(lo, hi)`` sample span."""
+    series = {"D1": np.asarray(quality["D1"].values), "D2": np.asarray(quality["D2"].values)}
+    chord = np.abs(np.asarray(quality["chord_mid_ordinate"].values))
+    out = {name: np.full(len(spans), np.nan) for name in _STATS}
+    for k, (lo, hi) in enumerate(spans):
+        pick = mask[lo:hi]
+        for band, values in series.items():
+            part = values[lo:hi][pick]
+            if part.size and np.all(np.isfinite(part)):
+                out[f"{band}_std"][k] = np.std(part)
+                out[f"{band}_max"][k] = np.abs(part - part.mean()).max()
+        c = chord[lo:hi][pick]
+        c = c[np.isfinite(c)]
+        if c.size:
+            out["chord_max"][k] = c.max()
+    return out
+
+
+def _finite_mean(values) -> float:
+    values = values[np.isfinite(values)]
+    return float(values.mean()) if values.size else float("nan")
+
+
+def _classes(stats: dict, segment_length: float, limits: QualityLimits) -> np.ndarray:
+    """:func:`railmc.limit_class` of segment statistics."""
+    ds = xr.Dataset({"D1_max": ("segment", stats["D1_max"]), "D1_std": ("segment", stats["D1_std"])},
+                    attrs={"segment_length": segment_length})
+    return np.asarray(limit_class(ds, limits).values).astype(str)
+
+
+def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None) -> xr.Dataset:
+    """Track quality per segment of a surveyed line, inferred (and actual when known).
+
+    Parameters
+    ----------
+    line : xarray.Dataset
+        A line (see the module): ``inferred_profile``, ``inferred_profile_std`` over ``x``,
+        optionally ``actual_profile`` and ``speed``.
+    limits : QualityLimits, optional
+        Limits to classify against. By default ``railmc.quality_limits(speed_kmh)``.
+    speed_kmh : float, optional
+        Running speed the limits are looked up for (only without ``limits``); by default the
+        line's maximum ``speed`` in km/h rounded up to a whole 10 km/h, or
+        :data:`DEFAULT_SPEED_KMH` for a line without speed.
+    segment_length : float, optional
+        Length of the segments (m); must be the limits' ``std_segment_length`` (the default),
+        the segment the D1 standard-deviation limit applies to.
+
+    Returns
+    -------
+    xarray.Dataset
+        Over dim ``segment`` (the index of the segment along the line; coords
+        ``segment_start`` and ``segment_end``, m), only the segments with an inferred
+        sample: ``D1_std``, ``D2_std``, ``D1_max``, ``D2_max``, ``chord_max`` (m),
+        ``profile_std`` (m, mean posterior std), ``inferred_fraction`` and ``limit_class``
+        (strings of :data:`railmc.inference.quality.LIMIT_CLASSES`). With an
+        ``actual_profile``, also ``actual_<name>`` of the same five, ``actual_limit_class``
+        and ``<name>_error`` = inferred - actual of D1/D2 std and max. The attrs hold the
+        limits (``limit_*``, :meth:`QualityLimits.as_attrs`), ``limits_origin`` and the
+        line's extent. See the module for the segments and the posterior band.
+    """
+    check_line(line)
+    limits, origin = _limits_for(line, limits, speed_kmh)
+    if segment_length is None:
+        segment_length = limits.std_segment_length
+    if isinstance(segment_length, bool) or not isinstance(segment_length, numbers.Real) or not math.isclose(
+            segment_length, limits.std_segment_length, rel_tol=1e-9):
+        raise ValueError(f"segment_length must be the limits' std_segment_length, {limits.std_segment_length:g} m "
+                         f"(the segment the D1 standard-deviation limit applies to), got {segment_length!r}")
+    segment_length = float(segment_length)
+    x = _array(line, "x")
+    inferred = line_quality(line, "inferred_profile")
+    if not np.isfinite(np.asarray(inferred["D1"].values)).any():
+        raise ValueError(f"line's inferred_profile: D1 is not defined (the inferred section is shorter than "
+                         f"{LEVEL_BANDS['D1'][1]:g} m): the segments cannot be classified")
+    mask = np.isfinite(np.asarray(inferred["D1"].values))
+    index, starts, ends = _line_segments(x, segment_length)
+    bounds = np.concatenate([[0], np.searchsorted(index, np.arange(1, starts.size)), [x.size]])
+    counts = np.diff(bounds)
+    n_inferred = np.add.reduceat(mask.astype(int), bounds[:-1])
+    keep = n_inferred > 0
+    spans = [(lo, hi) for lo, hi, k in zip(bounds[:-1], bounds[1:], keep) if k]
+    stats = _statistics(inferred, mask, spans)
+    std = _array(line, "inferred_profile_std")
+    profile_std = np.array([_finite_mean(std[lo:hi][mask[lo:hi]]) for lo, hi in spans])
+    segment = np.flatnonzero(keep)
+    ds = xr.Dataset(coords={"segment": ("segment", segment),
+                            "segment_start": ("segment", starts[keep], {"units": "m", "long_name": "segment start"}),
+                            "segment_end": ("segment", ends[keep], {"units": "m", "long_name": "segment end"})})
+    for name in _STATS:
+        ds[name] = ("segment", stats[name], {"units": "m", "long_name": f"inferred: {_DESCRIPTIONS[name]}"})
+    ds["profile_std"] = ("segment", profile_std, {
+        "units": "m", "long_name": "mean posterior standard deviation of the inferred elevations in the segment"})
+    ds["inferred_fraction"] = ("segment", n_inferred[keep] / counts[keep], {
+        "units": "1", "long_name": "share of the segment's samples inferred"})
+    ds["limit_class"] = ("segment", _classes(stats, segment_length, limits), {
+        "long_name": "EN 13848-5 class of the inferred D1 (of the segment's inferred part)"})
+    if "actual_profile" in line.variables:
+        actual = line_quality(line, "actual_profile")
+        pick = mask & np.isfinite(np.asarray(actual["D1"].values))
+        truth = _statistics(actual, pick, spans)
+        for name in _STATS:
+            ds[f"actual_{name}"] = ("segment", truth[name], {
+                "units": "m", "long_name": f"actual: {_DESCRIPTIONS[name]} (over the inferred samples)"})
+        if not np.all(np.isfinite(truth["D1_max"])):
+            raise ValueError("line's actual_profile: D1 is not defined over every inferred segment: the actual "
+                             "classes cannot be computed")
+        ds["actual_limit_class"] = ("segment", _classes(truth, segment_length, limits), {
+            "long_name": "EN 13848-5 class of the actual D1 over the segment's inferred part"})
+        for name in _STATS[:4]:
+            ds[f"{name}_error"] = ("segment", stats[name] - truth[name], {
+                "units": "m", "long_name": f"{name} inferred - actual"})
+    inferred_x = x[mask]
+    speeds = _speed_range_kmh(line)
+    ds.attrs.update(limits.as_attrs())
+    ds.attrs.update(
+        limits_origin=origin, segment_length=segment_length, line_start=float(x[0]), line_end=float(x[-1]),
+        line_spacing=float((x[-1] - x[0]) / (x.size - 1)), inferred_start=float(inferred_x[0]),
+        inferred_end=float(inferred_x[-1]), segments_on_line=int(starts.size), segments_not_inferred=int((~keep).sum()),
+        band_filter=inferred.attrs.get("band_filter", ""))
+    if speeds is not None:
+        ds.attrs.update(speed_min_kmh=speeds[0], speed_max_kmh=speeds[1])
+    if "settling_length" in line.attrs:
+        ds.attrs["settling_length"] = float(line.attrs["settling_length"])
+    return ds
+
+
+# -- the segment table -------------------------------------------------------------------
+
+def segments_frame(segments: xr.Dataset) -> pd.DataFrame:
+    """The segment table as in ``segments.csv``: positions in m, lengths in mm, rounded."""
+    if not isinstance(segments, xr.Dataset) or "limit_class" not in segments or "segment_start" not in segments.coords:
+        raise ValueError("segments must be the output of survey_segments (with segment_start and limit_class)")
+    columns = list(CSV_COLUMNS) + ["chord_max", "profile_std", "inferred_fraction"]
+    columns += [f"actual_{n}" for n in _STATS] + ["actual_limit_class"] + [f"{n}_error" for n in _STATS[:4]]
+    df = pd.DataFrame(index=range(segments.sizes["segment"]))
+    for name in columns:
+        if name not in segments.variables:
+            if name in CSV_COLUMNS:
+                raise ValueError(f"segments has no {name!r}: use the output of survey_segments")
+            continue
+        values = np.asarray(segments[name].values)
+        if name.endswith("limit_class"):
+            df[name] = values.astype(str)
+        elif name in ("segment_start", "segment_end"):
+            df[name] = np.round(values.astype(float), 1) + 0.0  # + 0.0: no "-0.0"
+        elif name == "inferred_fraction":
+            df[name] = np.round(values.astype(float), 3) + 0.0
+        else:
+            df[name] = np.round(MM_PER_M * values.astype(float), 3) + 0.0
+    return df
+
+
+def check_new_files(paths) -> None:
+    """Refuse paths that exist (FileExistsError naming them and the ``--overwrite`` flag)."""
+    existing = [str(p) for p in paths if Path(p).exists() or Path(p).is_symlink()]
+    if existing:
+        raise FileExistsError(f"{', '.join(existing)} exist{'s' if len(existing) == 1 else ''}: choose another "
+                              "output, or replace with --overwrite (overwrite=True)")
+
+
+def write_segments_csv(segments, path, *, overwrite: bool = False) -> Path:
+    """Write the segment table as a plain CSV, atomically.
+
+    Parameters
+    ----------
+    segments : xarray.Dataset
+        Output of :func:`survey_segments`.
+    path : str or path-like
+        The CSV file; an existing one is refused unless ``overwrite``.
+    overwrite : bool
+        Replace an existing file.
+
+    Returns
+    -------
+    Path
+        One row per segment, a header row, no comment: ``segment_start``, ``segment_end``
+        (m, 1 decimal), ``D1_std``, ``D2_std``, ``D1_max``, ``D2_max`` (mm, 3 decimals),
+        ``limit_class``, then ``chord_max``, ``profile_std`` (mm), ``inferred_fraction``
+        (3 decimals) and, when the truth is known, the ``actual_*`` columns and the
+        ``*_error`` (mm). A value that is not defined is an empty cell.
+    """
+    path = Path(path)
+    if not overwrite:
+        check_new_files([path])
+    frame = segments_frame(segments)
+    with atomic_output(path, overwrite=overwrite) as target:
+        frame.to_csv(target, index=False, na_rep="")
+    return path
+
+
+def class_rank(classes) -> np.ndarray:
+    """The rank of each class in :data:`railmc.inference.quality.LIMIT_CLASSES` (0 for "ok")."""
+    return np.array([_RANK[str(c)] for c in np.asarray(classes).ravel()], dtype=int)
+
+
+def detection_table(segments) -> pd.DataFrame:
+    """Segments at or above each class, by the actual and by the inferred profile.
+
+    Parameters
+    ----------
+    segments : xarray.Dataset
+        Output of :func:`survey_segments` of a line with an ``actual_profile``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per class of :data:`DETECTION_CLASSES` ("alert", "intervention",
+        "immediate_action"): ``limit_class``, ``segments`` (all), ``actual`` (segments whose
+        actual class is at or above it), ``inferred`` (inferred at or above), ``hits``
+        (both), ``misses`` (actual at or above, inferred below) and ``false_alarms``
+        (inferred at or above, actual below).
+    """
+    if not isinstance(segments, xr.Dataset) or "actual_limit_class" not in segments or "limit_class" not in segments:
+        raise ValueError("detection_table needs segments with limit_class and actual_limit_class: the output of "
+                         "survey_segments of a line with an actual_profile")
+    inferred, actual = class_rank(segments["limit_class"].values), class_rank(segments["actual_limit_class"].values)
+    rows = []
+    for name in DETECTION_CLASSES:
+        a, i = actual >= _RANK[name], inferred >= _RANK[name]
+        rows.append({"limit_class": name, "segments": int(a.size), "actual": int(a.sum()), "inferred": int(i.sum()),
+                     "hits": int((a & i).sum()), "misses": int((a & ~i).sum()), "false_alarms": int((~a & i).sum())})
+    return pd.DataFrame(rows)

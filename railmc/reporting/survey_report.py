@@ -1,0 +1,376 @@
+"""The strip map and the written survey of a line (:mod:`railmc.reporting.survey`).
+
+:func:`fig_strip_map` draws the line's profile, its posterior band and the classes of its
+segments along the line; :func:`write_survey` writes ``segments.csv``, ``strip_map.png`` and
+``survey.md`` into a directory, atomically. Everything is computed from the line.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+
+from ..inference.quality import LIMIT_CLASSES
+from ..io import atomic_output
+from .document import render_markdown
+from .figures import PNG_DPI, new_figure
+from .survey import (MM_PER_M, check_line, check_new_files, class_rank, detection_table, segments_frame,
+                     segments_limits, survey_segments)
+from .survey_defects import DEFECT_KINDS, DEFECT_MARGIN, defect_detection, line_defects
+
+__all__ = ["SURVEY_FILES", "CLASS_COLOURS", "PLOT_BINS", "fig_strip_map", "strip_map", "write_survey"]
+
+#: Files :func:`write_survey` writes, by key of its result.
+SURVEY_FILES = {"segments": "segments.csv", "strip_map": "strip_map.png", "report": "survey.md"}
+#: Fixed colour of each limit class in the figures.
+CLASS_COLOURS = {"ok": "#4daf4a", "alert": "#ffbf00", "intervention": "#ff7f00", "immediate_action": "#e41a1c"}
+#: Largest number of bins a profile is reduced to (min and max per bin) for plotting.
+PLOT_BINS = 2000
+
+
+def _array(line, name) -> np.ndarray:
+    return np.asarray(line[name].values, dtype=float)
+
+
+def _envelope(x, y, bins: int = PLOT_BINS):
+    """``(x, y)`` reduced to the min and max of each of ``bins`` bins, in their order along x.
+
+    A record of at most ``2 bins`` samples is returned as it is; a bin without a finite
+    value gives NaN (a gap in the line).
+    """
+    n = y.size
+    if n <= 2 * bins:
+        return x, y
+    k = math.ceil(n / bins)
+    nb = math.ceil(n / k)
+    padded = np.full(nb * k, np.nan)
+    padded[:n] = y
+    grid = padded.reshape(nb, k)
+    finite = np.isfinite(grid)
+    low = np.argmin(np.where(finite, grid, np.inf), axis=1)
+    high = np.argmax(np.where(finite, grid, -np.inf), axis=1)
+    pair = np.sort(np.stack([low, high], axis=1), axis=1) + (k * np.arange(nb))[:, None]
+    idx = np.minimum(pair.ravel(), n - 1)
+    values = y[idx].copy()
+    values[np.repeat(~finite.any(axis=1), 2)] = np.nan
+    return x[idx], values
+
+
+def _band(x, low, high, bins: int = PLOT_BINS):
+    """Bin centres, the min of ``low`` and the max of ``high`` per bin (for fill_between)."""
+    n = x.size
+    if n <= 2 * bins:
+        return x, low, high
+    k = math.ceil(n / bins)
+    nb = math.ceil(n / k)
+
+    def grid(v):
+        padded = np.full(nb * k, np.nan)
+        padded[:n] = v
+        return padded.reshape(nb, k)
+
+    centres = np.array([part.mean() for part in np.array_split(x, np.arange(k, n, k))])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN bins: NaN, a gap
+        return centres, np.nanmin(grid(low), axis=1), np.nanmax(grid(high), axis=1)
+
+
+def _not_inferred_spans(x, finite):
+    """(start, end) of every stretch of the line where nothing was inferred (m)."""
+    spans = []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], (~finite).astype(int), [0]])))
+    for lo, hi in zip(edges[::2], edges[1::2]):
+        spans.append((x[lo - 1] if lo > 0 else x[0], x[min(hi, x.size - 1)]))
+    return spans
+
+
+def _inferred_extent(segments):
+    """Start and end (m) of each segment's inferred part."""
+    lo, hi = segments.attrs.get("inferred_start", -np.inf), segments.attrs.get("inferred_end", np.inf)
+    return (np.maximum(np.asarray(segments["segment_start"].values, dtype=float), lo),
+            np.minimum(np.asarray(segments["segment_end"].values, dtype=float), hi))
+
+
+def _segment_bars(ax, segments, name, km, classes):
+    start, end = _inferred_extent(segments)
+    values = MM_PER_M * np.asarray(segments[name].values, dtype=float)
+    ax.bar(km * start, np.nan_to_num(values), width=km * (end - start), align="edge",
+           color=[CLASS_COLOURS[c] for c in classes], edgecolor="white", linewidth=0.3)
+
+
+def _actual_steps(ax, segments, name, km):
+    if f"actual_{name}" not in segments:
+        return
+    start, end = (km * v for v in _inferred_extent(segments))
+    values = MM_PER_M * np.asarray(segments[f"actual_{name}"].values, dtype=float)
+    xs = np.column_stack([start, end]).ravel()
+    ax.plot(xs, np.repeat(values, 2), color="k", lw=1.0, label="actual")
+
+
+def fig_strip_map(line, segments, *, limits=None) -> Figure:
+    """The strip map of a line: profile with its posterior band, D1 std and D1 peak per segment.
+
+    Parameters
+    ----------
+    line : xarray.Dataset
+        A line (see :mod:`railmc.reporting.survey`).
+    segments : xarray.Dataset
+        Its :func:`~railmc.reporting.survey.survey_segments`.
+    limits : QualityLimits, optional
+        By default the limits ``segments`` was classified with.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Three panels sharing x (km): a) the inferred profile (mm) with its +-2 sigma
+        posterior band and the actual profile when known; b) D1 standard deviation per
+        segment, bars coloured by limit class (:data:`CLASS_COLOURS`), with the alert limit;
+        c) D1 mean to peak per segment with the isolated-defect limits (the actual values
+        as black steps when known). Grey spans mark what was not inferred, dotted lines
+        the defects. Profiles longer than ``2 PLOT_BINS`` samples are drawn as the min and
+        max of :data:`PLOT_BINS` bins.
+    """
+    check_line(line)
+    limits = segments_limits(segments) if limits is None else limits
+    km = 1e-3
+    x = _array(line, "x")
+    inferred = _array(line, "inferred_profile")
+    std = _array(line, "inferred_profile_std")
+    finite = np.isfinite(inferred)
+    classes = [str(c) for c in np.asarray(segments["limit_class"].values)]
+    fig, axes = new_figure(3, 1, figsize=(12, 8.5), sharex=True, height_ratios=[1.3, 1, 1])
+    ax_p, ax_s, ax_m = axes[:, 0]
+
+    bx, lower, upper = _band(x, MM_PER_M * (inferred - 2 * std), MM_PER_M * (inferred + 2 * std))
+    ax_p.fill_between(km * bx, lower, upper, color="tab:blue", alpha=0.25, lw=0, label="±2σ posterior")
+    if "actual_profile" in line.variables:
+        ex, ey = _envelope(x, MM_PER_M * _array(line, "actual_profile"))
+        ax_p.plot(km * ex, ey, color="k", lw=0.6, label="actual")
+    ex, ey = _envelope(x, MM_PER_M * inferred)
+    ax_p.plot(km * ex, ey, color="tab:blue", lw=0.6, label="inferred")
+    ax_p.set_ylabel("Elevation (mm)")
+    ax_p.set_title("a) Rail profile, inferred with its posterior band", loc="left", fontsize="medium")
+
+    _segment_bars(ax_s, segments, "D1_std", km, classes)
+    _actual_steps(ax_s, segments, "D1_std", km)
+    ax_s.axhline(MM_PER_M * limits.d1_std_alert, color=CLASS_COLOURS["alert"], ls="--", lw=1.2,
+                 label=f"alert limit {MM_PER_M * limits.d1_std_alert:g} mm")
+    ax_s.set_ylabel("D1 std (mm)")
+    ax_s.set_title(f"b) D1 (3-25 m) standard deviation per {segments.attrs.get('segment_length', 200):g} m segment",
+                   loc="left", fontsize="medium")
+
+    _segment_bars(ax_m, segments, "D1_max", km, classes)
+    _actual_steps(ax_m, segments, "D1_max", km)
+    for name in ("alert", "intervention", "immediate_action"):
+        value = MM_PER_M * getattr(limits, f"d1_{name}")
+        ax_m.axhline(value, color=CLASS_COLOURS[name], ls="--", lw=1.2,
+                     label=f"{name.replace('_', ' ')} limit {value:g} mm")
+    ax_m.set_ylabel("D1 mean to peak (mm)")
+    ax_m.set_xlabel("Position along the line (km)")
+    ax_m.set_title("c) D1 mean to peak per segment, isolated-defect limits", loc="left", fontsize="medium")
+
+    spans = _not_inferred_spans(x, finite)
+    defects = line_defects(line)
+    for ax in (ax_p, ax_s, ax_m):
+        for lo, hi in spans:
+            ax.axvspan(km * lo, km * hi, color="0.85", zorder=0, label="not inferred" if ax is ax_p else None)
+        for d in defects:
+            ax.axvline(km * (d["start"] + d["length"] / 2), color="tab:purple", ls=":", lw=0.9,
+                       label="defect" if ax is ax_p else None)
+        ax.grid(alpha=0.3)
+    markers = {"dip": "v", "hump": "^", "joint": "x"}
+    for kind in DEFECT_KINDS:
+        centres = [km * (d["start"] + d["length"] / 2) for d in defects if d["kind"] == kind]
+        if centres:
+            ax_p.plot(centres, np.full(len(centres), 1.0), markers[kind], color="tab:purple", ms=6, ls="none",
+                      transform=ax_p.get_xaxis_transform(), label=f"{kind} ({len(centres)})", clip_on=False)
+    outside = {"loc": "upper left", "bbox_to_anchor": (1.005, 1.0), "fontsize": "small", "borderaxespad": 0.0}
+    handles, labels = ax_p.get_legend_handles_labels()
+    unique = dict(zip(labels, handles))  # one entry per label
+    ax_p.legend(unique.values(), unique.keys(), **outside)
+    ax_s.legend(handles=[Patch(color=CLASS_COLOURS[c], label=c.replace("_", " ")) for c in LIMIT_CLASSES]
+                + ax_s.get_legend_handles_labels()[0], title="class", **outside)
+    ax_m.legend(**outside)
+    for ax in (ax_s, ax_m):
+        ax.set_ylim(bottom=0)
+    ax_m.set_xlim(km * x[0], km * x[-1])
+    fig.suptitle(f"Track quality along the line, {km * (x[-1] - x[0]):.3g} km: EN 13848-5 limits for "
+                 f"{limits.speed_kmh:g} km/h ({limits.bound} bound)")
+    return fig
+
+
+def _save_png(fig: Figure, path: Path) -> None:
+    import matplotlib
+
+    fig.savefig(path, format="png", dpi=PNG_DPI, metadata={"Software": f"matplotlib {matplotlib.__version__}"})
+
+
+def strip_map(line, segments, path, *, limits=None, overwrite: bool = False) -> Path:
+    """Write :func:`fig_strip_map` as a PNG, atomically; an existing file needs ``overwrite``.
+
+    Parameters
+    ----------
+    line, segments, limits
+        See :func:`fig_strip_map`.
+    path : str or path-like
+        The PNG file.
+    overwrite : bool
+        Replace an existing file (else refused, naming ``--overwrite``).
+
+    Returns
+    -------
+    Path
+        The PNG.
+    """
+    path = Path(path)
+    if not overwrite:
+        check_new_files([path])
+    fig = fig_strip_map(line, segments, limits=limits)
+    with atomic_output(path, overwrite=overwrite) as target:
+        _save_png(fig, target)
+    return path
+
+
+# -- the report ---------------------------------------------------------------------------
+
+def _mm_table(df: pd.DataFrame, rename: dict) -> pd.DataFrame:
+    return df[[c for c in rename if c in df]].rename(columns=rename)
+
+
+def _report_blocks(line, segments, limits, detection, defects, notes) -> list:
+    x = _array(line, "x")
+    attrs = segments.attrs
+    length = x[-1] - x[0]
+    text = [f"Line from {x[0]:g} to {x[-1]:g} m ({length / 1e3:.3g} km, {x.size} samples every "
+            f"{attrs['line_spacing']:.4g} m); inferred from {attrs['inferred_start']:g} to "
+            f"{attrs['inferred_end']:g} m."]
+    if "settling_length" in attrs:
+        text.append(f"Settling length (not inferred): {attrs['settling_length']:g} m.")
+    if "speed_min_kmh" in attrs:
+        text.append(f"Speed {attrs['speed_min_kmh']:.1f} to {attrs['speed_max_kmh']:.1f} km/h.")
+    else:
+        text.append("The line holds no speed.")
+    if "time" in line.coords:
+        t = np.asarray(line["time"].values, dtype=float)
+        t = t[np.isfinite(t)]
+        if t.size:
+            text.append(f"Recording time {t.max() - t.min():.1f} s.")
+    blocks = [("h1", "railmc survey: track quality of the line"), ("p", " ".join(text))]
+    blocks += [("p", n) for n in notes]
+    blocks += [("h2", "Limits"),
+               ("p", f"EN 13848-5 and 49 CFR 213.63 limits {attrs['limits_origin']}; the {limits.bound} end of each "
+                     f"range of the standard. Source: {limits.source}."),
+               ("list", [f"D1 isolated defect (mean to peak): alert {MM_PER_M * limits.d1_alert:g} mm, "
+                         f"intervention {MM_PER_M * limits.d1_intervention:g} mm, immediate action "
+                         f"{MM_PER_M * limits.d1_immediate_action:g} mm",
+                         f"D1 standard deviation per {limits.std_segment_length:g} m: alert "
+                         f"{MM_PER_M * limits.d1_std_alert:g} mm",
+                         f"62 ft chord mid-ordinate: FRA class 4 {MM_PER_M * limits.chord_class_4:g} mm, class 5 "
+                         f"{MM_PER_M * limits.chord_class_5:g} mm (in segments.csv as chord_max; not classified)"]),
+               ("p", "A segment is classified by limit_class: immediate action when D1_max reaches the immediate "
+                     "action limit, else intervention when it reaches the intervention limit, else alert when D1_max "
+                     "reaches the alert limit or D1_std the standard-deviation limit, else ok. "
+                     f"D1 and D2: {attrs.get('band_filter', '')}.")]
+    classes = [str(c) for c in np.asarray(segments["limit_class"].values)]
+    lengths = np.asarray(segments["segment_end"].values) - np.asarray(segments["segment_start"].values)
+    fraction = np.asarray(segments["inferred_fraction"].values, dtype=float)
+    counts = pd.DataFrame({"limit_class": list(LIMIT_CLASSES),
+                           "segments": [classes.count(c) for c in LIMIT_CLASSES],
+                           "inferred length (km)": [float((lengths * fraction)[np.array(classes) == c].sum()) / 1e3
+                                                    for c in LIMIT_CLASSES]})
+    if "actual_limit_class" in segments:
+        actual = [str(c) for c in np.asarray(segments["actual_limit_class"].values)]
+        counts["segments by the actual profile"] = [actual.count(c) for c in LIMIT_CLASSES]
+    partial = int((fraction < 1).sum())
+    blocks += [("h2", "Segments per class"),
+               ("p", f"{segments.sizes['segment']} segments of {attrs['segment_length']:g} m with an inferred sample "
+                     f"({attrs['segments_not_inferred']} of the line's {attrs['segments_on_line']} left out, not "
+                     f"inferred at all); {partial} only partly inferred, classified from their inferred part. "
+                     "Every segment: [segments.csv](segments.csv) (positions in m, lengths in mm)."),
+               ("table", counts, False)]
+    df = segments_frame(segments)
+    df["class_rank"] = class_rank(df["limit_class"])
+    worst = df.sort_values(["class_rank", "D1_max", "D1_std"], ascending=False, kind="stable").head(10)
+    rename = {"segment_start": "start (m)", "segment_end": "end (m)", "limit_class": "class",
+              "D1_std": "D1 std (mm)", "D1_max": "D1 max (mm)", "chord_max": "chord (mm)",
+              "profile_std": "posterior std (mm)", "inferred_fraction": "inferred",
+              "actual_limit_class": "actual class", "actual_D1_max": "actual D1 max (mm)"}
+    blocks += [("h2", f"The {len(worst)} worst segments"),
+               ("p", "By class, then D1 mean to peak. The posterior std is the mean posterior standard deviation of "
+                     "the elevations, the band of the inferred profile; no interval of D1 std is given (it needs "
+                     "the posterior correlation between elevations, which the line does not hold)."),
+               ("table", _mm_table(worst, rename), False)]
+    blocks += [("h2", "Strip map"), ("p", "![Track quality along the line](strip_map.png)")]
+    if detection is not None:
+        blocks += [("h2", "Detection against the actual profile"),
+                   ("p", "Segments at or above each class by the actual and by the inferred profile; hits are at or "
+                         "above by both, misses by the actual only, false alarms by the inferred only."),
+                   ("table", detection, False)]
+    if defects is not None:
+        found = int(defects["found"].sum())
+        blocks += [("h2", "Known defects"),
+                   ("p", f"{found} of {len(defects)} defects found. Local D1 peak: mean to peak of D1 within "
+                         f"{DEFECT_MARGIN:g} m of the defect; class by the isolated-defect limits alone. Found: the "
+                         "inferred class is alert or above when the actual one is; for a defect below the alert "
+                         "limit, the inferred peak is within 50 % of the actual one."),
+                   ("table", defects, False)]
+    files = [f"[{name}]({name})" for key, name in SURVEY_FILES.items() if key != "report"]
+    blocks += [("h2", "Files"), ("list", files)]
+    return blocks
+
+
+def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool = False) -> dict:
+    """Write the survey of a line: ``segments.csv``, ``strip_map.png`` and ``survey.md``.
+
+    Parameters
+    ----------
+    line : xarray.Dataset
+        A line (see :mod:`railmc.reporting.survey`).
+    out_dir : str or path-like
+        Directory, created if missing. The three files are written beside it first and
+        moved in together once complete (:func:`railmc.io.atomic_output` with
+        ``merge=True``); other files in it are left alone.
+    limits, speed_kmh
+        See :func:`railmc.reporting.survey.survey_segments`.
+    overwrite : bool
+        Replace the survey's files when they exist (else refused before anything is
+        written).
+
+    Returns
+    -------
+    dict
+        Path of each file by key of :data:`SURVEY_FILES` (``segments``, ``strip_map``,
+        ``report``). The report holds the line's extent and speed, the limits and their
+        source, the segments per class, the 10 worst segments and, when the line's truth
+        is known, :func:`~railmc.reporting.survey.detection_table` and
+        :func:`~railmc.reporting.survey_defects.defect_detection`.
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise FileExistsError(f"{out_dir} exists and is not a directory")
+    paths = {key: out_dir / name for key, name in SURVEY_FILES.items()}
+    if not overwrite:
+        check_new_files(paths.values())
+    segments = survey_segments(line, limits=limits, speed_kmh=speed_kmh)
+    limits = segments_limits(segments)
+    notes = []
+    detection = defects = None
+    if "actual_profile" in line.variables:
+        detection = detection_table(segments)
+        if line_defects(line):
+            defects = defect_detection(line, segments, limits)
+    elif line_defects(line):
+        notes.append(f"The line lists {len(line_defects(line))} defects but holds no actual profile: they are "
+                     "marked on the strip map, not judged.")
+    fig = fig_strip_map(line, segments, limits=limits)
+    blocks = _report_blocks(line, segments, limits, detection, defects, notes)
+    with atomic_output(out_dir, merge=True) as tmp:
+        segments_frame(segments).to_csv(tmp / SURVEY_FILES["segments"], index=False, na_rep="")
+        _save_png(fig, tmp / SURVEY_FILES["strip_map"])
+        (tmp / SURVEY_FILES["report"]).write_text(render_markdown(blocks), encoding="utf-8")
+    return paths
