@@ -416,7 +416,10 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
     -------
     xarray.Dataset, or a list of them with ``split_at_gaps``
         Over dim ``scan`` (coords ``scan``, ``x``, m, uniform, and ``time``, s, at each
-        scan): ``bogie_acceleration`` (m s-2) and ``speed`` (m/s). Attrs:
+        scan): ``bogie_acceleration`` (m s-2) and ``speed`` (m/s); over dim ``sample``
+        the logger's own samples in SI units, ``sample_time`` (s), ``sample_acceleration``
+        (m s-2) and ``sample_position`` (m, the frame of ``x``), which the inference reads
+        in time (:func:`railmc.infer`). Attrs:
         ``recording_source`` (the file's name), ``recording_format``,
         ``recording_columns`` and ``recording_units`` (as read), ``motion`` ("speed" or
         "position"), ``scan_spacing`` (m), ``sample_rate`` (Hz, the logger's, from the
@@ -592,6 +595,10 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
                 "bogie_acceleration": ("scan", acc, {"units": "m s-2",
                                                      "long_name": "measured leading bogie acceleration"}),
                 "speed": ("scan", speed_k, {"units": "m/s", "long_name": "train speed"}),
+                # the logger's own samples (SI, as validated), which the inference reads in time
+                "sample_time": ("sample", tp, {"units": "s", "long_name": "time of the logger's sample"}),
+                "sample_acceleration": ("sample", ap, {"units": "m s-2", "long_name": "logged acceleration"}),
+                "sample_position": ("sample", xp, {"units": "m", "long_name": "position at the logger's sample"}),
             },
             coords={
                 "scan": ("scan", np.arange(grid.size)),

@@ -27,7 +27,7 @@ from ..seeding import as_generator
 from ..simulation import params_attrs, params_from_attrs, resolve_params
 from .ce import EVALUATORS, cross_entropy
 from .least_squares import check_regularisation, least_squares
-from .response import RecordingResponse, RecordResponse
+from .response import RecordResponse
 from .metrics import profile_errors
 from .uncertainty import PROPERTY_OWNER, check_properties, with_properties
 
@@ -62,10 +62,10 @@ class InferenceProblem:
     acceleration: np.ndarray  #: measured leading-bogie acceleration at every scan (m/s^2)
     first: int  #: first scan of the inferred section
     last: int  #: last scan of the inferred section
-    #: a recording's scans in time steps of the model from its first scan (None: the scans are the steps)
-    scan_steps: np.ndarray | None = None
     #: a recording's weight of each datum from scan ``first`` (None: all 1)
     row_weight: np.ndarray | None = None
+    #: whether the measurement is a recording: then the problem's scans are the model's time steps
+    recording: bool = False
 
     @classmethod
     def from_measurement(cls, measured: xr.Dataset, vehicle=None, track=None, contact=None,
@@ -85,11 +85,13 @@ class InferenceProblem:
         """
         if ends not in ENDS:
             raise ValueError(f"ends must be one of {ENDS}, got {ends!r}")
-        if self.scan_steps is not None:
+        if self.recording:
             if ends != "open":
                 raise ValueError("a recording's ends are open: nothing is known beyond it (ends='open')")
-            return RecordingResponse(self.model, self.scan_steps, self.first, self.last, self.last, tuple(channels),
-                                     self.row_weight)
+            if tuple(channels) != (LS_CHANNEL,):
+                raise ValueError(f"a recording has one channel, {LS_CHANNEL!r}")
+            return RecordResponse(self.model, np.zeros(self.acceleration.size), self.first, self.last, self.last,
+                                  tuple(channels), self.row_weight)
         n_scans = self.acceleration.size
         data_last = n_scans - 1
         last_unknown = data_last if ends == "open" else self.last
@@ -131,45 +133,73 @@ def _check_recording(measured) -> None:
         raise ValueError("the recording's time must increase from scan to scan")
 
 
+def samples_at_steps(t, a, steps) -> np.ndarray:
+    """A logger's samples ``a`` at times ``t`` read at the model's time steps ``steps`` (s).
+
+    Samples that fall on the steps (a logger at the model's rate) are taken as they are;
+    otherwise a cubic spline in time, after a zero-phase Butterworth low-pass (order 8) at
+    0.8 of the steps' Nyquist rate when the logger samples faster than the model steps.
+    """
+    from scipy.interpolate import make_interp_spline
+    from scipy.signal import butter, sosfiltfilt
+
+    t, a, steps = (np.asarray(v, dtype=float) for v in (t, a, steps))
+    dt = steps[1] - steps[0] if steps.size > 1 else 1.0
+    index = np.rint((steps - t[0]) / dt).astype(np.int64)
+    if (steps.size <= t.size and index[-1] < t.size and np.allclose(np.diff(t), dt, rtol=1e-9, atol=0)
+            and np.allclose(t[index], steps, rtol=0, atol=1e-9 * dt)):
+        return a[index].copy()
+    step = float(np.median(np.diff(t)))
+    if step < dt:
+        cutoff = 0.8 * 0.5 / dt
+        sos = butter(8, cutoff, btype="low", fs=1.0 / step, output="sos")
+        a = sosfiltfilt(sos, a, padlen=min(3 * (2 * len(sos) + 1), a.size - 1))
+    return make_interp_spline(t, a, k=3)(steps)
+
+
 def _recording_problem(measured, vehicle, track, contact, sim, sleeper_phase: float = 0.0) -> InferenceProblem:
     """A recording laid on the believed model: the model runs in steps of ``sim.dt`` as the recording moves.
 
-    ``sleeper_phase`` (m, in ``[0, Ls)``) is where the first sleeper lies after the recording's first scan.
+    The problem's scans are the model's time steps, and its profile grid the leading wheel's
+    positions at them; the data are the logger's samples read at the steps
+    (:func:`samples_at_steps`). ``sleeper_phase`` (m, in ``[0, Ls)``) is where the first
+    sleeper lies after the recording's first sample.
     """
-    from .quality import uniform_spacing
-
     if sim is not None and not isinstance(sim, SimulationParams):
         raise TypeError(f"sim must be a SimulationParams or None, got {type(sim).__name__}")
     if sim is not None and sim.varies:
         raise ValueError("sim.speed must not be a SpeedProfile for a recording: the recording gives the motion")
     vehicle, track, contact, sim = resolve_params(vehicle, track, contact, sim)
-    x = measured["x"].values.astype(float)
-    tau = measured["time"].values.astype(float)
-    spacing = uniform_spacing(x)
-    if spacing is None or not spacing > 0:
-        raise ValueError("the recording's x must increase uniformly from scan to scan (read it with "
-                         "railmc.read_recording, which puts it on a uniform position grid)")
-    duration = tau[-1] - tau[0]
-    n_steps = int(math.floor(duration / sim.dt + 1e-9)) + 1
-    lead = np.interp(tau[0] + sim.dt * np.arange(n_steps), tau, x - x[0])
-    mean_speed = float((x[-1] - x[0]) / duration)
+    if "sample_time" in measured:
+        t = measured["sample_time"].values.astype(float)
+        a = measured["sample_acceleration"].values.astype(float)
+        x = measured["sample_position"].values.astype(float)
+    else:  # a recording given by its scans alone
+        t = measured["time"].values.astype(float)
+        a = measured["bogie_acceleration"].values.astype(float)
+        x = measured["x"].values.astype(float)
+    if not (np.all(np.diff(t) > 0) and np.all(np.diff(x) >= 0)):
+        raise ValueError("the recording's samples must move forward: time increasing, position not decreasing")
+    n_steps = int(math.floor((t[-1] - t[0]) / sim.dt + 1e-9)) + 1
+    steps = t[0] + sim.dt * np.arange(n_steps)
+    lead = np.interp(steps, t, x) - x[0]
+    if not np.all(np.diff(lead) > 0):
+        raise ValueError("the recording stands still between two of the model's steps: cut its stops out "
+                         "(railmc.read_recording(..., split_at_gaps=True))")
+    mean_speed = float(lead[-1] / (steps[-1] - steps[0]))
+    spacing = mean_speed * sim.dt
     lead_in = vehicle.length + sim.end_clearance + RECORDING_LEAD_IN
-    # sleepers lie at whole bays from the track's start: put the first one sleeper_phase after the first scan
+    # sleepers lie at whole bays from the track's start: put the first one sleeper_phase after the first sample
     lead_in += (-(lead_in + sleeper_phase)) % track.Ls
-    geometry = dataclasses.replace(sim, speed=spacing / sim.dt, lead_in=lead_in,
-                                   lead_out=sim.end_clearance + 1.0)
-    layout = RunLayout.build(float(x[-1] - x[0]), vehicle, track, geometry)
-    layout = dataclasses.replace(layout, dx=float(spacing)).with_motion(lead)
+    geometry = dataclasses.replace(sim, speed=mean_speed, lead_in=lead_in, lead_out=sim.end_clearance + 1.0)
+    layout = RunLayout.build(float(lead[-1]), vehicle, track, geometry)
+    layout = dataclasses.replace(layout, dx=float(spacing)).with_motion(lead, grid=lead)
     model = VTIModel(layout, vehicle, track, contact, dataclasses.replace(sim, speed=mean_speed))
-    steps = (tau - tau[0]) / sim.dt
-    first = int(np.searchsorted(steps, 1.0 - 1e-9))
-    last = int(np.searchsorted(steps, layout.n_scans - 3 + 1e-9, side="right")) - 1
-    if not 0 < first < last:
-        raise ValueError("the recording is too short to infer")
-    along = x[first:last + 1] - x[0]
+    data = samples_at_steps(t, a, steps)
+    first, last = 1, n_steps - 1
+    along = lead[first:last + 1]
     row_weight = np.where(along < START_TAPER, 0.5 * (1.0 - np.cos(np.pi * np.clip(along / START_TAPER, 0, 1))), 1.0)
-    return InferenceProblem(model, measured["bogie_acceleration"].values.astype(float), first, last, steps,
-                            row_weight)
+    return InferenceProblem(model, data, first, last, row_weight, recording=True)
 
 
 def _problem(measured, vehicle, track, contact, sim) -> InferenceProblem:
@@ -266,15 +296,19 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
             raise ValueError("noise_level must be > 0: it sets the channels' weights")
     n_scans = problem.acceleration.size
 
-    def data_for(response):
-        data = np.stack([measured[c].values[response.first:response.data_last + 1].astype(float) for c in channels])
-        return response.weigh(data) if hasattr(response, "weigh") else data
+    recording = problem.recording
 
-    recording = problem.scan_steps is not None
+    def data_for(response):
+        if recording:
+            data = problem.acceleration[None, response.first:response.data_last + 1]
+        else:
+            data = np.stack([measured[c].values[response.first:response.data_last + 1].astype(float)
+                             for c in channels])
+        return response.weigh(data)
+
     skip = 0
     if recording:
-        x = measured["x"].values
-        skip = int(np.searchsorted(x - x[0], settling)) - problem.first
+        skip = int(np.searchsorted(problem.model.layout.lead_x, settling)) - problem.first
 
     if estimate:  # refused before any solve
         if estimate_uncertainty is None:
@@ -482,16 +516,32 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     first, last = problem.first, problem.last
     inferred = np.full(problem.acceleration.size, np.nan)
     inferred[first:last + 1] = estimate[first:last + 1]
+    acceleration = problem.acceleration
     if recording:
-        x = measured["x"].values
-        settled = x - x[0] < settling
-        inferred[settled] = np.nan
+        # from the model's steps (the leading wheel's positions then) to the recording's uniform scans
+        x0 = measured["sample_position"].values[0] if "sample_position" in measured else measured["x"].values[0]
+        along = measured["x"].values - x0
+        lead = problem.model.layout.lead_x
+        inside = (along >= lead[first]) & (along <= lead[last])
+        settled = along < settling
+
+        def to_scans(values):
+            out = np.full(along.size, np.nan)
+            out[inside] = np.interp(along[inside], lead[first:last + 1], values[first:last + 1])
+            out[settled] = np.nan
+            return out
+
+        inferred = to_scans(inferred)
         if "inferred_profile_std" in data:
-            data["inferred_profile_std"][1][settled] = np.nan
+            dims, std, attrs = data["inferred_profile_std"]
+            data["inferred_profile_std"] = (dims, to_scans(std), attrs)
+        acceleration = measured["bogie_acceleration"].values.astype(float)
+        inside_scans = np.flatnonzero(inside & ~settled)
+        first, last = (int(inside_scans[0]), int(inside_scans[-1])) if inside_scans.size else (0, -1)
     coords = {c: measured.coords[c] for c in ("scan", "x", "time") if c in measured.coords}
     data = {
         "inferred_profile": ("scan", inferred, {"units": "m", "long_name": "inferred rail elevation"}),
-        "measured_acceleration": ("scan", problem.acceleration,
+        "measured_acceleration": ("scan", acceleration,
                                   {"units": "m s-2", "long_name": "measured leading bogie acceleration"}),
         **data,
     }

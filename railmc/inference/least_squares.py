@@ -186,7 +186,8 @@ def _pcg(response: RecordResponse, c: np.ndarray, weights: np.ndarray, Q: np.nda
 
     x = precondition(c)
     r = c - normal(x)
-    target = settings.tolerance * float(np.linalg.norm(c))
+    tolerance = settings.varying_tolerance if response.model.layout.varies else settings.tolerance
+    target = tolerance * float(np.linalg.norm(c))
     z = precondition(r)
     p = z.copy()
     rz = float(r @ z)
@@ -253,8 +254,10 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
     dx = response.model.layout.dx
     Q, rank_Q = prior_precision(settings, n, dx, anchored, end)
     if solver == "cg":
-        table = response.phase_table(settings.kernel_length, settings.kernel_phases)
-        long_kernels = response.stationary_kernels()
+        # the weight is searched where the record's kernels are tabled; at a varying speed the record is
+        # not stationary, and the preconditioner's one kernel is the middle's, nearest to most of it
+        table = response.phase_table(settings.kernel_length, settings.kernel_phases, pool_start=search_skip)
+        long_kernels = response.stationary_kernels(pool_start=n // 2 if response.model.layout.varies else 0)
     passes = settings.channel_passes if (n_ch > 1 and noise_level is None) else 1
     for done in range(1, passes + 1):
         if solver == "dense":
@@ -271,7 +274,7 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
             res = (weights[:, None] * residual) - (problem.G @ x).reshape(residual.shape)
         else:
             stationary = StationaryModel(long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
-                                         row_weight=getattr(response, "row_weight", None))
+                                         row_weight=response.row_weight)
             stationary.set_weight(lam)
             c = response.rmatvec((weights**2)[:, None] * residual)
             x, iterations, converged = _pcg(response, c, weights, Q, lam, settings, stationary)

@@ -29,8 +29,7 @@ import scipy.linalg as sla
 from ..model.coupled import VTIModel
 from ..model.vehicle import CHANNELS, RECORDED_DOFS
 
-__all__ = ["RecordResponse", "RecordingResponse", "scan_interpolation", "channel_columns", "second_difference_band",
-           "fra_prior_band", "KERNEL_PHASES"]
+__all__ = ["RecordResponse", "channel_columns", "second_difference_band", "fra_prior_band", "KERNEL_PHASES"]
 
 #: Phases between two sleepers at which the unit response is tabled (interpolated between).
 KERNEL_PHASES = 16
@@ -65,6 +64,10 @@ class RecordResponse:
         Last scan of the data (``>= last``); the data start at ``first``.
     channels : sequence of str
         Dataset names of the recorded channels (see :data:`railmc.model.vehicle.CHANNELS`).
+    row_weight : (data_last - first + 1,) array, optional
+        A weight of each datum, the same for every channel (default 1): a recording's first
+        data, where the believed start is wrong by far more than the noise, are brought in
+        gradually. :meth:`weigh` applies the same weights to the measurement.
     """
 
     model: VTIModel
@@ -73,6 +76,7 @@ class RecordResponse:
     last: int
     data_last: int
     channels: tuple
+    row_weight: np.ndarray | None = None
 
     def __post_init__(self):
         if not (0 < self.first <= self.last <= self.data_last < self.model.layout.n_scans):
@@ -83,6 +87,25 @@ class RecordResponse:
         self.start = self.first - 1  # the linear runs start from rest here: nothing moves before
         self.n_steps = self.data_last - self.start
         self.n_unknowns = self.last - self.first + 1
+        self.table_start = 0
+        if self.row_weight is not None:
+            self.row_weight = np.asarray(self.row_weight, dtype=float)
+            if self.row_weight.shape != (self.n_steps,):
+                raise ValueError(f"row_weight must have one weight per datum ({self.n_steps}), got "
+                                 f"{self.row_weight.shape}")
+            if np.all(self.row_weight == 1.0):
+                self.row_weight = None
+            else:  # the kernels are tabled where the data have their full weight
+                full = np.flatnonzero(self.row_weight >= 1.0)
+                self.table_start = int(full[0]) if full.size else 0
+
+    def weigh(self, data: np.ndarray) -> np.ndarray:
+        """The measurement's data (n_channels, n_data) weighted row by row as the response is."""
+        data = np.asarray(data, dtype=float)
+        return data if self.row_weight is None else data * self.row_weight[None, :]
+
+    def _weighted(self, out: np.ndarray) -> np.ndarray:
+        return out if self.row_weight is None else out * self.row_weight
 
     @property
     def data_scans(self) -> slice:
@@ -94,10 +117,17 @@ class RecordResponse:
         """(number of data, number of unknowns)."""
         return len(self.columns) * self.n_steps, self.n_unknowns
 
+    @property
+    def _n_grid(self) -> int:
+        lay = self.model.layout
+        if lay.varies:  # the wheels may read a grid point or two past the last scan's
+            return max(self.n_steps + 2, lay.n_grid - self.start)
+        return self.n_steps + 2
+
     def _grid(self, x: np.ndarray) -> np.ndarray:
         """Elevation grids from scan ``start`` (one row per column of x) holding x at the unknowns."""
         x = np.atleast_2d(x)
-        grid = np.zeros((x.shape[0], self.n_steps + 2))
+        grid = np.zeros((x.shape[0], self._n_grid))
         grid[:, 1:1 + self.n_unknowns] = x
         return grid
 
@@ -109,21 +139,23 @@ class RecordResponse:
         u0 = model.static_state(elev)
         U = u0[None].copy()
         D = model.compression(u0, elev, 0)[None].copy()
-        acc, _ = model.run(U, np.zeros_like(U), np.zeros_like(U), D, elev[None, :self.data_last + 2], 0,
-                           self.data_last)
-        return acc[0][self.first - 1:][:, self.columns].T.copy()
+        n_grid = max(self.data_last + 2, model.layout.n_grid) if model.layout.varies else self.data_last + 2
+        if elev.size < n_grid:
+            elev = np.concatenate([elev, np.zeros(n_grid - elev.size)])
+        acc, _ = model.run(U, np.zeros_like(U), np.zeros_like(U), D, elev[None, :n_grid], 0, self.data_last)
+        return self._weighted(acc[0][self.first - 1:][:, self.columns].T.copy())
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
         """``G x`` (n_channels, n_data) for unknowns x (N,); (n_cand, n_channels, n_data) for x (n_cand, N)."""
         acc = self.model.linear_response(self._grid(x), self.start, self.n_steps, grid_offset=self.start)
-        out = np.transpose(acc[:, :, self.columns], (0, 2, 1))
+        out = self._weighted(np.transpose(acc[:, :, self.columns], (0, 2, 1)))
         return out[0] if np.ndim(x) == 1 else out
 
     def rmatvec(self, y: np.ndarray) -> np.ndarray:
         """``G^T y`` (N,) for data weights y (n_channels, n_data)."""
         weights = np.zeros((1, self.n_steps, len(RECORDED_DOFS)))
-        weights[0][:, self.columns] = np.asarray(y, dtype=float).T
-        grad = self.model.adjoint_response(weights, self.start, self.n_steps, self.start, self.n_steps + 2)
+        weights[0][:, self.columns] = self._weighted(np.asarray(y, dtype=float)).T
+        grad = self.model.adjoint_response(weights, self.start, self.n_steps, self.start, self._n_grid)
         return grad[0, 1:1 + self.n_unknowns]
 
     def dense(self, batch: int = 256) -> np.ndarray:
@@ -139,23 +171,27 @@ class RecordResponse:
     def phases(self) -> np.ndarray:
         """Each unknown's place between two sleepers, as a fraction of the sleeper spacing."""
         lay = self.model.layout
-        x = lay.x0_track + np.arange(self.first, self.last + 1) * lay.dx
+        if lay.varies:
+            x = lay.grid_x[self.first:self.last + 1] + lay.lead_in
+        else:
+            x = lay.x0_track + np.arange(self.first, self.last + 1) * lay.dx
         return np.mod(x / lay.element_length, 1.0)
 
-    def stationary_kernels(self, length: int = STATIONARY_LAGS, n_phases: int = 4) -> np.ndarray:
+    def stationary_kernels(self, length: int = STATIONARY_LAGS, n_phases: int = 4, pool_start: int = 0) -> np.ndarray:
         """The response of each channel to one unit elevation, averaged over its place between sleepers.
 
         Over ``length`` lags, or as many as the record has: (n_channels, L). Its long lags are
         the car's slow modes, the same wherever the elevation lies.
         """
-        table, _, _ = self.phase_table(length, n_phases)
+        table, _, _ = self.phase_table(length, n_phases, pool_start=pool_start)
         return table.mean(axis=1)
 
-    def phase_table(self, length: int, n_phases: int = KERNEL_PHASES, pool: int = 64):
+    def phase_table(self, length: int, n_phases: int = KERNEL_PHASES, pool: int = 64, pool_start: int = 0):
         """Unit responses tabled by phase, and where each unknown falls in the table.
 
-        For each of ``n_phases`` phases ``b / n_phases`` the unknown among the first ``pool``
-        whose phase is nearest is given a unit elevation; its response over ``length`` lags
+        For each of ``n_phases`` phases ``b / n_phases`` the unknown among the ``pool`` from
+        ``pool_start`` (or from the first datum of full weight, if later) whose phase is
+        nearest is given a unit elevation; its response over ``length`` lags
         (from the scan the elevation is met on; past the data where the record goes on) is
         the kernel of that phase.
 
@@ -168,160 +204,19 @@ class RecordResponse:
             The weight of the next entry (periodic) in its kernel.
         """
         phases = self.phases()
-        pool = max(1, min(pool, self.n_unknowns))
-        room = self.model.layout.n_scans - 1 - self.start  # steps the record allows from the start
+        offset = min(max(self.table_start, int(pool_start)), max(0, self.n_unknowns - pool))
+        pool = max(1, min(pool, self.n_unknowns - offset))
+        room = self.model.layout.n_scans - 1 - self.start - offset  # steps the record allows from the pool
         length = max(1, min(length, room - pool + 1))
         centres = np.arange(n_phases) / n_phases
-        gap = np.abs(phases[:pool, None] - centres[None, :])
-        chosen = np.argmin(np.minimum(gap, 1.0 - gap), axis=0)
+        gap = np.abs(phases[offset:offset + pool, None] - centres[None, :])
+        chosen = offset + np.argmin(np.minimum(gap, 1.0 - gap), axis=0)
         n_steps = int(chosen.max()) + length
-        grid = np.zeros((n_phases, n_steps + 2))
+        grid = np.zeros((n_phases, max(n_steps + 2, self._n_grid)))
         grid[np.arange(n_phases), 1 + chosen] = 1.0
         acc = self.model.linear_response(grid, self.start, n_steps, grid_offset=self.start)
         table = np.stack([acc[b][chosen[b]:chosen[b] + length][:, self.columns].T for b in range(n_phases)],
                          axis=1)
-        position = phases * n_phases
-        lo = np.floor(position).astype(np.int64) % n_phases
-        return np.ascontiguousarray(table), lo, position - np.floor(position)
-
-
-def scan_interpolation(step_of_scan: np.ndarray, n_steps: int):
-    """The sparse map from a run's accelerations at its steps to the measurement's scans.
-
-    ``step_of_scan`` holds each scan's time in steps from the run's start (fractional);
-    each scan reads the four steps around it by cubic Lagrange interpolation (exact for a
-    cubic, an error of about ``(omega dt)^4 / 24`` of a tone's amplitude). Every scan needs
-    ``1 <= step <= n_steps - 2``. Returns a CSR matrix (n_scans, n_steps + 1) over steps ``0 .. n_steps``.
-    """
-    import scipy.sparse as sp
-
-    p = np.asarray(step_of_scan, dtype=float)
-    base = np.floor(p + 1e-9).astype(np.int64)
-    u = np.clip(p - base, 0.0, 1.0)
-    if p.size and (base.min() < 1 or base.max() > n_steps - 2):
-        raise ValueError("a scan lies too close to the run's ends for the interpolation")
-    w = np.stack([-u * (u - 1) * (u - 2) / 6, (u + 1) * (u - 1) * (u - 2) / 2,
-                  -(u + 1) * u * (u - 2) / 2, (u + 1) * u * (u - 1) / 6], axis=1)
-    cols = base[:, None] + np.arange(-1, 3)[None, :]
-    rows = np.repeat(np.arange(p.size), 4)
-    return sp.csr_matrix((w.ravel(), (rows, cols.ravel())), shape=(p.size, n_steps + 1))
-
-
-class RecordingResponse(RecordResponse):
-    """The affine response of a recording: scans on a uniform position grid, the run in uniform time steps.
-
-    The believed model runs in steps of ``sim.dt`` from the recording's first scan, its
-    leading wheel moving as the recording says (``layout.lead_x``); its profile grid is the
-    recording's scans. Its accelerations at the steps are interpolated to the scans' times
-    (:func:`scan_interpolation`), so ``G`` is that interpolation of the run's response, and
-    ``G^T`` the adjoint run of the interpolation's transpose. The run starts at step 0 from
-    the static equilibrium on level track: the track behind the recording's first scan, and
-    its elevations up to scan ``first``, are taken as level (the start is unknown; what that
-    costs settles out over the first stretch of the record).
-
-    Parameters
-    ----------
-    model : VTIModel
-        Laid on the recording's motion (``layout.varies``), grid point ``i`` at scan ``i``.
-    scan_steps : (n_scans,) array
-        Each scan's time in steps from the first scan (``(time - time[0]) / dt``).
-    first, last, data_last : int
-        Scans of the first and last unknown and of the last datum (the data start at ``first``).
-    channels : sequence of str
-    row_weight : (data_last - first + 1,) array, optional
-        A weight of each datum (default 1): the data at a recording's very start, where the
-        believed start is wrong by far more than the noise, are brought in gradually
-        (:meth:`weigh` applies the same weights to the measurement).
-    """
-
-    def __init__(self, model: VTIModel, scan_steps: np.ndarray, first: int, last: int, data_last: int, channels,
-                 row_weight=None):
-        self.model = model
-        self.scan_steps = np.asarray(scan_steps, dtype=float)
-        self.known = np.zeros(self.scan_steps.size)
-        self.first, self.last, self.data_last = int(first), int(last), int(data_last)
-        self.channels = tuple(channels)
-        self.columns = channel_columns(self.channels)
-        if not (0 < self.first <= self.last <= self.data_last < self.scan_steps.size):
-            raise ValueError(f"unknown scans {self.first}..{self.last} and data up to {self.data_last} do not fit "
-                             f"the recording's {self.scan_steps.size} scans")
-        self.start = 0
-        self.n_steps = model.layout.n_scans - 1
-        self.n_unknowns = self.last - self.first + 1
-        self.n_data = self.data_last - self.first + 1
-        self.interpolation = scan_interpolation(self.scan_steps[self.first:self.data_last + 1], self.n_steps)
-        self.row_weight = np.ones(self.n_data) if row_weight is None else np.asarray(row_weight, dtype=float)
-        if self.row_weight.shape != (self.n_data,):
-            raise ValueError(f"row_weight must have one weight per datum ({self.n_data}), got {self.row_weight.shape}")
-        if not np.all(self.row_weight == 1.0):
-            import scipy.sparse as sp
-
-            self.interpolation = sp.diags(self.row_weight) @ self.interpolation
-        self.interpolation = self.interpolation.tocsr()
-        # the unit responses that table the kernels start where every datum they reach has its full weight
-        self.table_start = int(np.argmax(self.row_weight >= 1.0)) if np.any(self.row_weight >= 1.0) else 0
-        self.n_grid = max(self.last + 2, model.layout.n_grid)
-
-    def weigh(self, data: np.ndarray) -> np.ndarray:
-        """The measurement's data (n_channels, n_data) with the rows weighted as the response's."""
-        return np.asarray(data, dtype=float) * self.row_weight[None, :]
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return len(self.columns) * self.n_data, self.n_unknowns
-
-    def _at_scans(self, acc: np.ndarray, interpolation=None) -> np.ndarray:
-        """(n_cand, n_channels, n_scans) from a run's (n_cand, n_steps, 6), step 0 at rest."""
-        R = self.interpolation if interpolation is None else interpolation
-        steps = acc[:, :R.shape[1] - 1, :][:, :, self.columns]
-        out = np.empty((acc.shape[0], len(self.columns), R.shape[0]))
-        for c in range(acc.shape[0]):
-            out[c] = (R[:, 1:] @ steps[c]).T
-        return out
-
-    def _unknown_grid(self, x: np.ndarray) -> np.ndarray:
-        x = np.atleast_2d(x)
-        grid = np.zeros((x.shape[0], self.n_grid))
-        grid[:, self.first:self.last + 1] = x
-        return grid
-
-    def offset(self) -> np.ndarray:
-        model = self.model
-        elev = np.zeros(self.n_grid)
-        u0 = model.static_state(elev)
-        U = u0[None].copy()
-        D = model.compression(u0, elev, 0)[None].copy()
-        acc, _ = model.run(U, np.zeros_like(U), np.zeros_like(U), D, elev[None], 0, self.n_steps)
-        return self._at_scans(acc)[0]
-
-    def matvec(self, x: np.ndarray) -> np.ndarray:
-        acc = self.model.linear_response(self._unknown_grid(x), 0, self.n_steps, grid_offset=0)
-        out = self._at_scans(acc)
-        return out[0] if np.ndim(x) == 1 else out
-
-    def rmatvec(self, y: np.ndarray) -> np.ndarray:
-        steps = np.asarray((self.interpolation.T @ np.asarray(y, dtype=float).T))  # (n_steps + 1, n_channels)
-        weights = np.zeros((1, self.n_steps, len(RECORDED_DOFS)))
-        weights[0][:, self.columns] = steps[1:]
-        grad = self.model.adjoint_response(weights, 0, self.n_steps, 0, self.n_grid)
-        return grad[0, self.first:self.last + 1]
-
-    def phase_table(self, length: int, n_phases: int = KERNEL_PHASES, pool: int = 64):
-        phases = self.phases()
-        offset = min(self.table_start, max(0, self.n_unknowns - pool))
-        pool = max(1, min(pool, self.n_unknowns - offset))
-        length = max(1, min(length, self.n_data - offset - pool + 1))
-        centres = np.arange(n_phases) / n_phases
-        gap = np.abs(phases[offset:offset + pool, None] - centres[None, :])
-        chosen = offset + np.argmin(np.minimum(gap, 1.0 - gap), axis=0)
-        rows = int(chosen.max()) + length
-        R = self.interpolation[:rows]
-        n_steps = min(self.n_steps, int(R.indices.max()) + 1 if R.nnz else 1)
-        grid = np.zeros((n_phases, self.n_grid))
-        grid[np.arange(n_phases), self.first + chosen] = 1.0
-        acc = self.model.linear_response(grid, 0, n_steps, grid_offset=0)
-        at = self._at_scans(acc, R[:, :n_steps + 1])
-        table = np.stack([at[b][:, chosen[b]:chosen[b] + length] for b in range(n_phases)], axis=1)
         position = phases * n_phases
         lo = np.floor(position).astype(np.int64) % n_phases
         return np.ascontiguousarray(table), lo, position - np.floor(position)

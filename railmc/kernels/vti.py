@@ -102,20 +102,20 @@ def _lead(x0_track, dx, lead_track, s, t):
 
 
 @kernel
-def _wheel_grid(x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac, s, t, base, frac):
+def _wheel_grid(wheel_grid, wheel_offset_int, wheel_offset_frac, s, t, edge, base, frac):
     """Where each wheel reads the profile at fractional scan ``s + t``: grid point ``base[j] + frac[j]``.
 
-    At a constant speed the grid points are the scans (the wheels stand whole and
-    fractional scans behind the leading one); otherwise each wheel's position over the grid.
+    At a constant speed (``wheel_grid`` empty) the grid points are the scans: the wheels
+    stand whole and fractional scans behind the leading one. Otherwise ``wheel_grid[edge]``
+    holds each wheel's fractional grid point at that sub-step edge.
     """
-    if lead_track.shape[0] == 0:
+    if wheel_grid.shape[0] == 0:
         for j in range(4):
             base[j] = s - wheel_offset_int[j]
             frac[j] = t - wheel_offset_frac[j]
         return
-    lead = _lead(x0_track, dx, lead_track, s, t)
     for j in range(4):
-        g = (lead - wheel_offsets[j] - x0_track) / dx
+        g = wheel_grid[edge, j]
         b = int(math.floor(g))
         base[j] = b
         frac[j] = g - b
@@ -281,7 +281,7 @@ def _shift_window(u, v, a, nt, k_nodes, node_static):
 
 @kernel
 def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
-            x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac,
+            x0_track, dx, lead_track, wheel_grid, wheel_offsets, wheel_offset_int, wheel_offset_frac,
             element_length, n_elements, n_full_elements, window_ahead, node_static, end_loads,
             m_offsets, m_diagonals, c_offsets, c_diagonals,
             chol_ab, chol_diag_inv, column_cache, cache_owner,
@@ -305,6 +305,10 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
     lead_track : (n_scans,) or (0,) float64
         At a varying speed, the leading wheel's track position (m) at every scan (linear
         between scans); empty at a constant speed.
+    wheel_grid : (n_edges, 4) or (0, 4) float64
+        At a varying speed, each wheel's fractional grid point at every sub-step edge
+        (edge ``s * substeps + sub`` at fractional scan ``s + sub / substeps``); empty at a
+        constant speed.
     wheel_offsets : (4,) float64
         Distance (m) of each wheel behind the leading wheel.
     wheel_offset_int, wheel_offset_frac : (4,) int64, float64
@@ -406,10 +410,8 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
                        element_length, n_elements, ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
             if law == LAW_LINEAR:
                 _invert4(S, Sinv)
-            _wheel_grid(x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac, s, t0,
-                        base0, frac0)
-            _wheel_grid(x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac, s, t1,
-                        base1, frac1)
+            _wheel_grid(wheel_grid, wheel_offset_int, wheel_offset_frac, s, t0, s * substeps + sub, base0, frac0)
+            _wheel_grid(wheel_grid, wheel_offset_int, wheel_offset_frac, s, t1, s * substeps + sub + 1, base1, frac1)
 
             # effective load without the contact: F^ = g + M (c1 u + c2 v + ca a) + C (c3 u + cb v + cc a)
             for c in range(nc):
@@ -513,7 +515,7 @@ def _elevation_adjoint(grad, c, base, t, grid_offset, value):
 
 @kernel
 def vti_adjoint(ybar, grad, state_adjoint, grid_offset, start_scan, n_steps,
-                x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac,
+                x0_track, dx, lead_track, wheel_grid, wheel_offsets, wheel_offset_int, wheel_offset_frac,
                 element_length, n_elements, n_full_elements, window_ahead,
                 m_offsets, m_diagonals, c_offsets, c_diagonals,
                 chol_ab, chol_diag_inv, column_cache, cache_owner,
@@ -586,10 +588,8 @@ def vti_adjoint(ybar, grad, state_adjoint, grid_offset, start_scan, n_steps,
             _couplings(_lead(x0_track, dx, lead_track, s, t1) - origin * element_length, wheel_offsets,
                        element_length, n_elements, ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
             _invert4(S, Sinv)
-            _wheel_grid(x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac, s, t0,
-                        base0, frac0)
-            _wheel_grid(x0_track, dx, lead_track, wheel_offsets, wheel_offset_int, wheel_offset_frac, s, t1,
-                        base1, frac1)
+            _wheel_grid(wheel_grid, wheel_offset_int, wheel_offset_frac, s, t0, s * substeps + sub, base0, frac0)
+            _wheel_grid(wheel_grid, wheel_offset_int, wheel_offset_frac, s, t1, s * substeps + sub + 1, base1, frac1)
             for c in range(nc):
                 ubc, vbc, abc = ub[c], vb[c], ab_[c]
                 # v' = v + h (a' + a) / 2 and u' = u + h v + h^2 (beta a' + (1/2 - beta) a)

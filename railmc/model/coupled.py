@@ -216,7 +216,8 @@ class VTIModel:
             oi, of = np.zeros(4, dtype=np.int64), np.zeros(4)
         else:
             oi, of = lay.wheel_offset_scans()
-        return (lay.x0_track, lay.dx, lay.kernel_motion, np.asarray(lay.wheel_offsets, dtype=np.float64), oi, of,
+        return (lay.x0_track, lay.dx, lay.kernel_motion, lay.wheel_grid_table(self.sim.substeps),
+                np.asarray(lay.wheel_offsets, dtype=np.float64), oi, of,
                 lay.element_length, lay.n_elements, lay.n_full_elements, lay.window_ahead)
 
     def _kernel_layout(self):

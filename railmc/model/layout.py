@@ -80,9 +80,10 @@ class RunLayout:
 
     At a varying speed (``lead_x`` given: the leading wheel's position at every scan, the
     scans ``dt`` apart in time) the profile is held on its own grid, ``first_x + i dx`` for
-    grid point ``i`` (``dx`` the distance per scan at the lowest speed), and each wheel
-    reads it linearly between grid points; between two scans the wheels move linearly. At
-    a constant speed the grid points are the scans.
+    grid point ``i`` (``dx`` the distance per scan at the lowest speed), or at the positions
+    ``grid`` gives (a recording's: the leading wheel's at every scan); each wheel reads it
+    linearly between grid points, and between two scans the wheels move linearly. At a
+    constant speed the grid points are the scans.
     """
 
     profile_length: float
@@ -97,6 +98,7 @@ class RunLayout:
     n_full_elements: int
     window_ahead: float
     lead_x: np.ndarray | None = field(default=None, compare=False, repr=False)
+    grid: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     @classmethod
     def build(cls, profile_length: float, vehicle: VehicleParams, track: TrackParams,
@@ -168,12 +170,19 @@ class RunLayout:
         lay._check_fits()
         return lay
 
-    def with_motion(self, lead_x) -> "RunLayout":
-        """The same track and profile grid with another motion: the leading wheel's position at every scan."""
+    def with_motion(self, lead_x, grid=None) -> "RunLayout":
+        """The same track with another motion: the leading wheel's position at every scan (m, profile frame).
+
+        ``grid``: the profile grid's positions (m, increasing; default uniform, ``dx`` apart from ``lead_x[0]``).
+        """
         lead_x = np.asarray(lead_x, dtype=float)
         if lead_x.ndim != 1 or lead_x.size < 2 or not np.all(np.diff(lead_x) >= 0):
             raise ValueError("lead_x must be a non-decreasing 1-D array of at least two positions (m)")
-        lay = dataclasses.replace(self, first_x=float(lead_x[0]), n_scans=int(lead_x.size), lead_x=lead_x)
+        if grid is not None:
+            grid = np.asarray(grid, dtype=float)
+            if grid.ndim != 1 or grid.size < 2 or not np.all(np.diff(grid) > 0):
+                raise ValueError("grid must be an increasing 1-D array of at least two positions (m)")
+        lay = dataclasses.replace(self, first_x=float(lead_x[0]), n_scans=int(lead_x.size), lead_x=lead_x, grid=grid)
         lay._check_fits()
         return lay
 
@@ -205,12 +214,47 @@ class RunLayout:
         """Points of the profile grid that the run reads (the scans, at a constant speed)."""
         if not self.varies:
             return self.n_scans
+        if self.grid is not None:
+            return int(self.grid.size) + 1
         return int(math.floor((self.lead_x[-1] - self.first_x) / self.dx + 1e-9)) + 2
 
     @property
     def grid_x(self) -> np.ndarray:
         """Profile-frame position (m) of every grid point."""
+        if self.grid is not None:
+            return np.append(self.grid, 2 * self.grid[-1] - self.grid[-2])
         return self.first_x + self.dx * np.arange(self.n_grid)
+
+    def _grid_index(self, x) -> np.ndarray:
+        """Fractional grid point of profile-frame positions, linear beyond the grid's ends."""
+        x = np.asarray(x, dtype=float)
+        if self.grid is None:
+            return (x - self.first_x) / self.dx
+        g = self.grid
+        index = np.interp(x, g, np.arange(g.size, dtype=float))
+        before, after = x < g[0], x > g[-1]
+        index = np.where(before, (x - g[0]) / (g[1] - g[0]), index)
+        return np.where(after, g.size - 1 + (x - g[-1]) / (g[-1] - g[-2]), index)
+
+    def wheel_grid_table(self, substeps: int = 1) -> np.ndarray:
+        """Each wheel's fractional grid point at every sub-step edge, (n_edges, 4), for the kernel.
+
+        Empty (0, 4) at a constant speed, where the kernel needs none.
+        """
+        if not self.varies:
+            return np.zeros((0, 4))
+        lead = np.asarray(self.lead_x, dtype=float)
+        n = lead.size
+        if substeps == 1:
+            edges = lead
+        else:
+            t = np.arange(1, substeps) / substeps
+            inner = lead[:-1, None] + t[None, :] * (lead[1:] - lead[:-1])[:, None]
+            edges = np.append(np.column_stack([lead[:-1], inner]).ravel(), lead[-1])
+        offsets = np.asarray(self.wheel_offsets, dtype=float)
+        table = self._grid_index(edges[:, None] - offsets[None, :])
+        assert table.shape == ((n - 1) * substeps + 1, 4)
+        return np.ascontiguousarray(table)
 
     @property
     def kernel_motion(self) -> np.ndarray:
@@ -234,7 +278,7 @@ class RunLayout:
         """Fractional grid point under a point ``offset`` m behind the leading wheel at a (fractional) scan."""
         if not self.varies:
             return scan - offset / self.dx if self.dx > 0 else 0.0
-        return (self.lead_track(scan) - offset - self.x0_track) / self.dx
+        return float(self._grid_index(self.lead_track(scan) - self.lead_in - offset))
 
     @property
     def x0_track(self) -> float:
