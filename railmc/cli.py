@@ -51,14 +51,31 @@ def _number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
 
 
-def _sim_params(args):
-    from .params import SimulationParams
+def _speeds(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a speed in km/h or speeds separated by commas, got {text!r}") from None
+    if not values:
+        raise argparse.ArgumentTypeError(f"must be a speed in km/h or speeds separated by commas, got {text!r}")
+    return values
 
-    if args.speed_kmh is None:
+
+def _sim_params(args, length: float | None = None):
+    from .params import SimulationParams, SpeedProfile
+
+    speeds = args.speed_kmh
+    if speeds is None:
         return SimulationParams()
-    if not (math.isfinite(args.speed_kmh) and args.speed_kmh > 0):
-        raise UsageError(f"--speed-kmh must be a finite speed > 0 km/h, got {args.speed_kmh:g} km/h")
-    return SimulationParams.from_kmh(args.speed_kmh)
+    speeds = speeds if isinstance(speeds, list) else [speeds]
+    bad = [v for v in speeds if not (math.isfinite(v) and v > 0)]
+    if bad:
+        raise UsageError(f"--speed-kmh must be finite speeds > 0 km/h, got {bad[0]:g} km/h")
+    if len(speeds) == 1:
+        return SimulationParams.from_kmh(speeds[0])
+    # several speeds: knots spread evenly over the profiled section, linear between them
+    knots = np.linspace(0.0, float(length), len(speeds))
+    return SimulationParams(speed=SpeedProfile.from_kmh("position", knots, speeds))
 
 
 def _check_out(path, overwrite: bool, protect=()):
@@ -70,31 +87,68 @@ def _check_out(path, overwrite: bool, protect=()):
         raise UsageError(str(exc)) from None
 
 
+#: Suffixes of recording files (``railmc simulate --out`` writes one, ``infer`` and ``survey`` read one).
+RECORDING_SUFFIXES = (".csv", ".parquet")
+
+
+def _is_recording_file(path) -> bool:
+    """A recording by its suffix (.csv, .parquet), or a NetCDF file that is not a railmc simulation."""
+    suffix = Path(path).suffix.lower()
+    if suffix in RECORDING_SUFFIXES:
+        return True
+    if suffix == ".nc" and Path(path).is_file():
+        import xarray as xr
+
+        try:
+            with xr.open_dataset(path, engine="netcdf4") as ds:
+                return "sim" not in ds.attrs
+        except Exception:
+            return False
+    return False
+
+
 def cmd_simulate(args) -> int:
+    from .inference.measurement import add_noise
     from .model.irregularity import fra_profile
+    from .params import check_fraction
     from .simulation import simulate
 
+    recording = args.out is not None and Path(args.out).suffix.lower() in RECORDING_SUFFIXES
     try:
-        if args.out:
+        noise = check_fraction("--noise", args.noise)
+        if args.out and recording:
+            if Path(args.out).exists() and not args.overwrite:
+                raise UsageError(f"{args.out} exists: replace it with --overwrite")
+        elif args.out:
             _check_out(args.out, args.overwrite)
-        sim = _sim_params(args)
+        sim = _sim_params(args, args.length)
         profile = fra_profile(args.length, track_class=args.track_class, seed=args.seed)
         t0 = time.perf_counter()
         ds = simulate(profile, sim=sim, method=args.method)
         wall = time.perf_counter() - t0
+        if noise > 0:
+            ds = add_noise(ds, level=noise, seed=args.seed)
     except (ValueError, TypeError) as exc:
         raise UsageError(str(exc)) from None
     ds.attrs.update(track_class=args.track_class, profile_seed=args.seed)
-    if args.out:
+    if args.out and recording:
+        from .recording import write_recording
+
+        write_recording(ds, args.out, overwrite=args.overwrite)
+    elif args.out:
         from .io import write_dataset
 
         write_dataset(ds, args.out, overwrite=args.overwrite)
     acc = ds["bogie_acceleration"].values
     force = ds["contact_force"].values
     prof = ds["profile"].values
+    speed = (f"{sim.speed_kmh:g} km/h" if not sim.varies else
+             f"{3.6 * sim.speed.minimum:g}..{3.6 * sim.speed.maximum:g} km/h")
     print(f"railmc simulate: FRA class {args.track_class}, {args.length:g} m profile (seed {args.seed}), "
-          f"{sim.speed_kmh:g} km/h, method {args.method}")
+          f"{speed}, method {args.method}" + (f", noise {100 * noise:g} %" if noise else ""))
     print(f"  scans            {ds.sizes['scan']} ({ds['x'].values[0]:.2f} m to {ds['x'].values[-1]:.2f} m, dt {sim.dt} s)")
+    if recording:
+        print("  recording        time (s), acceleration (m s-2, the leading bogie's), speed (m/s)")
     print(f"  profile          std {1e3 * prof.std():.2f} mm, range {1e3 * prof.min():.2f} .. {1e3 * prof.max():.2f} mm")
     print(f"  bogie accel.     rms {np.sqrt(np.mean(acc ** 2)):.4f} m/s^2, peak {np.abs(acc).max():.4f} m/s^2")
     print(f"  contact force    {force.min() / 1e3:.1f} .. {force.max() / 1e3:.1f} kN (static {force[0].mean() / 1e3:.1f} kN)")
@@ -154,6 +208,10 @@ def _method_options(args) -> dict:
 
 
 def cmd_infer(args) -> int:
+    if _is_recording_file(args.simulation):
+        return _infer_recording(args)
+    if args.vehicle or args.track:
+        raise UsageError("--vehicle and --track are for recordings; a simulation carries its own model")
     from .inference import DEFAULT_PROPERTIES, add_noise, infer, perturb
     from .io import read_dataset
     from .params import check_fraction
@@ -211,21 +269,197 @@ def cmd_infer(args) -> int:
     return 0
 
 
+def _read_recording(args):
+    from .errors import DataFileError
+    from .recording import read_recording
+
+    options = dict(time=args.time_column, acceleration=args.acceleration_column,
+                   acceleration_units=args.acceleration_units, spacing=args.spacing)
+    if args.speed_column:
+        options["speed"] = args.speed_column
+    if args.position_column:
+        options["position"] = args.position_column
+    try:
+        return read_recording(args.simulation if hasattr(args, "simulation") else args.recording, **options)
+    except (DataFileError, ValueError, TypeError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _line_settings(args):
+    from .errors import DataFileError
+    from .io import read_params
+    from .params import TrackParams, VehicleParams
+    from .studies.line import LineSettings
+
+    try:
+        vehicle = read_params(args.vehicle, VehicleParams) if args.vehicle else VehicleParams()
+        track = read_params(args.track, TrackParams) if args.track else TrackParams()
+        options = {name: getattr(args, name) for name in ("segment_length", "overlap", "settling")
+                   if getattr(args, name) is not None}
+        return LineSettings(vehicle=vehicle, track=track, seed=args.seed, **options)
+    except (DataFileError, ValueError, TypeError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _run_line(args, recording, store, settings):
+    from .errors import RailmcError
+    from .studies.line import infer_line
+
+    try:
+        with _progress("segments", failed=True) as (prog, task):
+            run = infer_line(recording, store, settings=settings, scheduler=args.scheduler, workers=args.workers,
+                             resume=args.resume, overwrite=args.overwrite, connect_timeout=args.connect_timeout,
+                             progress=lambda done, failed, total: prog.update(task, completed=done, total=total,
+                                                                              failed=failed),
+                             on_start=lambda link: print(f"Dask dashboard: {link}", flush=True))
+    except KeyboardInterrupt:
+        raise Interrupted(_stored_line(store, "segments")) from None
+    except (RailmcError, ValueError, TypeError, OSError) as exc:
+        raise UsageError(str(exc)) from None
+    for note in run.notes:
+        print(f"note: {note}")
+    return run
+
+
+def _describe_line(run, store) -> None:
+    from .studies.line import open_line
+
+    ds = open_line(store)
+    status = [str(v) for v in ds["status"].values]
+    wall = ds["wall_time"].values
+    length = float(ds["x"].values[-1] - ds["x"].values[0])
+    print(f"  line             {length / 1e3:.3f} km in {len(status)} segments of {ds.attrs['segment_length']:g} m "
+          f"(overlap {ds.attrs['overlap']:g} m, settling {ds.attrs['settling_length']:g} m)")
+    print(f"  segments         {status.count('ok')} ok, {status.count('failed')} failed, "
+          f"{status.count('pending')} pending; ran {len(run.ran)} in {run.wall_time:.1f} s "
+          f"(segments {np.nansum(wall):.1f} s of work)")
+    for k, error in sorted(run.failed.items()):
+        print(f"  failed           segment {k}: {error}")
+    print(f"  store            {store}")
+
+
+def _infer_recording(args) -> int:
+    if args.out is None or Path(args.out).suffix != ".zarr":
+        raise UsageError("a recording is inferred into a line store: give --out LINE.zarr")
+    if args.method != "least_squares" or args.uncertainty or args.properties:
+        raise UsageError("a recording is inferred by least squares with the given --vehicle and --track; "
+                         "--method, --uncertainty and --properties are for simulations")
+    recording = _read_recording(args)
+    settings = _line_settings(args)
+    run = _run_line(args, recording, args.out, settings)
+    print(f"railmc infer: {args.simulation} (a recording, {recording.sizes['scan']} scans, "
+          f"{recording.attrs.get('scan_spacing', float('nan')):.4g} m apart)")
+    _describe_line(run, args.out)
+    return 0 if run.ok else 1
+
+
+def _survey_limits(args):
+    from .errors import DataFileError
+    from .inference.quality import quality_limits
+
+    if args.limits is None and args.line_speed_kmh is None:
+        return None
+    try:
+        return quality_limits(args.line_speed_kmh or 150.0, args.limits)
+    except (DataFileError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _write_survey(store, out, args) -> dict:
+    from .errors import RailmcError
+    from .reporting.survey import write_survey
+    from .studies.line import line_profile
+
+    try:
+        line = line_profile(store)
+        limits = _survey_limits(args)
+        return write_survey(line, out, limits=limits, overwrite=args.overwrite)
+    except (RailmcError, ValueError, TypeError, OSError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _print_survey(paths) -> None:
+    import pandas as pd
+
+    table = pd.read_csv(paths["segments"])
+    counts = table["limit_class"].value_counts()
+    print(f"  segments         {len(table)} of 200 m: " + ", ".join(
+        f"{counts.get(c, 0)} {c}" for c in ("ok", "alert", "intervention", "immediate_action")))
+    for name, path in paths.items():
+        print(f"  written          {path}")
+
+
+def cmd_survey(args) -> int:
+    out = Path(args.out)
+    store = Path(args.store) if args.store else out / "line.zarr"
+    for name in ("segments.csv", "strip_map.png", "survey.md"):
+        if (out / name).exists() and not args.overwrite:
+            raise UsageError(f"{out / name} exists: replace it with --overwrite")
+    recording = _read_recording(args)
+    settings = _line_settings(args)
+    run = _run_line(args, recording, store, settings)
+    print(f"railmc survey: {args.recording} ({recording.sizes['scan']} scans)")
+    _describe_line(run, store)
+    paths = _write_survey(store, out, args)
+    _print_survey(paths)
+    return 0 if run.ok else 1
+
+
 def _stored_line(path, what: str = "cases") -> str:
     from .studies.store import count_status
 
     try:
-        counts = count_status(path)
+        if what == "segments":
+            from .studies.line import open_line
+
+            status = [str(v) for v in open_line(path)["status"].values]
+            counts = {"ok": status.count("ok"), "other": len(status) - status.count("ok")}
+        else:
+            counts = count_status(path)
     except Exception:  # the store was not created yet
         return f"interrupted before {path} was created: nothing written"
     total = sum(counts.values())
     return f"interrupted: {counts['ok']} of {total} {what} stored in {path}; continue with --resume"
 
 
+def _run_line_study(args) -> int:
+    from .errors import RailmcError
+    from .studies.line_study import load_line_study, run_line_study
+
+    try:
+        study = load_line_study(args.study)
+    except RailmcError as exc:
+        raise UsageError(str(exc)) from None
+    store = Path(args.out) if args.out else Path(study.output)
+    if args.out:
+        study = study.model_copy(update={"output": str(store)})
+    try:
+        with _progress(study.name, failed=True) as (prog, task):
+            run = run_line_study(study, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+                                 overwrite=args.overwrite, connect_timeout=args.connect_timeout,
+                                 progress=lambda done, failed, total: prog.update(task, completed=done, total=total,
+                                                                                  failed=failed),
+                                 on_start=lambda link: print(f"Dask dashboard: {link}", flush=True))
+    except KeyboardInterrupt:
+        raise Interrupted(_stored_line(store, "segments")) from None
+    except (RailmcError, ValueError, TypeError, OSError) as exc:
+        raise UsageError(str(exc)) from None
+    for note in run.notes:
+        print(f"note: {note}")
+    print(f"railmc run {study.name}: a {study.line.length / 1e3:g} km line, recording {study.recording}")
+    _describe_line(run, store)
+    return 0 if run.ok else 1
+
+
 def cmd_run(args) -> int:
     from .errors import RailmcError
+    from .studies.line_study import is_line_study
     from .studies.runner import describe, run_study
 
+    if is_line_study(args.study):
+        if args.perturb_measurement:
+            raise UsageError("--perturb-measurement is for Monte Carlo studies, not line studies")
+        return _run_line_study(args)
     study = _load_study(args.study)
     out = Path(args.out) if args.out else study.output_path
     try:
@@ -279,11 +513,26 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
+def _is_line_store(path) -> bool:
+    import xarray as xr
+
+    try:
+        with xr.open_zarr(path, consolidated=False) as ds:
+            return "line_store_version" in ds.attrs
+    except Exception:
+        return False
+
+
 def cmd_report(args) -> int:
     from .errors import RailmcError
     from .reporting.report import write_report
 
     t0 = time.perf_counter()
+    if _is_line_store(args.store):
+        paths = _write_survey(args.store, args.out, args)
+        print(f"railmc report: {args.store} (a line) -> {args.out} ({time.perf_counter() - t0:.1f} s)")
+        _print_survey(paths)
+        return 0
     try:
         path = write_report(args.store, args.out, sensitivity=args.sensitivity, roundoff=args.roundoff)
     except KeyboardInterrupt:
@@ -342,13 +591,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--length", type=_number, default=50.0, help="profile length (m, default 50)")
     p.add_argument("--seed", type=int, default=0, help="profile seed (default 0)")
     p.add_argument("--method", choices=SIMULATION_METHODS, default=SIMULATION_METHODS[0])
-    p.add_argument("--speed-kmh", type=_number, default=None, help="vehicle speed (km/h), default 150")
-    p.add_argument("--out", default=None, help="output file, .nc (NetCDF) or .zarr")
+    p.add_argument("--speed-kmh", type=_speeds, default=None,
+                   help="vehicle speed (km/h), default 150; several (e.g. 110,150,120): a speed varying linearly "
+                        "between them, spread evenly over the profile")
+    p.add_argument("--noise", type=_number, default=0.0, help="sensor noise level of the written channels (default 0)")
+    p.add_argument("--out", default=None, help="output file: .nc (NetCDF) or .zarr (a dataset), or .csv or "
+                                               ".parquet (a recording: time, acceleration, speed)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.set_defaults(func=cmd_simulate)
 
-    p = sub.add_parser("infer", help="infer the profile from a simulation's bogie acceleration")
-    p.add_argument("simulation", help="output of 'railmc simulate' (.nc or .zarr)")
+    def recording_args(p):
+        p.add_argument("--vehicle", default=None, help="the car's properties (TOML, VehicleParams fields; default the paper's)")
+        p.add_argument("--track", default=None, help="the track's properties (TOML, TrackParams fields; default the paper's)")
+        p.add_argument("--time-column", default="time", help="recording: time column (default time)")
+        p.add_argument("--acceleration-column", default="acceleration", help="recording: acceleration column")
+        p.add_argument("--speed-column", default=None, help="recording: speed column (default speed, if present)")
+        p.add_argument("--position-column", default=None, help="recording: position column, instead of a speed")
+        p.add_argument("--acceleration-units", default=None, help="recording: 'm s-2' or 'g' (default: the file's)")
+        p.add_argument("--spacing", type=_number, default=None, help="recording: scan spacing (m; default speed x dt)")
+        p.add_argument("--segment-length", type=_number, default=None, help="line: segment length (m, default 600)")
+        p.add_argument("--overlap", type=_number, default=None, help="line: overlap of segments (m, default 2 x settling)")
+        p.add_argument("--settling", type=_number, default=None,
+                       help="line: each segment's first metres, not inferred (default 60)")
+        p.add_argument("--resume", action="store_true", help="line: run only the segments of the store not yet ok")
+        p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (default: a local cluster)")
+        p.add_argument("--workers", type=_positive_int, default=None, help="worker processes of the local cluster")
+        p.add_argument("--connect-timeout", type=_number, default=10.0, metavar="SECONDS",
+                       help="how long to wait for --scheduler (default 10 s)")
+
+    p = sub.add_parser("infer", help="infer the profile from a simulation's or a recording's bogie acceleration")
+    p.add_argument("simulation", help="output of 'railmc simulate' (.nc or .zarr), or a recording (.csv, .parquet, "
+                                      ".nc): a recording is inferred segment by segment on Dask into --out LINE.zarr")
     p.add_argument("--noise", type=_number, default=0.03, help="noise level (fraction of the signal's std, default 0.03)")
     p.add_argument("--uncertainty", type=_number, default=0.0, help="relative std of the drawn properties (default 0)")
     p.add_argument("--properties", default=None, help="comma-separated properties to draw (default the eight of the paper)")
@@ -363,9 +636,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--regularisation", default=None,
                    help="least_squares: ml (default), gcv, discrepancy, or a number")
     p.add_argument("--seed", type=int, default=0, help="root seed of noise, property draws and the method (default 0)")
-    p.add_argument("--out", default=None, help="output file, .nc or .zarr")
+    p.add_argument("--out", default=None, help="output file, .nc or .zarr (for a recording: the line store, .zarr)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output (never the input)")
+    recording_args(p)
     p.set_defaults(func=cmd_infer)
+
+    p = sub.add_parser("survey", help="a recording's track-quality map: infer the line on Dask, classify its segments")
+    p.add_argument("recording", help="a recording (.csv, .parquet or .nc: time, acceleration, speed or position)")
+    p.add_argument("--out", required=True, help="output directory: segments.csv, strip_map.png, survey.md")
+    p.add_argument("--store", default=None, help="the line store (default OUT/line.zarr)")
+    p.add_argument("--limits", default=None, help="a limits file (TOML, as railmc's track_quality_limits.toml)")
+    p.add_argument("--line-speed-kmh", type=_number, default=None,
+                   help="the line speed the limits are taken for (default the recording's top speed)")
+    p.add_argument("--seed", type=int, default=0, help="root seed of the posterior samples (default 0)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing store and survey files")
+    recording_args(p)
+    p.set_defaults(func=cmd_survey)
 
     p = sub.add_parser("run", help="run a Monte Carlo study file on Dask")
     p.add_argument("study", help="study definition (.toml), e.g. studies/quick.toml")
@@ -380,9 +666,13 @@ def build_parser() -> argparse.ArgumentParser:
     cluster_args(p, "<study output>_sensitivity.zarr")
     p.set_defaults(func=cmd_sensitivity)
 
-    p = sub.add_parser("report", help="figures, tables and report.md/report.html from a study's store")
-    p.add_argument("store", help="a study's store (.zarr), as written by 'railmc run'")
+    p = sub.add_parser("report", help="figures, tables and report.md/report.html from a study's store, or a "
+                                      "line store's survey")
+    p.add_argument("store", help="a study's store (.zarr), as written by 'railmc run', or a line store")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--limits", default=None, help="line: a limits file (TOML)")
+    p.add_argument("--line-speed-kmh", type=_number, default=None, help="line: the speed the limits are taken for")
+    p.add_argument("--overwrite", action="store_true", help="line: replace existing survey files")
     p.add_argument("--sensitivity", default=None,
                    help="sensitivity store (default: <store stem>_sensitivity.zarr beside the store, if any)")
     p.add_argument("--roundoff", default=None,

@@ -19,7 +19,7 @@ import xarray as xr
 from .errors import DataFileError
 
 __all__ = ["SUFFIXES", "ZARR_FORMAT", "check_output_path", "atomic_output", "write_dataset", "read_dataset",
-           "read_utf8", "read_profile_csv"]
+           "read_utf8", "read_profile_csv", "read_params"]
 
 SUFFIXES = (".nc", ".zarr")
 #: Zarr format written: version 2 has a stable specification for fixed-width strings.
@@ -171,3 +171,34 @@ def read_profile_csv(path) -> xr.DataArray:
         raise DataFileError(f"{path}: needs at least two rows of x (m) and elevation (m), found {len(rows)}")
     data = np.asarray(rows)
     return xr.DataArray(data[:, 1], dims="x", coords={"x": data[:, 0]}, name="profile", attrs={"units": "m"})
+
+
+def read_params(path, cls):
+    """A parameter set (:mod:`railmc.params`) from a TOML file: its fields, flat or in one table.
+
+    The file holds the fields of ``cls`` at its top level (``kpw = 4.8e6``), or in a table
+    named after the set (``[vehicle]``, ``[track]``, ``[contact]``, ``[simulation]``); fields it
+    leaves out keep their defaults. Unknown fields and bad values are refused by name.
+    """
+    import sys
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such file: {str(path)!r}")
+    try:
+        data = tomllib.loads(read_utf8(path, DataFileError))
+    except tomllib.TOMLDecodeError as exc:
+        raise DataFileError(f"{path}: not valid TOML: {exc}") from None
+    table = cls.__name__.replace("Params", "").lower()
+    table = "simulation" if table == "simulation" else table
+    if set(data) == {table} and isinstance(data[table], dict):
+        data = data[table]
+    try:
+        return cls.from_dict(data)
+    except (TypeError, ValueError) as exc:
+        raise DataFileError(f"{path}: {exc}") from None

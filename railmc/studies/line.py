@@ -1,0 +1,443 @@
+"""A whole line on Dask: a long recording inferred in overlapping segments, stored, stitched.
+
+The recording (:func:`railmc.read_recording`) is cut into segments of ``segment_length``
+metres that overlap by ``overlap`` metres (:func:`plan_segments`). Each segment is a
+recording of its own, inferred by least squares with an unknown start
+(:func:`railmc.infer`), its first ``settling`` metres not inferred. The stitched profile
+takes each segment up to the middle of its overlap with the next, so that every
+segment's start transient and its open end's last metres lie in the part left out (the
+default overlap is twice the settling length).
+
+The segments run on the cluster (:mod:`railmc.studies.cluster`: the local default, or
+``scheduler``) and are written one by one into the line's Zarr store as they finish
+(``status`` per segment, the store locked while written), so that a killed run is resumed
+where it stopped. A segment's result depends on its data and its index alone (its seed is
+a child of the line's), so the result does not depend on the number of workers and equals
+a serial inference of the same segments (:func:`infer_segment`).
+
+Store layout (version :data:`LINE_STORE_VERSION`): dims ``scan`` (the recording's: coords
+``x``, ``time``; ``bogie_acceleration``, ``speed``), ``segment`` and ``offset`` (a scan within
+a segment): ``segment_first_scan``, ``segment_last_scan``, ``keep_first_scan``,
+``keep_last_scan``, ``status``, ``error``, ``segment_profile`` and ``segment_profile_std``
+(segment, offset; m), ``regularisation_weight``, ``noise_level_estimate``, ``iterations``,
+``wall_time``; the settings and the believed model in the attrs.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from ..errors import StoreError
+from ..inference.estimate import SETTLING_LENGTH, infer, is_recording
+from ..io import ZARR_FORMAT, atomic_output
+from ..params import ContactParams, LSParams, SimulationParams, TrackParams, VehicleParams
+from ..provenance import provenance
+from ..seeding import child_seed
+from ..simulation import params_attrs, resolve_params
+from . import store as _store
+from .cluster import CONNECT_TIMEOUT, check_workers, client_for, map_parts, scatter
+
+__all__ = ["LINE_STORE_VERSION", "SEGMENT_LENGTH", "SEGMENT_STATUS", "LineSettings", "SegmentPlan", "plan_segments",
+           "segment_recording", "infer_segment", "infer_line", "open_line", "line_profile", "LineRun", "check_line_target"]
+
+LINE_STORE_VERSION = 1
+#: Default segment length (m): long enough that the settling and the open end are a small share of it,
+#: short enough that a worker holds it in well under a gigabyte.
+SEGMENT_LENGTH = 600.0
+SEGMENT_STATUS = ("pending", "ok", "failed")
+#: A last segment shorter than this share of the segment length is merged into the one before.
+_SHORTEST_LAST = 0.5
+
+
+@dataclass(frozen=True)
+class LineSettings:
+    """How a line is cut and inferred: segment length, overlap and settling (m), the model and the seed."""
+
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    track: TrackParams = field(default_factory=TrackParams)
+    contact: ContactParams = field(default_factory=ContactParams)
+    sim: SimulationParams = field(default_factory=SimulationParams)
+    ls: LSParams = field(default_factory=LSParams)
+    segment_length: float = SEGMENT_LENGTH
+    overlap: float | None = None
+    settling: float = SETTLING_LENGTH
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("segment_length", "settling"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number of metres, got {value!r}")
+        if self.settling < 0:
+            raise ValueError(f"settling must be >= 0 m, got {self.settling!r}")
+        if self.overlap is None:
+            object.__setattr__(self, "overlap", 2.0 * float(self.settling))
+        if isinstance(self.overlap, bool) or not isinstance(self.overlap, (int, float)) or not (
+                math.isfinite(self.overlap) and self.overlap >= 0):
+            raise ValueError(f"overlap must be a finite number of metres >= 0, got {self.overlap!r}")
+        if self.overlap < 2.0 * self.settling:
+            raise ValueError(f"overlap ({self.overlap:g} m) must be at least twice the settling length "
+                             f"({self.settling:g} m): the stitched line takes each segment from the middle of "
+                             "its overlap, which must lie past its settling")
+        if not self.segment_length > self.overlap + self.settling:
+            raise ValueError(f"segment_length ({self.segment_length:g} m) must exceed the overlap plus the settling "
+                             f"({self.overlap + self.settling:g} m)")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        resolve_params(self.vehicle, self.track, self.contact, self.sim)
+        if not isinstance(self.ls, LSParams):
+            raise TypeError(f"ls must be an LSParams, got {type(self.ls).__name__}")
+
+    def to_attrs(self) -> dict:
+        return {**params_attrs(self.vehicle, self.track, self.contact, self.sim), "ls": json.dumps(self.ls.to_dict()),
+                "segment_length": float(self.segment_length), "overlap": float(self.overlap),
+                "settling_length": float(self.settling), "seed": int(self.seed)}
+
+
+@dataclass(frozen=True)
+class SegmentPlan:
+    """Scans of each segment (``first .. last``) and of the part the stitched line keeps (``keep_first .. keep_last``)."""
+
+    first: np.ndarray
+    last: np.ndarray
+    keep_first: np.ndarray
+    keep_last: np.ndarray
+
+    @property
+    def n_segments(self) -> int:
+        return int(self.first.size)
+
+    @property
+    def max_scans(self) -> int:
+        return int((self.last - self.first).max()) + 1
+
+
+def plan_segments(x, segment_length: float = SEGMENT_LENGTH, overlap: float = 2 * SETTLING_LENGTH,
+                  settling: float = SETTLING_LENGTH) -> SegmentPlan:
+    """Cut a recording's scan positions ``x`` (m, uniform) into overlapping segments.
+
+    Segment ``k`` starts at ``k (segment_length - overlap)`` m from the first scan and runs
+    ``segment_length`` m; the last runs to the recording's end (a last one shorter than half a
+    segment is merged into the one before). The stitched line takes segment ``k`` from the
+    middle of its overlap with segment ``k - 1`` (and never within its own first ``settling``
+    metres) to the middle of its overlap with ``k + 1``.
+    """
+    x = np.asarray(x, dtype=float)
+    along = x - x[0]
+    total = float(along[-1])
+    stride = segment_length - overlap
+    if not stride > 0:
+        raise ValueError(f"segment_length ({segment_length:g} m) must exceed the overlap ({overlap:g} m)")
+    n = max(1, int(math.ceil((total - overlap) / stride - 1e-9)))
+    starts = stride * np.arange(n)
+    if n > 1 and total - starts[-1] < _SHORTEST_LAST * segment_length:
+        n -= 1
+        starts = starts[:n]
+    ends = np.minimum(starts + segment_length, total)
+    ends[-1] = total
+    first = np.searchsorted(along, starts - 1e-9)
+    last = np.searchsorted(along, ends + 1e-9, side="right") - 1
+    cut = np.searchsorted(along, starts[1:] + overlap / 2 - 1e-9)  # the middle of each overlap
+    settled = np.searchsorted(along, along[first[1:]] + settling)  # past each segment's own settling
+    cut = np.maximum(cut, settled)
+    keep_first = np.concatenate([[first[0]], cut])
+    keep_last = np.concatenate([cut - 1, [last[-1]]])
+    return SegmentPlan(first.astype(np.int64), last.astype(np.int64), keep_first.astype(np.int64),
+                       keep_last.astype(np.int64))
+
+
+def segment_recording(recording: xr.Dataset, plan: SegmentPlan, k: int) -> xr.Dataset:
+    """Segment ``k`` of a recording as a recording of its own (its scans from 0, the logger's samples that span them)."""
+    part = recording.isel(scan=slice(int(plan.first[k]), int(plan.last[k]) + 1))
+    if "sample_time" in recording:
+        t = recording["sample_time"].values
+        a = max(0, int(np.searchsorted(t, part["time"].values[0], side="right")) - 1)
+        b = min(t.size, int(np.searchsorted(t, part["time"].values[-1])) + 1)
+        part = part.isel(sample=slice(a, b))
+    part = part.assign_coords(scan=np.arange(part.sizes["scan"]))
+    part.attrs = {**recording.attrs, "start": "unknown", "segment": int(k)}
+    return part
+
+
+def infer_segment(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, k: int) -> dict:
+    """Infer segment ``k`` (a serial run, the same a worker makes); returns its record for the store."""
+    t0 = time.perf_counter()
+    part = segment_recording(recording, plan, k)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", category=RuntimeWarning)
+        result = infer(part, method="least_squares", vehicle=settings.vehicle, track=settings.track,
+                       contact=settings.contact, sim=settings.sim, ls=settings.ls, settling=settings.settling,
+                       seed=child_seed(settings.seed, 7000 + int(k)))
+    return {"status": "ok", "error": "", "profile": result["inferred_profile"].values,
+            "profile_std": result["inferred_profile_std"].values,
+            "regularisation_weight": float(result["regularisation_weight"]),
+            "noise_level_estimate": float(result["noise_level_estimate"].values[0]),
+            "iterations": float(result["iterations"]), "wall_time": time.perf_counter() - t0}
+
+
+def _infer_segment_guarded(recording, settings, plan, k) -> dict:
+    try:
+        return infer_segment(recording, settings, plan, k)
+    except Exception as exc:  # a bad segment is recorded as failed; the others go on
+        return {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
+
+
+def _fingerprint(recording: xr.Dataset, settings: LineSettings) -> str:
+    h = hashlib.sha256()
+    for name in ("x", "time", "bogie_acceleration"):
+        h.update(np.ascontiguousarray(recording[name].values, dtype=np.float64).tobytes())
+    h.update(json.dumps(settings.to_attrs(), sort_keys=True).encode())
+    return h.hexdigest()[:16]
+
+
+def _check_recording(recording) -> None:
+    if not is_recording(recording):
+        raise ValueError("a line is inferred from a recording (railmc.read_recording), not from a simulation")
+
+
+def _template(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, truth=None,
+              defects=None) -> xr.Dataset:
+    n, m = plan.n_segments, plan.max_scans
+    recorded = {name: recording[name].drop_vars([c for c in recording[name].coords if c != "scan"])
+                for name in ("bogie_acceleration", "speed") if name in recording}
+    if truth is not None:
+        truth = np.asarray(truth, dtype=float)
+        if truth.shape != (recording.sizes["scan"],):
+            raise ValueError(f"truth must give the actual elevation (m) at each of the recording's "
+                             f"{recording.sizes['scan']} scans, got shape {truth.shape}")
+        recorded["actual_profile"] = ("scan", truth, {"units": "m", "long_name": "actual rail elevation"})
+    coords = {"scan": recording["scan"].values, "x": recording["x"], "time": recording["time"],
+              "segment": np.arange(n), "offset": np.arange(m)}
+    ds = xr.Dataset(
+        {
+            **recorded,
+            "segment_first_scan": ("segment", plan.first, {"long_name": "first scan of the segment"}),
+            "segment_last_scan": ("segment", plan.last, {"long_name": "last scan of the segment"}),
+            "keep_first_scan": ("segment", plan.keep_first, {"long_name": "first scan the stitched line takes"}),
+            "keep_last_scan": ("segment", plan.keep_last, {"long_name": "last scan the stitched line takes"}),
+            "status": ("segment", np.full(n, "pending", dtype="<U8"), {"long_name": "pending, ok or failed"}),
+            "error": ("segment", np.full(n, "", dtype=object), {"long_name": "why the segment failed"}),
+            "segment_profile": (("segment", "offset"), np.full((n, m), np.nan),
+                                {"units": "m", "long_name": "inferred rail elevation of the segment"}),
+            "segment_profile_std": (("segment", "offset"), np.full((n, m), np.nan),
+                                    {"units": "m", "long_name": "posterior standard deviation of the elevation"}),
+            "regularisation_weight": ("segment", np.full(n, np.nan), {"long_name": "weight of the profile's prior"}),
+            "noise_level_estimate": ("segment", np.full(n, np.nan),
+                                     {"units": "1", "long_name": "estimated noise std over the signal's std"}),
+            "iterations": ("segment", np.full(n, np.nan), {"long_name": "conjugate-gradient iterations"}),
+            "wall_time": ("segment", np.full(n, np.nan), {"units": "s", "long_name": "wall time of the segment"}),
+        },
+        coords=coords,
+    )
+    ds.attrs.update(settings.to_attrs())
+    ds.attrs.update({f"recording_{k}" if not k.startswith("recording") else k: v for k, v in recording.attrs.items()
+                     if isinstance(v, (str, int, float))})
+    ds.attrs.update(line_store_version=LINE_STORE_VERSION, fingerprint=_fingerprint(recording, settings),
+                    provenance=json.dumps(provenance()))
+    if defects is not None:
+        ds.attrs["defects"] = json.dumps(list(defects))
+    return ds
+
+
+def _create(path: Path, template: xr.Dataset, overwrite: bool) -> None:
+    encoding = {"segment_profile": {"chunks": (1, template.sizes["offset"])},
+                "segment_profile_std": {"chunks": (1, template.sizes["offset"])},
+                **{name: {"chunks": (1,)} for name in ("status", "error", "regularisation_weight",
+                                                      "noise_level_estimate", "iterations", "wall_time")}}
+    with atomic_output(path, overwrite=overwrite) as target:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", category=UserWarning)
+            template.to_zarr(target, encoding=encoding, consolidated=False, zarr_format=ZARR_FORMAT)
+
+
+class _SegmentWriter:
+    """Writes finished segments into their chunks; the status last, so a half-written segment stays pending."""
+
+    def __init__(self, path):
+        import zarr
+
+        group = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
+        self._arrays = {name: group[name] for name in ("segment_profile", "segment_profile_std", "status", "error",
+                                                        "regularisation_weight", "noise_level_estimate", "iterations",
+                                                        "wall_time")}
+
+    def write(self, k: int, record: dict) -> None:
+        a = self._arrays
+        if record["status"] == "ok":
+            width = a["segment_profile"].shape[1]
+            for name, key in (("segment_profile", "profile"), ("segment_profile_std", "profile_std")):
+                row = np.full(width, np.nan)
+                row[:record[key].size] = record[key]
+                a[name][k, :] = row
+            for name in ("regularisation_weight", "noise_level_estimate", "iterations", "wall_time"):
+                a[name][k] = record[name]
+        a["error"][k] = str(record.get("error", ""))
+        a["status"][k] = record["status"]
+
+
+def _texts(values) -> np.ndarray:
+    return np.array([str(v) for v in np.asarray(values).ravel()], dtype=object)
+
+
+def open_line(path) -> xr.Dataset:
+    """A line store (lazily), refused if it is not one or of another version."""
+    path = Path(path)
+    if not path.exists():
+        raise StoreError(f"no line store at {path}")
+    try:
+        ds = xr.open_zarr(path, consolidated=False)
+    except Exception as exc:
+        raise StoreError(f"{path} is not a railmc line store ({type(exc).__name__}: {exc})") from None
+    version = ds.attrs.get("line_store_version")
+    if version is None:
+        raise StoreError(f"{path} is not a railmc line store (no line_store_version)")
+    if int(version) != LINE_STORE_VERSION:
+        raise StoreError(f"{path} is a line store of version {version}; this railmc reads version "
+                         f"{LINE_STORE_VERSION}: infer the line again with --overwrite")
+    return ds
+
+
+def line_profile(store) -> xr.Dataset:
+    """The stitched line over ``x``: ``inferred_profile`` and ``inferred_profile_std`` (m, NaN where not inferred).
+
+    ``store`` is a line store's path or the Dataset :func:`open_line` gives. Each segment
+    gives the scans ``keep_first_scan .. keep_last_scan``; a segment not ok leaves its scans
+    NaN (and ``inferred`` False there).
+    """
+    ds = open_line(store) if not isinstance(store, xr.Dataset) else store
+    n_scans = ds.sizes["scan"]
+    profile = np.full(n_scans, np.nan)
+    std = np.full(n_scans, np.nan)
+    status = _texts(ds["status"].values)
+    first, keep_first, keep_last = (ds[v].values for v in ("segment_first_scan", "keep_first_scan", "keep_last_scan"))
+    rows = ds["segment_profile"].values
+    rows_std = ds["segment_profile_std"].values
+    for k in range(ds.sizes["segment"]):
+        if status[k] != "ok":
+            continue
+        a, b = int(keep_first[k]), int(keep_last[k])
+        profile[a:b + 1] = rows[k, a - first[k]:b - first[k] + 1]
+        std[a:b + 1] = rows_std[k, a - first[k]:b - first[k] + 1]
+    out = xr.Dataset(
+        {"inferred_profile": ("x", profile, {"units": "m", "long_name": "inferred rail elevation"}),
+         "inferred_profile_std": ("x", std, {"units": "m", "long_name": "posterior standard deviation"})},
+        coords={"x": ("x", ds["x"].values, ds["x"].attrs), "time": ("x", ds["time"].values, ds["time"].attrs)},
+        attrs={k: v for k, v in ds.attrs.items() if k != "provenance"})
+    for name in ("speed", "actual_profile"):
+        if name in ds:
+            out[name] = ("x", ds[name].values, ds[name].attrs)
+    out.attrs["segments_ok"] = int((status == "ok").sum())
+    out.attrs["segments"] = int(status.size)
+    return out
+
+
+@dataclass
+class LineRun:
+    """What :func:`infer_line` did: the store, the segments run and the failed ones (index -> error)."""
+
+    path: Path
+    ran: list = field(default_factory=list)
+    failed: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+    wall_time: float = 0.0
+    dashboard: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+
+def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = None, client=None,
+               scheduler: str | None = None, workers: int | None = None, resume: bool = False,
+               overwrite: bool = False, progress=None, on_start=None,
+               connect_timeout: float = CONNECT_TIMEOUT, truth=None, defects=None) -> LineRun:
+    """Infer a long recording segment by segment on Dask into a line store (see the module's documentation).
+
+    Parameters
+    ----------
+    recording : xarray.Dataset
+        From :func:`railmc.read_recording`.
+    out : path
+        The line store (``.zarr``); an existing one is refused unless ``resume`` (run the
+        segments not yet ok; the same recording and settings) or ``overwrite``.
+    settings : LineSettings, optional
+    client, scheduler, workers, connect_timeout
+        The cluster, as for :func:`railmc.run_study`.
+    progress : callable(done, failed, total), optional
+    on_start : callable(dashboard_link), optional
+    truth : (n_scans,) array, optional
+        The actual elevation (m) at every scan (a simulated line), kept in the store as
+        ``actual_profile`` for the survey to score the inference against.
+    defects : list of dict, optional
+        Isolated defects of a simulated line (``kind``, ``start``, ``length``, ``amplitude``
+        in m), kept in the store's attrs.
+    """
+    _check_recording(recording)
+    settings = settings or LineSettings()
+    path = Path(out)
+    check_workers(workers)
+    check_line_target(path, resume, overwrite)
+    plan = plan_segments(recording["x"].values, settings.segment_length, settings.overlap, settings.settling)
+    template = _template(recording, settings, plan, truth, defects)
+    todo = list(range(plan.n_segments))
+    if resume:
+        existing = open_line(path)
+        if existing.attrs.get("fingerprint") != template.attrs["fingerprint"]:
+            raise StoreError(f"{path} holds another line (another recording or other settings): it cannot be "
+                             "resumed with these; replace it with --overwrite")
+        status = _texts(existing["status"].values)
+        todo = [k for k in todo if status[k] != "ok"]
+    run = LineRun(path)
+    t0 = time.perf_counter()
+    with client_for(client, scheduler, workers, connect_timeout) as c:
+        run.dashboard = getattr(c, "dashboard_link", None)
+        if on_start is not None:
+            on_start(run.dashboard)
+        with _store.store_lock(path, take_over_stale=resume or overwrite) as stale:
+            if stale is not None:
+                run.notes.append(f"took over the stale lock of {stale.describe()}")
+            if not resume:
+                _create(path, template, overwrite)
+            if not todo:
+                run.wall_time = time.perf_counter() - t0
+                return run
+            writer = _SegmentWriter(path)
+            shared = scatter(c, recording, settings, plan)
+            for done, (i, record) in enumerate(map_parts(c, _infer_segment_guarded, shared, todo,
+                                                         key=f"railmc-segment-{template.attrs['fingerprint']}"), 1):
+                k = todo[i]
+                if isinstance(record, BaseException):
+                    record = {"status": "failed", "error": f"{type(record).__name__}: {record}"}
+                if record["status"] != "ok":
+                    run.failed[k] = record["error"]
+                writer.write(k, record)
+                run.ran.append(k)
+                if progress is not None:
+                    progress(done, len(run.failed), len(todo))
+    run.wall_time = time.perf_counter() - t0
+    return run
+
+
+def check_line_target(path: Path, resume: bool, overwrite: bool) -> None:
+    """Refuse, before any work, a line store path that would lose data or could not be resumed."""
+    if path.suffix != ".zarr":
+        raise ValueError(f"the line store must be a .zarr path, got {str(path)!r}")
+    if resume and overwrite:
+        raise ValueError("--resume and --overwrite together: --resume continues the store, --overwrite replaces it; "
+                         "choose one")
+    if resume and not path.exists():
+        raise StoreError(f"no line store to resume at {path}: run without --resume to create it")
+    stale = _store.check_unlocked(path)
+    if path.exists() and not resume:
+        if not overwrite:
+            extra = f" (its lock from {stale.describe()} is stale: that process is gone)" if stale is not None else ""
+            raise StoreError(f"{path} exists{extra}: continue it with --resume, or replace it with --overwrite")
+        open_line(path)  # replace only a line store

@@ -1,0 +1,199 @@
+"""Line studies: a simulated line surveyed as a recording, scored against its truth.
+
+A line study file (``kind = "line"``, see ``studies/line.toml``) describes a line: an FRA
+profile with isolated defects added, a speed that varies along it, the sensor's noise,
+and how the survey cuts it into segments. :func:`run_line_study` simulates the car over
+it, writes the leading bogie's signal as a recording file (what a logger gives), reads
+it back with :func:`railmc.read_recording` and infers the line on Dask
+(:func:`railmc.studies.line.infer_line`), keeping the truth in the line store so that
+``railmc report`` scores the survey against it (hits and false alarms per limit class,
+the defects found).
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from ..errors import StudyError
+from ..io import read_utf8
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["DEFECT_KINDS", "DefectSpec", "LineStudy", "is_line_study", "load_line_study", "line_study_from_dict",
+           "line_profile_with_defects", "run_line_study"]
+
+#: Isolated defects a line study may add: a dip, a hump (raised cosines over their length), a rail-joint dip.
+DEFECT_KINDS = ("dip", "hump", "joint")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class DefectSpec(_Strict):
+    """An isolated defect: a raised-cosine dip or hump of ``depth_mm`` over ``length`` m from ``start``."""
+
+    kind: Literal["dip", "hump", "joint"] = Field(description="dip, hump or joint (a short dip at a rail joint)")
+    start: float = Field(ge=0, description="where the defect starts (m along the line)")
+    length: float = Field(gt=0, le=50, description="its length (m)")
+    depth_mm: float = Field(gt=0, le=50, description="its depth (dip, joint) or height (hump), mm")
+
+    @property
+    def amplitude(self) -> float:
+        """Signed amplitude (m): negative for a dip."""
+        return (self.depth_mm if self.kind == "hump" else -self.depth_mm) * 1e-3
+
+
+class LineSpec(_Strict):
+    length: float = Field(gt=0, le=100_000, description="line length (m)")
+    track_class: int = Field(4, ge=1, le=6, description="FRA track class of the line's profile")
+    seed: int = Field(1, ge=0, description="seed of the random profile")
+    speed_kmh: list[float] = Field(description="speeds (km/h) at knots spread evenly along the line, linear between")
+    noise: float = Field(0.03, ge=0, lt=1, description="sensor noise (fraction of the signal's std)")
+    defects: list[DefectSpec] = Field(default_factory=list, description="isolated defects added to the profile")
+
+    @field_validator("speed_kmh")
+    @classmethod
+    def _speeds(cls, v):
+        if not v or any(not (math.isfinite(s) and 0 < s <= 500) for s in v):
+            raise ValueError(f"speed_kmh must be speeds in (0, 500] km/h, got {v}")
+        return v
+
+    @model_validator(mode="after")
+    def _defects_inside(self):
+        for k, d in enumerate(self.defects):
+            if d.start + d.length > self.length:
+                raise ValueError(f"defects[{k}] runs past the line's end ({d.start + d.length:g} > {self.length:g} m)")
+        return self
+
+
+class SurveySpec(_Strict):
+    segment_length: float = Field(600.0, gt=0, description="segment length (m)")
+    settling: float = Field(60.0, ge=0, description="each segment's first metres, not inferred")
+    overlap: float | None = Field(None, ge=0, description="overlap of segments (m), default 2 x settling")
+
+
+class LineStudy(_Strict):
+    """A line study file (see the module's documentation)."""
+
+    kind: Literal["line"]
+    name: str = Field(min_length=1, description="the study's name")
+    seed: int = Field(0, ge=0, description="root seed of the noise and the posterior samples")
+    output: str = Field(description="the line store (.zarr)")
+    recording: str = Field(description="the recording file written and read back (.csv, .parquet or .nc)")
+    line: LineSpec
+    survey: SurveySpec = Field(default_factory=SurveySpec)
+
+    @field_validator("output")
+    @classmethod
+    def _zarr(cls, v):
+        if not v.endswith(".zarr"):
+            raise ValueError(f"output must be a .zarr store, got {v!r}")
+        return v
+
+    @field_validator("recording")
+    @classmethod
+    def _recording(cls, v):
+        if Path(v).suffix.lower() not in (".csv", ".parquet", ".nc"):
+            raise ValueError(f"recording must end in .csv, .parquet or .nc, got {v!r}")
+        return v
+
+
+def _format(exc: ValidationError, source: str) -> str:
+    lines = [f"{source}: invalid line study"]
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        lines.append(f"  {loc}: {msg}")
+    return "\n".join(lines)
+
+
+def line_study_from_dict(data: dict, source: str = "line study") -> LineStudy:
+    try:
+        return LineStudy.model_validate(data)
+    except ValidationError as exc:
+        raise StudyError(_format(exc, source)) from None
+
+
+def _read_toml(path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise StudyError(f"no such study file: {str(path)!r}")
+    try:
+        return tomllib.loads(read_utf8(path, StudyError))
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"{path}: not valid TOML: {exc}") from None
+
+
+def is_line_study(path) -> bool:
+    """Whether a study file is a line study (``kind = "line"``)."""
+    try:
+        return _read_toml(path).get("kind") == "line"
+    except StudyError:
+        return False
+
+
+def load_line_study(path) -> LineStudy:
+    return line_study_from_dict(_read_toml(path), str(path))
+
+
+def line_profile_with_defects(spec: LineSpec) -> tuple[xr.DataArray, list[dict]]:
+    """The line's actual profile: an FRA profile with the defects added; and the defects as the survey reads them."""
+    from ..model.irregularity import fra_profile
+
+    profile = fra_profile(spec.length, track_class=spec.track_class, seed=spec.seed)
+    x = profile["x"].values
+    values = profile.values.copy()
+    defects = []
+    for d in spec.defects:
+        inside = (x >= d.start) & (x <= d.start + d.length)
+        values[inside] += d.amplitude * 0.5 * (1.0 - np.cos(2.0 * np.pi * (x[inside] - d.start) / d.length))
+        defects.append({"kind": d.kind, "start": d.start, "length": d.length, "amplitude": d.amplitude})
+    return profile.copy(data=values), defects
+
+
+def run_line_study(study: LineStudy, *, scheduler=None, workers=None, resume: bool = False, overwrite: bool = False,
+                   progress=None, on_start=None, connect_timeout: float = 10.0):
+    """Simulate the line, write and read back its recording, infer it on Dask; returns the :class:`LineRun`."""
+    from ..inference.measurement import add_noise
+    from ..params import SimulationParams, SpeedProfile
+    from ..recording import read_recording, write_recording
+    from ..simulation import simulate
+    from .line import LineSettings, check_line_target, infer_line
+
+    out = Path(study.output)
+    check_line_target(out, resume, overwrite)
+    recording_path = Path(study.recording)
+    if not resume and recording_path.exists() and not overwrite:
+        raise StudyError(f"{recording_path} exists: replace it with --overwrite (or continue the line with --resume)")
+    spec = study.line
+    profile, defects = line_profile_with_defects(spec)
+    knots = np.linspace(0.0, spec.length, len(spec.speed_kmh))
+    speed = (SpeedProfile.from_kmh("position", knots, spec.speed_kmh) if len(spec.speed_kmh) > 1
+             else spec.speed_kmh[0] / 3.6)
+    sim = simulate(profile, sim=SimulationParams(speed=speed))
+    measured = add_noise(sim, level=spec.noise, seed=study.seed) if spec.noise > 0 else sim
+    recording_path.parent.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        write_recording(measured, recording_path, overwrite=overwrite)
+    recording = read_recording(recording_path)
+    # the recording's x starts at its first sample, the simulation's first scan
+    truth = np.interp(recording["x"].values + float(sim["x"].values[0]), sim["x"].values, sim["profile"].values)
+    frame = [dict(d, start=d["start"] - float(sim["x"].values[0])) for d in defects]
+    s = study.survey
+    settings = LineSettings(segment_length=s.segment_length, settling=s.settling, overlap=s.overlap, seed=study.seed)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return infer_line(recording, out, settings=settings, scheduler=scheduler, workers=workers, resume=resume,
+                      overwrite=overwrite, progress=progress, on_start=on_start, connect_timeout=connect_timeout,
+                      truth=truth, defects=frame)
