@@ -15,7 +15,7 @@ __version__ = "0.2.0"
 _LAYERS = {
     "parameters": {
         "VehicleParams": "params", "TrackParams": "params", "ContactParams": "params",
-        "SimulationParams": "params", "CEParams": "params",
+        "SimulationParams": "params", "CEParams": "params", "LSParams": "params", "SpeedProfile": "params",
     },
     "errors": {
         "RailmcError": "errors", "StudyError": "errors", "StoreError": "errors",
@@ -40,16 +40,17 @@ _LAYERS = {
     },
     "studies": {
         "load_study": "studies.spec", "run_study": "studies.runner", "open_results": "studies.store",
+        "infer_line": "studies.line", "line_profile": "studies.line", "LineSettings": "studies.line",
     },
     "reporting": {
-        "write_report": "reporting.report",
+        "write_report": "reporting.report", "write_survey": "reporting.survey_report",
     },
 }
 _PUBLIC = {name: module for names in _LAYERS.values() for name, module in names.items()}
 
 __all__ = [
     # parameters
-    "VehicleParams", "TrackParams", "ContactParams", "SimulationParams", "CEParams",
+    "VehicleParams", "TrackParams", "ContactParams", "SimulationParams", "CEParams", "LSParams", "SpeedProfile",
     # errors
     "RailmcError", "StudyError", "StoreError", "StoreLockedError", "DataFileError",
     # model
@@ -62,9 +63,9 @@ __all__ = [
     "infer", "add_noise", "perturb", "ssd_error", "profile_errors", "track_quality", "quality_limits",
     "limit_class", "QualityLimits", "double_integration",
     # studies
-    "load_study", "run_study", "open_results",
+    "load_study", "run_study", "open_results", "infer_line", "line_profile", "LineSettings",
     # reporting
-    "write_report",
+    "write_report", "write_survey",
 ]
 
 

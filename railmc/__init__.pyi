@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 # parameters
-from .params import VehicleParams, TrackParams, ContactParams, SimulationParams, CEParams
+from .params import VehicleParams, TrackParams, ContactParams, SimulationParams, CEParams, LSParams, SpeedProfile
 # errors
 from .errors import RailmcError, StudyError, StoreError, StoreLockedError, DataFileError
 # model
@@ -25,8 +25,10 @@ from .inference.double_integration import double_integration
 from .studies.spec import load_study
 from .studies.runner import run_study
 from .studies.store import open_results
+from .studies.line import infer_line, line_profile, LineSettings
 # reporting
 from .reporting.report import write_report
+from .reporting.survey_report import write_survey
 
 __version__: str
 __all__: list[str]

@@ -348,6 +348,8 @@ class LineRun:
     failed: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
     wall_time: float = 0.0
+    startup_time: float = 0.0  #: the cluster's start and the store's creation (s)
+    compute_time: float = 0.0  #: from the first segment's submission to the last one's write (s)
     dashboard: str | None = None
 
     @property
@@ -410,6 +412,8 @@ def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = No
                 run.wall_time = time.perf_counter() - t0
                 return run
             writer = _SegmentWriter(path)
+            t_submit = time.perf_counter()
+            run.startup_time = t_submit - t0
             shared = scatter(c, recording, settings, plan)
             for done, (i, record) in enumerate(map_parts(c, _infer_segment_guarded, shared, todo,
                                                          key=f"railmc-segment-{template.attrs['fingerprint']}"), 1):
@@ -422,6 +426,7 @@ def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = No
                 run.ran.append(k)
                 if progress is not None:
                     progress(done, len(run.failed), len(todo))
+            run.compute_time = time.perf_counter() - t_submit
     run.wall_time = time.perf_counter() - t0
     return run
 
