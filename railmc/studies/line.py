@@ -6,7 +6,12 @@ recording of its own, inferred by least squares with an unknown start
 (:func:`railmc.infer`), its first ``settling`` metres not inferred. The stitched profile
 takes each segment up to the middle of its overlap with the next, so that every
 segment's start transient and its open end's last metres lie in the part left out (the
-default overlap is twice the settling length).
+default overlap is twice the settling length); over the next third of the overlap one
+segment's estimate passes into the next's by a raised cosine. The open end of a segment
+still reaches further back in one band: waves near 6 m (twice the axle spacing), which a
+bogie-bounce sensor barely sees, are held by the prior over the whole segment, so a short
+segment's error there exceeds a long record's (measured: 600 m segments 1.2-1.5 times the
+D1 error of one inference of the whole record, 300 m segments about 2.5 times).
 
 The segments run on the cluster (:mod:`railmc.studies.cluster`: the local default, or
 ``scheduler``) and are written one by one into the line's Zarr store as they finish
@@ -45,7 +50,7 @@ from ..simulation import params_attrs, resolve_params
 from . import store as _store
 from .cluster import CONNECT_TIMEOUT, check_workers, client_for, map_parts, scatter
 
-__all__ = ["LINE_STORE_VERSION", "SEGMENT_LENGTH", "SEGMENT_STATUS", "LineSettings", "SegmentPlan", "plan_segments",
+__all__ = ["LINE_STORE_VERSION", "SEGMENT_LENGTH", "BLEND_SHARE", "SEGMENT_STATUS", "LineSettings", "SegmentPlan", "plan_segments",
            "segment_recording", "infer_segment", "infer_line", "open_line", "line_profile", "LineRun", "check_line_target"]
 
 LINE_STORE_VERSION = 1
@@ -53,6 +58,8 @@ LINE_STORE_VERSION = 1
 #: short enough that a worker holds it in well under a gigabyte.
 SEGMENT_LENGTH = 600.0
 SEGMENT_STATUS = ("pending", "ok", "failed")
+#: Share of the overlap over which the stitched line passes from one segment to the next (see :func:`line_profile`).
+BLEND_SHARE = 1.0 / 3.0
 #: A last segment shorter than this share of the segment length is merged into the one before.
 _SHORTEST_LAST = 0.5
 
@@ -146,7 +153,7 @@ def plan_segments(x, segment_length: float = SEGMENT_LENGTH, overlap: float = 2 
     first = np.searchsorted(along, starts - 1e-9)
     last = np.searchsorted(along, ends + 1e-9, side="right") - 1
     cut = np.searchsorted(along, starts[1:] + overlap / 2 - 1e-9)  # the middle of each overlap
-    settled = np.searchsorted(along, along[first[1:]] + settling)  # past each segment's own settling
+    settled = np.searchsorted(along, along[first[1:]] + settling - 1e-9)  # past each segment's own settling
     cut = np.maximum(cut, settled)
     keep_first = np.concatenate([[first[0]], cut])
     keep_last = np.concatenate([cut - 1, [last[-1]]])
@@ -309,23 +316,43 @@ def line_profile(store) -> xr.Dataset:
     """The stitched line over ``x``: ``inferred_profile`` and ``inferred_profile_std`` (m, NaN where not inferred).
 
     ``store`` is a line store's path or the Dataset :func:`open_line` gives. Each segment
-    gives the scans ``keep_first_scan .. keep_last_scan``; a segment not ok leaves its scans
-    NaN (and ``inferred`` False there).
+    gives the scans ``keep_first_scan .. keep_last_scan``, but for the first
+    :data:`BLEND_SHARE` of the overlap there, where the previous segment's estimate is
+    blended into it by a raised cosine (both segments are past their settling and short of
+    their end there); a segment not ok leaves its scans NaN.
     """
     ds = open_line(store) if not isinstance(store, xr.Dataset) else store
     n_scans = ds.sizes["scan"]
     profile = np.full(n_scans, np.nan)
     std = np.full(n_scans, np.nan)
     status = _texts(ds["status"].values)
-    first, keep_first, keep_last = (ds[v].values for v in ("segment_first_scan", "keep_first_scan", "keep_last_scan"))
+    first, last, keep_first, keep_last = (ds[v].values for v in ("segment_first_scan", "segment_last_scan",
+                                                                 "keep_first_scan", "keep_last_scan"))
     rows = ds["segment_profile"].values
     rows_std = ds["segment_profile_std"].values
+    x = ds["x"].values
+    blend = float(ds.attrs.get("overlap", 0.0)) * BLEND_SHARE
     for k in range(ds.sizes["segment"]):
         if status[k] != "ok":
             continue
         a, b = int(keep_first[k]), int(keep_last[k])
         profile[a:b + 1] = rows[k, a - first[k]:b - first[k] + 1]
         std[a:b + 1] = rows_std[k, a - first[k]:b - first[k] + 1]
+        if k == 0 or status[k - 1] != "ok" or blend <= 0:
+            continue
+        # from the previous segment to this one gradually: their levels differ (an unknown start leaves the
+        # level and the longest waves to each segment's prior), and a step would read as a short wave
+        end = min(b, int(last[k - 1]), int(np.searchsorted(x, x[a] + blend)) - 1)
+        if end <= a:
+            continue
+        w = 0.5 * (1.0 - np.cos(np.pi * (x[a:end + 1] - x[a]) / (x[end] - x[a] if end > a else 1.0)))
+        before = rows[k - 1, a - first[k - 1]:end - first[k - 1] + 1]
+        before_std = rows_std[k - 1, a - first[k - 1]:end - first[k - 1] + 1]
+        here = profile[a:end + 1]
+        mixed = (1.0 - w) * before + w * here
+        profile[a:end + 1] = np.where(np.isfinite(mixed), mixed, here)
+        mixed_std = (1.0 - w) * before_std + w * std[a:end + 1]
+        std[a:end + 1] = np.where(np.isfinite(mixed_std), mixed_std, std[a:end + 1])
     out = xr.Dataset(
         {"inferred_profile": ("x", profile, {"units": "m", "long_name": "inferred rail elevation"}),
          "inferred_profile_std": ("x", std, {"units": "m", "long_name": "posterior standard deviation"})},
