@@ -31,7 +31,8 @@ from .response import RecordResponse
 from .metrics import profile_errors
 from .uncertainty import PROPERTY_OWNER, check_properties, with_properties
 
-__all__ = ["METHODS", "METHOD_OPTIONS", "LS_CHANNEL", "SETTLING_LENGTH", "RECORDING_LEAD_IN", "InferenceProblem",
+__all__ = ["METHODS", "METHOD_OPTIONS", "LS_CHANNEL", "SETTLING_LENGTH", "RECORDING_LEAD_IN", "MIN_INFERRED_LENGTH",
+           "InferenceProblem", "samples_at_steps",
            "is_recording", "check_method_options", "infer"]
 
 _REQUIRED = ("bogie_acceleration",)
@@ -41,6 +42,8 @@ _REQUIRED_ATTRS = ("sim", "profile_length", "profile_start", "first_profile_scan
 #: The stretch (m) at a recording's start reported as not inferred by default: the believed model starts
 #: from rest on level track there while the train was running on rough track.
 SETTLING_LENGTH = 60.0
+#: A recording must run on this far (m) past its settling: D1's longest wave, and room for the weight's search.
+MIN_INFERRED_LENGTH = 25.0
 #: The data of a recording's first metres are brought in over this length (m, a raised cosine from 0): there
 #: the believed start (at rest on level track) is wrong by far more than the noise.
 START_TAPER = 20.0
@@ -498,6 +501,12 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         raise ValueError("settling is for recordings: a simulation starts at rest on its known flat lead-in")
     settling = float(settling)
     problem = _problem(measured, vehicle, track, contact, sim)
+    if recording:
+        length = float(problem.model.layout.lead_x[-1])
+        if length < settling + MIN_INFERRED_LENGTH:
+            raise ValueError(f"the recording covers {length:.4g} m: less than its settling ({settling:g} m) plus the "
+                             f"{MIN_INFERRED_LENGTH:g} m an inference needs past it; give a shorter settling or a "
+                             "longer recording")
     t_start = time.perf_counter()
     if method == "ce":
         estimate, data, method_attrs = _solve_ce(problem, ce=ce, evaluator=evaluator, history=history,
