@@ -260,6 +260,8 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list:
         t = t[np.isfinite(t)]
         if t.size:
             text.append(f"Recording time {t.max() - t.min():.1f} s.")
+    if line.attrs.get("git_commit"):
+        text.append(f"Inferred by railmc at commit `{line.attrs['git_commit']}`.")
     blocks = [("h1", "railmc survey: track quality of the line"), ("p", " ".join(text))]
     blocks += [("p", n) for n in notes]
     blocks += [("h2", "Limits"),

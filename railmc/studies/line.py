@@ -361,6 +361,10 @@ def line_profile(store) -> xr.Dataset:
     for name in ("speed", "actual_profile"):
         if name in ds:
             out[name] = ("x", ds[name].values, ds[name].attrs)
+    try:
+        out.attrs["git_commit"] = str(json.loads(ds.attrs.get("provenance", "{}")).get("git_commit") or "")
+    except ValueError:
+        out.attrs["git_commit"] = ""
     out.attrs["segments_ok"] = int((status == "ok").sum())
     out.attrs["segments"] = int(status.size)
     return out
