@@ -301,17 +301,17 @@ def _line_settings(args):
         raise UsageError(str(exc)) from None
 
 
-def _run_line(args, recording, store, settings):
+def _run_line(args, store, description: str, job):
+    """Run ``job`` (an infer_line-like call taking the cluster options) with progress, Ctrl-C and errors handled."""
     from .errors import RailmcError
-    from .studies.line import infer_line
 
     try:
-        with _progress("segments", failed=True) as (prog, task):
-            run = infer_line(recording, store, settings=settings, scheduler=args.scheduler, workers=args.workers,
-                             resume=args.resume, overwrite=args.overwrite, connect_timeout=args.connect_timeout,
-                             progress=lambda done, failed, total: prog.update(task, completed=done, total=total,
-                                                                              failed=failed),
-                             on_start=lambda link: print(f"Dask dashboard: {link}", flush=True))
+        with _progress(description, failed=True) as (prog, task):
+            run = job(scheduler=args.scheduler, workers=args.workers, resume=args.resume, overwrite=args.overwrite,
+                      connect_timeout=args.connect_timeout,
+                      progress=lambda done, failed, total: prog.update(task, completed=done, total=total,
+                                                                       failed=failed),
+                      on_start=lambda link: print(f"Dask dashboard: {link}", flush=True))
     except KeyboardInterrupt:
         raise Interrupted(_stored_line(store, "segments")) from None
     except (RailmcError, ValueError, TypeError, OSError) as exc:
@@ -319,6 +319,12 @@ def _run_line(args, recording, store, settings):
     for note in run.notes:
         print(f"note: {note}")
     return run
+
+
+def _infer_line_job(recording, store, settings):
+    from .studies.line import infer_line
+
+    return lambda **cluster: infer_line(recording, store, settings=settings, **cluster)
 
 
 def _describe_line(run, store) -> None:
@@ -346,7 +352,7 @@ def _infer_recording(args) -> int:
                          "--method, --uncertainty and --properties are for simulations")
     recording = _read_recording(args)
     settings = _line_settings(args)
-    run = _run_line(args, recording, args.out, settings)
+    run = _run_line(args, args.out, "segments", _infer_line_job(recording, args.out, settings))
     print(f"railmc infer: {args.simulation} (a recording, {recording.sizes['scan']} scans, "
           f"{recording.attrs.get('scan_spacing', float('nan')):.4g} m apart)")
     _describe_line(run, args.out)
@@ -397,7 +403,7 @@ def cmd_survey(args) -> int:
             raise UsageError(f"{out / name} exists: replace it with --overwrite")
     recording = _read_recording(args)
     settings = _line_settings(args)
-    run = _run_line(args, recording, store, settings)
+    run = _run_line(args, store, "segments", _infer_line_job(recording, store, settings))
     print(f"railmc survey: {args.recording} ({recording.sizes['scan']} scans)")
     _describe_line(run, store)
     paths = _write_survey(store, out, args)
@@ -433,19 +439,7 @@ def _run_line_study(args) -> int:
     store = Path(args.out) if args.out else Path(study.output)
     if args.out:
         study = study.model_copy(update={"output": str(store)})
-    try:
-        with _progress(study.name, failed=True) as (prog, task):
-            run = run_line_study(study, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
-                                 overwrite=args.overwrite, connect_timeout=args.connect_timeout,
-                                 progress=lambda done, failed, total: prog.update(task, completed=done, total=total,
-                                                                                  failed=failed),
-                                 on_start=lambda link: print(f"Dask dashboard: {link}", flush=True))
-    except KeyboardInterrupt:
-        raise Interrupted(_stored_line(store, "segments")) from None
-    except (RailmcError, ValueError, TypeError, OSError) as exc:
-        raise UsageError(str(exc)) from None
-    for note in run.notes:
-        print(f"note: {note}")
+    run = _run_line(args, store, study.name, lambda **cluster: run_line_study(study, **cluster))
     print(f"railmc run {study.name}: a {study.line.length / 1e3:g} km line, recording {study.recording}")
     _describe_line(run, store)
     return 0 if run.ok else 1
