@@ -101,16 +101,10 @@ class RecordResponse:
 
     def weigh(self, data: np.ndarray) -> np.ndarray:
         """The measurement's data (n_channels, n_data) weighted row by row as the response is."""
-        data = np.asarray(data, dtype=float)
-        return data if self.row_weight is None else data * self.row_weight[None, :]
+        return self._weighted(np.asarray(data, dtype=float))
 
     def _weighted(self, out: np.ndarray) -> np.ndarray:
         return out if self.row_weight is None else out * self.row_weight
-
-    @property
-    def data_scans(self) -> slice:
-        """The measurement's scans that are the data, ``first .. data_last``."""
-        return slice(self.first, self.data_last + 1)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -139,7 +133,7 @@ class RecordResponse:
         u0 = model.static_state(elev)
         U = u0[None].copy()
         D = model.compression(u0, elev, 0)[None].copy()
-        n_grid = max(self.data_last + 2, model.layout.n_grid) if model.layout.varies else self.data_last + 2
+        n_grid = self.start + self._n_grid  # from scan 0
         if elev.size < n_grid:
             elev = np.concatenate([elev, np.zeros(n_grid - elev.size)])
         acc, _ = model.run(U, np.zeros_like(U), np.zeros_like(U), D, elev[None, :n_grid], 0, self.data_last)

@@ -514,7 +514,7 @@ def _elevation_adjoint(grad, c, base, t, grid_offset, value):
 
 
 @kernel
-def vti_adjoint(ybar, grad, state_adjoint, grid_offset, start_scan, n_steps,
+def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
                 x0_track, dx, lead_track, wheel_grid, wheel_offsets, wheel_offset_int, wheel_offset_frac,
                 element_length, n_elements, n_full_elements, window_ahead,
                 m_offsets, m_diagonals, c_offsets, c_diagonals,
@@ -533,9 +533,6 @@ def vti_adjoint(ybar, grad, state_adjoint, grid_offset, start_scan, n_steps,
         Weights of the recorded accelerations at scans ``start_scan + 1 ..``.
     grad : (n_cand, n_grid) float64
         Accumulates ``G^T ybar`` over the elevations, column 0 at grid point ``grid_offset``.
-    state_adjoint : (n_cand, n_dof) float64
-        Set to the adjoint of the displacement at ``start_scan``: the transpose of the map
-        from a start displacement (at rest) to the recorded accelerations, applied to ``ybar``.
     Others
         As for :func:`vti_run` (the same layout, matrices and scheme).
     """
@@ -662,6 +659,3 @@ def vti_adjoint(ybar, grad, state_adjoint, grid_offset, start_scan, n_steps,
                     row = X[c]
                     for i in range(nt - 1, -1, -1):
                         row[i] = row[i - shift] if i >= shift and i - shift < keep else 0.0
-    for c in range(nc):
-        for i in range(n_dof):
-            state_adjoint[c, i] = ub[c, i]

@@ -210,7 +210,8 @@ class VTIModel:
             raise ValueError(f"run to scan {start_scan + n_steps} leaves the layout's {lay.n_scans} scans")
 
     @cached_property
-    def _kernel_layout_arrays(self):
+    def _kernel_layout(self):
+        """The layout's arguments of the kernels (positions, wheel offsets, window), made once per model."""
         lay = self.layout
         if lay.varies:
             oi, of = np.zeros(4, dtype=np.int64), np.zeros(4)
@@ -219,9 +220,6 @@ class VTIModel:
         return (lay.x0_track, lay.dx, lay.kernel_motion, lay.wheel_grid_table(self.sim.substeps),
                 np.asarray(lay.wheel_offsets, dtype=np.float64), oi, of,
                 lay.element_length, lay.n_elements, lay.n_full_elements, lay.window_ahead)
-
-    def _kernel_layout(self):
-        return self._kernel_layout_arrays
 
     def run(self, u, v, a, comp, elevations, start_scan: int, n_steps: int, grid_offset: int = 0, *,
             homogeneous: bool = False):
@@ -240,7 +238,7 @@ class VTIModel:
         zero = homogeneous
         return vti_run(
             u, v, a, comp, np.ascontiguousarray(elevations, dtype=np.float64), int(grid_offset),
-            int(start_scan), int(n_steps), *self._kernel_layout(),
+            int(start_scan), int(n_steps), *self._kernel_layout,
             np.zeros(4) if zero else self.node_static, np.zeros((2, 2)) if zero else self.end_loads,
             f["m_offsets"], f["m_diagonals"], f["c_offsets"], f["c_diagonals"],
             f["chol_ab"], f["chol_diag_inv"], f["column_cache"], f["cache_owner"], f["mv"], f["cv"],
@@ -248,29 +246,24 @@ class VTIModel:
             int(self.sim.substeps), LAW_HERTZ if self.hertz else LAW_LINEAR, self.k_hertz, self.contact.G,
             0.0 if zero else self.compression_offset, self.record_dofs)
 
-    def linear_response(self, elevations, start_scan: int, n_steps: int, grid_offset: int = 0,
-                        start_displacement=None) -> np.ndarray:
+    def linear_response(self, elevations, start_scan: int, n_steps: int, grid_offset: int = 0) -> np.ndarray:
         """``G x``: the recorded accelerations (n_cand, n_steps, 6) due to the elevations alone.
 
         A homogeneous run from rest at ``start_scan`` (see :meth:`run`); linear contact only.
-        ``start_displacement`` (n_cand, n_dof), default zero, is where the run starts from
-        (at rest), in the window of ``start_scan``.
         """
         self._refuse_nonlinear("linear_response")
         elevations = np.atleast_2d(elevations)
         nc = elevations.shape[0]
-        U = np.zeros((nc, self.n_dof)) if start_displacement is None else np.array(start_displacement, dtype=float)
+        U = np.zeros((nc, self.n_dof))
         acc, _ = self.run(U, np.zeros_like(U), np.zeros_like(U), np.zeros((nc, 4)), elevations, start_scan,
                           n_steps, grid_offset, homogeneous=True)
         return acc
 
-    def adjoint_response(self, weights, start_scan: int, n_steps: int, grid_offset: int, n_grid: int, *,
-                         with_start: bool = False):
+    def adjoint_response(self, weights, start_scan: int, n_steps: int, grid_offset: int, n_grid: int) -> np.ndarray:
         """``G^T y``: the transpose of :meth:`linear_response` (see :func:`railmc.kernels.vti_adjoint`).
 
         ``weights`` (n_cand, n_steps, 6) weigh the recorded accelerations at scans
-        ``start_scan + 1 ..``; returns (n_cand, n_grid) over the elevations from ``grid_offset``,
-        and with ``with_start`` also the transpose for the start displacement, (n_cand, n_dof).
+        ``start_scan + 1 ..``; returns (n_cand, n_grid) over the elevations from ``grid_offset``.
         """
         self._refuse_nonlinear("adjoint_response")
         weights = np.ascontiguousarray(weights, dtype=np.float64)
@@ -279,26 +272,12 @@ class VTIModel:
         self._check_run(n_grid, start_scan, n_steps, grid_offset)
         f = self.fast_arrays
         grad = np.zeros((weights.shape[0], int(n_grid)))
-        start = np.zeros((weights.shape[0], self.n_dof))
-        lay = self._kernel_layout()
-        vti_adjoint(weights, grad, start, int(grid_offset), int(start_scan), int(n_steps), *lay,
+        vti_adjoint(weights, grad, int(grid_offset), int(start_scan), int(n_steps), *self._kernel_layout,
                     f["m_offsets"], f["m_diagonals"], f["c_offsets"], f["c_diagonals"],
                     f["chol_ab"], f["chol_diag_inv"], f["column_cache"], f["cache_owner"], f["mv"], f["cv"],
                     f["av0_inv"], f["coefficients"], self._step_matrix, int(self.sim.substeps), self.k_hertz,
                     self.record_dofs)
-        return (grad, start) if with_start else grad
-
-    def static_response(self, scan: int = 0) -> np.ndarray:
-        """``d u / d r`` (n_dof, 4): the static displacement per metre of elevation under each wheel at a scan.
-
-        The static equilibrium is affine in the wheels' elevations ``r``:
-        ``u = static_state(flat) + static_response() @ r`` (linear contact).
-        """
-        self._refuse_nonlinear("static_response")
-        _, _, K = self.global_matrices()
-        G = self.coupling(scan)
-        Kc = (K + self.k_hertz * (G @ G.T)).tocsc()
-        return np.column_stack([spla.spsolve(Kc, -self.k_hertz * G[:, [j]].toarray().ravel()) for j in range(4)])
+        return grad
 
     def wheel_grid(self, scan: float) -> tuple[np.ndarray, np.ndarray]:
         """Where each wheel reads the profile grid at a (fractional) scan: lower point ``i0`` and weight ``w1`` of the next.

@@ -161,11 +161,9 @@ class RunLayout:
                    int(n_window), track.Ls, vehicle.wheel_offsets, int(n_full), ahead, lead_x)
 
     def with_grid(self, first_x: float, n_scans: int) -> "RunLayout":
-        """The same track with another scan grid (e.g. a measurement's), checked to fit."""
+        """The same track with another scan grid (e.g. a measurement's), checked to fit (constant speed)."""
         if self.varies:
-            if not (math.isclose(first_x, self.first_x, abs_tol=1e-9) and n_scans == self.n_scans):
-                raise ValueError("a run at a varying speed keeps its own scans: give its motion with with_motion")
-            return self
+            raise ValueError("a run at a varying speed has no uniform scan grid: give its motion with with_motion")
         lay = dataclasses.replace(self, first_x=float(first_x), n_scans=int(n_scans))
         lay._check_fits()
         return lay
@@ -187,10 +185,9 @@ class RunLayout:
         return lay
 
     def _check_fits(self) -> None:
-        lay = self
-        track_length = lay.n_full_elements * lay.element_length
-        rear = lay.x0_track - lay.wheel_offsets[-1]
-        front = lay.lead_track(lay.n_scans - 1)
+        track_length = self.n_full_elements * self.element_length
+        rear = self.x0_track - self.wheel_offsets[-1]
+        front = self.lead_track(self.n_scans - 1)
         if rear < 0 or front > track_length:
             raise ValueError(
                 f"the scan grid puts wheels off the track ({rear:.2f} m to {front:.2f} m on a "
