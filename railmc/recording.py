@@ -53,7 +53,7 @@ from .params import GRAVITY
 
 __all__ = ["RECORDING_FORMATS", "SUFFIX_FORMATS", "UNITS", "MIN_ROWS", "MIN_PIECE_LENGTH", "MAX_SPEED",
            "MAX_ACCELERATION", "GAP_FACTOR", "ANTI_ALIAS_FRACTION", "ANTI_ALIAS_ORDER", "COINCIDENT",
-           "UNIFORM_STEPS", "read_recording", "write_recording"]
+           "UNIFORM_STEPS", "read_recording", "write_recording", "resample_in_time"]
 
 #: Formats of a recording file.
 RECORDING_FORMATS = ("csv", "netcdf", "parquet")
@@ -325,11 +325,34 @@ def _first(mask) -> int | None:
     return int(found[0]) if found.size else None
 
 
-def _resample(t, a, x, v, v_min, spacing, step):
-    """One piece onto the position grid ``x[0] + k spacing``: (x, time, acceleration, speed, attrs)."""
+def resample_in_time(t, a, times, cutoff: float | None = None, step: float | None = None):
+    """Samples ``a`` at times ``t`` (s) read at ``times`` by a cubic spline, first low-passed when ``cutoff`` is given.
+
+    The low-pass is a Butterworth of order :data:`ANTI_ALIAS_ORDER` at ``cutoff`` Hz, run
+    forward and backward (``scipy.signal.sosfiltfilt``), on the samples, or on a cubic
+    spline of them at uniform steps when their steps vary by more than :data:`UNIFORM_STEPS`.
+    ``step`` is the samples' typical step (s; default their median). Returns the values and
+    the rate (Hz) of those uniform steps (None: the samples' own).
+    """
     from scipy.interpolate import make_interp_spline
     from scipy.signal import butter, sosfiltfilt
 
+    knots, values, uniform_rate = t, a, None
+    if cutoff is not None:
+        step = float(np.median(np.diff(t))) if step is None else float(step)
+        rate = 1.0 / step
+        if np.max(np.abs(np.diff(t) - step)) > UNIFORM_STEPS * step:
+            m = int(math.ceil((t[-1] - t[0]) / step)) + 1
+            knots = np.linspace(t[0], t[-1], m)
+            values = make_interp_spline(t, a, k=3)(knots)
+            rate = uniform_rate = (m - 1) / (t[-1] - t[0])
+        sos = butter(ANTI_ALIAS_ORDER, cutoff, btype="low", fs=rate, output="sos")
+        values = sosfiltfilt(sos, values, padlen=min(3 * (2 * len(sos) + 1), values.size - 1))
+    return make_interp_spline(knots, values, k=3)(times), uniform_rate
+
+
+def _resample(t, a, x, v, v_min, spacing, step):
+    """One piece onto the position grid ``x[0] + k spacing``: (x, time, acceleration, speed, attrs)."""
     n_scans = int(np.floor((x[-1] - x[0]) / spacing + COINCIDENT)) + 1
     grid = x[0] + spacing * np.arange(n_scans)
     if n_scans == t.size and np.max(np.abs(grid - x)) <= COINCIDENT * spacing:
@@ -340,25 +363,16 @@ def _resample(t, a, x, v, v_min, spacing, step):
     cutoff = ANTI_ALIAS_FRACTION * v_min / (2 * spacing)
     logger_nyquist = 0.5 / step
     if cutoff >= logger_nyquist:
-        knots, values = t, a
+        acc, _ = resample_in_time(t, a, tau)
         anti_alias, applied = "none: upsampled", 0.0
     else:
-        if np.max(np.abs(np.diff(t) - step)) <= UNIFORM_STEPS * step:
-            knots, values, rate, uniform = t, a, 1.0 / step, ""
-        else:
-            m = int(math.ceil((t[-1] - t[0]) / step)) + 1
-            knots = np.linspace(t[0], t[-1], m)
-            values = make_interp_spline(t, a, k=3)(knots)
-            rate = (m - 1) / (t[-1] - t[0])
-            uniform = (f"; the samples first interpolated (cubic spline) onto uniform time steps of "
-                       f"{1e3 / rate:.6g} ms")
-        sos = butter(ANTI_ALIAS_ORDER, cutoff, btype="low", fs=rate, output="sos")
-        values = sosfiltfilt(sos, values, padlen=min(3 * (2 * len(sos) + 1), values.size - 1))
+        acc, rate = resample_in_time(t, a, tau, cutoff, step)
+        uniform = ("" if rate is None else f"; the samples first interpolated (cubic spline) onto uniform time "
+                   f"steps of {1e3 / rate:.6g} ms")
         anti_alias = (f"Butterworth low-pass of order {ANTI_ALIAS_ORDER}, zero-phase (scipy.signal.sosfiltfilt), "
                       f"cut-off {cutoff:.6g} Hz = {ANTI_ALIAS_FRACTION} x the grid's lowest Nyquist rate in time "
                       f"({cutoff / ANTI_ALIAS_FRACTION:.6g} Hz at {v_min:.6g} m/s){uniform}")
         applied = float(cutoff)
-    acc = make_interp_spline(knots, values, k=3)(tau)
     return grid, tau, acc, np.interp(tau, t, v), {
         "anti_alias": anti_alias, "anti_alias_cutoff": applied,
         "resampling": "acceleration by cubic spline in time (scipy make_interp_spline, k=3) at the scan times "

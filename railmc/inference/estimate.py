@@ -140,11 +140,11 @@ def samples_at_steps(t, a, steps) -> np.ndarray:
     """A logger's samples ``a`` at times ``t`` read at the model's time steps ``steps`` (s).
 
     Samples that fall on the steps (a logger at the model's rate) are taken as they are;
-    otherwise a cubic spline in time, after a zero-phase Butterworth low-pass (order 8) at
-    0.8 of the steps' Nyquist rate when the logger samples faster than the model steps.
+    otherwise a cubic spline in time (:func:`railmc.recording.resample_in_time`), after the
+    recording's anti-alias low-pass at :data:`railmc.recording.ANTI_ALIAS_FRACTION` of the
+    steps' Nyquist rate when the logger samples faster than the model steps.
     """
-    from scipy.interpolate import make_interp_spline
-    from scipy.signal import butter, sosfiltfilt
+    from ..recording import ANTI_ALIAS_FRACTION, resample_in_time
 
     t, a, steps = (np.asarray(v, dtype=float) for v in (t, a, steps))
     dt = steps[1] - steps[0] if steps.size > 1 else 1.0
@@ -152,12 +152,8 @@ def samples_at_steps(t, a, steps) -> np.ndarray:
     if (steps.size <= t.size and index[-1] < t.size and np.allclose(np.diff(t), dt, rtol=1e-9, atol=0)
             and np.allclose(t[index], steps, rtol=0, atol=1e-9 * dt)):
         return a[index].copy()
-    step = float(np.median(np.diff(t)))
-    if step < dt:
-        cutoff = 0.8 * 0.5 / dt
-        sos = butter(8, cutoff, btype="low", fs=1.0 / step, output="sos")
-        a = sosfiltfilt(sos, a, padlen=min(3 * (2 * len(sos) + 1), a.size - 1))
-    return make_interp_spline(t, a, k=3)(steps)
+    faster = float(np.median(np.diff(t))) < dt
+    return resample_in_time(t, a, steps, ANTI_ALIAS_FRACTION * 0.5 / dt if faster else None)[0]
 
 
 def _recording_problem(measured, vehicle, track, contact, sim, sleeper_phase: float = 0.0) -> InferenceProblem:
