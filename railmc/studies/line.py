@@ -463,17 +463,8 @@ def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = No
 
 
 def check_line_target(path: Path, resume: bool, overwrite: bool) -> None:
-    """Refuse, before any work, a line store path that would lose data or could not be resumed."""
-    if path.suffix != ".zarr":
-        raise ValueError(f"the line store must be a .zarr path, got {str(path)!r}")
-    if resume and overwrite:
-        raise ValueError("--resume and --overwrite together: --resume continues the store, --overwrite replaces it; "
-                         "choose one")
-    if resume and not path.exists():
-        raise StoreError(f"no line store to resume at {path}: run without --resume to create it")
-    stale = _store.check_unlocked(path)
-    if path.exists() and not resume:
-        if not overwrite:
-            extra = f" (its lock from {stale.describe()} is stale: that process is gone)" if stale is not None else ""
-            raise StoreError(f"{path} exists{extra}: continue it with --resume, or replace it with --overwrite")
-        open_line(path)  # replace only a line store
+    """Refuse, before any work, a line store path that would lose data or could not be resumed.
+
+    As :func:`railmc.studies.store.check_target`; ``--overwrite`` replaces only a line store.
+    """
+    _store.check_target(path, resume, overwrite, kind="line store", replaceable=open_line)

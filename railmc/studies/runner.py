@@ -156,25 +156,6 @@ def _cases_to_resume(study: Study, path: Path, perturbation: float) -> list[tupl
     return [(i, j) for i, j in study.cases() if status[i, j] != "ok"]
 
 
-def _check_target(path: Path, resume: bool, overwrite: bool) -> None:
-    """Refuse, before any work, a run that would lose data or could not start."""
-    if path.suffix != ".zarr":
-        raise ValueError(f"the store must be a .zarr path, got {str(path)!r}")
-    if resume and overwrite:
-        raise ValueError("--resume and --overwrite together: --resume continues the store, --overwrite "
-                         "replaces it; choose one")
-    if resume and not path.exists():
-        raise StoreError(f"no store to resume at {path}: run without --resume to create it")
-    stale = _store.check_unlocked(path)
-    if path.exists():
-        if not resume and not overwrite:
-            extra = (f" (its lock from {stale.describe()} is stale: that process is gone)"
-                     if stale is not None else "")
-            raise StoreError(f"{path} exists{extra}: continue it with --resume, or replace it with --overwrite")
-        if overwrite:
-            _store.check_replaceable(path)
-
-
 def run_study(study: Study, client=None, *, scheduler: str | None = None, workers: int | None = None,
               resume: bool = False, out=None, progress=None, overwrite: bool = False,
               on_start=None, perturbation: float = 0.0, connect_timeout: float = CONNECT_TIMEOUT) -> StudyRun:
@@ -211,7 +192,7 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
     check_workers(workers)
     if not (perturbation >= 0 and np.isfinite(perturbation)):
         raise ValueError(f"perturbation must be a finite number >= 0, got {perturbation!r}")
-    _check_target(path, resume, overwrite)
+    _store.check_target(path, resume, overwrite)
     t0 = time.perf_counter()
     cases = _cases_to_resume(study, path, perturbation) if resume else study.cases()
     clean = clean_simulation(study)

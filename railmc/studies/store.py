@@ -33,7 +33,7 @@ from ..provenance import provenance
 
 __all__ = ["STORE_VERSION", "STATUS", "METHOD_SCALARS", "METHOD_SERIES", "CASE_SCALARS", "CASE_SERIES", "LOCK_SUFFIX",
            "StoreLock", "lock_path", "read_lock", "check_unlocked", "store_lock", "create_store", "CaseWriter",
-           "open_results", "check_replaceable", "store_version", "check_store_version", "count_status",
+           "open_results", "check_target", "check_replaceable", "store_version", "check_store_version", "count_status",
            "method_record", "failed_method_record", "method_error_text", "recorded_channels"]
 
 STORE_VERSION = 2
@@ -405,6 +405,29 @@ def _open_store(path: Path) -> xr.Dataset:
         return xr.open_zarr(path, consolidated=False)
     except Exception as exc:  # zarr raises several kinds for a non-store
         raise StoreError(f"{path} is not a railmc store ({type(exc).__name__}: {exc})") from None
+
+
+def check_target(path, resume: bool, overwrite: bool, *, kind: str = "store", replaceable=None) -> None:
+    """Refuse, before any work, a store path that would lose data or could not be resumed.
+
+    ``kind`` names the store in the messages; ``replaceable(path)`` refuses an existing path
+    that ``overwrite`` may not replace (default :func:`check_replaceable`).
+    """
+    path = Path(path)
+    if path.suffix != ".zarr":
+        raise ValueError(f"the {kind} must be a .zarr path, got {str(path)!r}")
+    if resume and overwrite:
+        raise ValueError("--resume and --overwrite together: --resume continues the store, --overwrite "
+                         "replaces it; choose one")
+    if resume and not path.exists():
+        raise StoreError(f"no {kind} to resume at {path}: run without --resume to create it")
+    stale = check_unlocked(path)
+    if path.exists() and not resume:
+        if not overwrite:
+            extra = (f" (its lock from {stale.describe()} is stale: that process is gone)"
+                     if stale is not None else "")
+            raise StoreError(f"{path} exists{extra}: continue it with --resume, or replace it with --overwrite")
+        (replaceable or check_replaceable)(path)
 
 
 def check_replaceable(path) -> None:
