@@ -422,7 +422,7 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
     min_speed : float
         Slowest speed (m/s) that is not a stop (for a position column, its time derivative).
     max_acceleration : float, optional
-        Largest plausible |acceleration| (m s-2); default :data:`MAX_ACCELERATION` (50 g).
+        Largest plausible absolute acceleration (m s-2); default :data:`MAX_ACCELERATION` (50 g).
     format : {"csv", "netcdf", "parquet"}, optional
         The file's format; default: by its suffix.
 
