@@ -144,7 +144,12 @@ def write_guide_pages() -> None:
     results = DOCS / "guide" / "results"
     if not results.is_symlink():
         results.symlink_to(Path("..", "..", "results"), target_is_directory=True)
-    reports = [path.relative_to(ROOT).with_suffix("").as_posix() for path in sorted((ROOT / "results").glob("*/*.md"))]
+    reports = []
+    for path in sorted((ROOT / "results").glob("*/*.md")):
+        # entries named by their folder too: two reports may share a title (a line and its variant)
+        title = re.search(r"^# (.+)$", path.read_text(encoding="utf-8"), flags=re.MULTILINE)
+        label = f"{path.parent.name}: {title.group(1)}" if title else path.parent.name
+        reports.append(f"{label} <{path.relative_to(ROOT).with_suffix('').as_posix()}>")
     index = ["# Guide", "", "```{toctree}", ":maxdepth: 2", "", *toc, "```", "",
              "The reports of the studies kept in the repository:", "",
              "```{toctree}", ":maxdepth: 1", "", *reports, "```", ""]
