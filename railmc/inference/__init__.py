@@ -7,8 +7,8 @@
 - :mod:`.measurement`: :func:`add_noise`, the measured signal;
 - :mod:`.uncertainty`: :func:`perturb`, property draws for the believed model;
 - :mod:`.metrics`: :func:`ssd_error` (paper Eq. 2) and :func:`profile_errors`;
-- :mod:`.quality`: :func:`track_quality` (longitudinal level bands, chord mid-ordinate,
-  per-segment statistics), :func:`quality_limits` and :func:`limit_class`;
+- :mod:`.quality`: :func:`track_quality`, :func:`quality_limits` and :func:`limit_class`,
+  passed on from their home :mod:`railmc.quality`;
 - :mod:`.double_integration`: :func:`double_integration`, the naive baseline.
 """
 from .ce import EVALUATORS, cross_entropy, phase_windows

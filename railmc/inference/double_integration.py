@@ -40,7 +40,7 @@ import numbers
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
-from .quality import band_pass
+from ..quality.filters import band_pass
 
 __all__ = ["DOUBLE_INTEGRATION_BAND", "double_integration"]
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from .quality import LEVEL_BANDS, band_pass, chord_mid_ordinate, uniform_spacing
+from ..quality.filters import LEVEL_BANDS, band_pass, chord_mid_ordinate
+from ..quality.profile import uniform_spacing
 
 #: Band of the sub-metre error: wavelengths below this (m), down to the Nyquist wavelength.
 SUB_METRE_WAVELENGTH = 1.0

@@ -13,11 +13,13 @@ Segments
     last ends at the last sample and may be shorter (the rule of
     :func:`railmc.track_quality`). D1, D2 and the chord are those of
     :func:`railmc.track_quality` of the whole inferred section; each segment's statistics
-    (population std; mean to peak, ``max |D - mean(D)|``) are taken over its inferred
-    samples only, so a partly inferred segment is classified from its inferred part by the
-    same limits (``inferred_fraction`` says how much), and a segment with no inferred sample
-    is left out. The actual profile is band-passed over the whole line and its statistics
-    taken over the same samples, so that ``*_error`` measures the inference, not the coverage.
+    (population std; mean to peak, ``max |D - mean(D)|``) are those of
+    :func:`railmc.quality.segment_statistics` (``extent="record"``), the routine of
+    :func:`railmc.track_quality` too, taken over its inferred samples only, so a partly
+    inferred segment is classified from its inferred part by the same limits
+    (``inferred_fraction`` says how much), and a segment with no inferred sample is left out.
+    The actual profile is band-passed over the whole line and its statistics taken over the
+    same samples, so that ``*_error`` measures the inference, not the coverage.
 
 Posterior band
     ``profile_std`` is the mean posterior std of the elevations in a segment. No interval is
@@ -40,9 +42,11 @@ import pandas as pd
 import xarray as xr
 
 from ..errors import DataFileError
-from ..inference.quality import (CHORD_HALF_LENGTH, LEVEL_BANDS, LIMIT_CLASSES, QualityLimits, limit_class,
-                                 quality_limits, track_quality)
 from ..io import atomic_output
+from ..quality.filters import CHORD_HALF_LENGTH, LEVEL_BANDS
+from ..quality.limits import LIMIT_CLASSES, QualityLimits, limit_class, quality_limits
+from ..quality.profile import track_quality
+from ..quality.statistics import segment_statistics
 
 __all__ = ["CSV_COLUMNS", "DETECTION_CLASSES", "DEFAULT_SPEED_KMH", "MM_PER_M", "NOT_INFERRED", "check_line",
            "line_quality", "segments_limits", "class_rank", "check_new_files", "survey_segments", "segments_frame",
@@ -161,45 +165,9 @@ def segments_limits(segments) -> QualityLimits:
                          "survey_segments") from None
 
 
-def _line_segments(x, segment_length):
-    """Segment index of every sample and each segment's start and end (m), anchored at ``x[0]``."""
-    span = x[-1] - x[0]
-    n_segments = max(1, math.ceil(span / segment_length - 1e-9))
-    starts = x[0] + segment_length * np.arange(n_segments)
-    ends = np.append(starts[1:], x[-1])
-    index = np.minimum(np.floor((x - x[0]) / segment_length + 1e-9).astype(int), n_segments - 1)
-    return index, starts, ends
-
-
-def _statistics(quality: xr.Dataset, mask, spans) -> dict:
-    """D1/D2 std and mean to peak, and the largest |chord|, over ``mask`` in each ``(lo, hi)`` sample span."""
-    series = {"D1": np.asarray(quality["D1"].values), "D2": np.asarray(quality["D2"].values)}
-    chord = np.abs(np.asarray(quality["chord_mid_ordinate"].values))
-    out = {name: np.full(len(spans), np.nan) for name in _STATS}
-    for k, (lo, hi) in enumerate(spans):
-        pick = mask[lo:hi]
-        for band, values in series.items():
-            part = values[lo:hi][pick]
-            if part.size and np.all(np.isfinite(part)):
-                out[f"{band}_std"][k] = np.std(part)
-                out[f"{band}_max"][k] = np.abs(part - part.mean()).max()
-        c = chord[lo:hi][pick]
-        c = c[np.isfinite(c)]
-        if c.size:
-            out["chord_max"][k] = c.max()
-    return out
-
-
-def _finite_mean(values) -> float:
-    values = values[np.isfinite(values)]
-    return float(values.mean()) if values.size else float("nan")
-
-
-def _classes(stats: dict, segment_length: float, limits: QualityLimits) -> np.ndarray:
+def _classes(stats: xr.Dataset, limits: QualityLimits) -> np.ndarray:
     """:func:`railmc.limit_class` of segment statistics."""
-    ds = xr.Dataset({"D1_max": ("segment", stats["D1_max"]), "D1_std": ("segment", stats["D1_std"])},
-                    attrs={"segment_length": segment_length})
-    return np.asarray(limit_class(ds, limits).values).astype(str)
+    return np.asarray(limit_class(stats, limits).values).astype(str)
 
 
 def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None) -> xr.Dataset:
@@ -227,7 +195,7 @@ def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None) -
         ``segment_start`` and ``segment_end``, m), only the segments with an inferred
         sample: ``D1_std``, ``D2_std``, ``D1_max``, ``D2_max``, ``chord_max`` (m),
         ``profile_std`` (m, mean posterior std), ``inferred_fraction`` and ``limit_class``
-        (strings of :data:`railmc.inference.quality.LIMIT_CLASSES`). With an
+        (strings of :data:`railmc.quality.LIMIT_CLASSES`). With an
         ``actual_profile``, also ``actual_<name>`` of the same five, ``actual_limit_class``
         and ``<name>_error`` = inferred - actual of D1/D2 std and max. The attrs hold the
         limits (``limit_*``, :meth:`QualityLimits.as_attrs`), ``limits_origin`` and the
@@ -248,41 +216,39 @@ def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None) -
         raise ValueError(f"line's inferred_profile: D1 is not defined (the inferred section is shorter than "
                          f"{LEVEL_BANDS['D1'][1]:g} m): the segments cannot be classified")
     mask = np.isfinite(np.asarray(inferred["D1"].values))
-    index, starts, ends = _line_segments(x, segment_length)
-    bounds = np.concatenate([[0], np.searchsorted(index, np.arange(1, starts.size)), [x.size]])
-    counts = np.diff(bounds)
-    n_inferred = np.add.reduceat(mask.astype(int), bounds[:-1])
-    keep = n_inferred > 0
-    spans = [(lo, hi) for lo, hi, k in zip(bounds[:-1], bounds[1:], keep) if k]
-    stats = _statistics(inferred, mask, spans)
-    std = _array(line, "inferred_profile_std")
-    profile_std = np.array([_finite_mean(std[lo:hi][mask[lo:hi]]) for lo, hi in spans])
-    segment = np.flatnonzero(keep)
-    ds = xr.Dataset(coords={"segment": ("segment", segment),
-                            "segment_start": ("segment", starts[keep], {"units": "m", "long_name": "segment start"}),
-                            "segment_end": ("segment", ends[keep], {"units": "m", "long_name": "segment end"})})
+    # the line's segments from its first sample, the statistics over the inferred samples alone
+    every = segment_statistics(inferred, segment_length, where=mask, extent="record",
+                               means={"profile_std": _array(line, "inferred_profile_std")})
+    keep = np.asarray(every["samples_used"].values) > 0
+    stats = every.isel(segment=np.flatnonzero(keep))
+    ds = xr.Dataset(coords={"segment": ("segment", np.asarray(stats["segment"].values)),
+                            "segment_start": ("segment", np.asarray(stats["segment_start"].values),
+                                              {"units": "m", "long_name": "segment start"}),
+                            "segment_end": ("segment", np.asarray(stats["segment_end"].values),
+                                            {"units": "m", "long_name": "segment end"})})
     for name in _STATS:
-        ds[name] = ("segment", stats[name], {"units": "m", "long_name": f"inferred: {_DESCRIPTIONS[name]}"})
-    ds["profile_std"] = ("segment", profile_std, {
+        ds[name] = ("segment", stats[name].values, {"units": "m", "long_name": f"inferred: {_DESCRIPTIONS[name]}"})
+    ds["profile_std"] = ("segment", stats["profile_std"].values, {
         "units": "m", "long_name": "mean posterior standard deviation of the inferred elevations in the segment"})
-    ds["inferred_fraction"] = ("segment", n_inferred[keep] / counts[keep], {
+    ds["inferred_fraction"] = ("segment", stats["samples_used"].values / stats["samples"].values, {
         "units": "1", "long_name": "share of the segment's samples inferred"})
-    ds["limit_class"] = ("segment", _classes(stats, segment_length, limits), {
+    ds["limit_class"] = ("segment", _classes(stats, limits), {
         "long_name": "EN 13848-5 class of the inferred D1 (of the segment's inferred part)"})
     if "actual_profile" in line.variables:
         actual = line_quality(line, "actual_profile")
         pick = mask & np.isfinite(np.asarray(actual["D1"].values))
-        truth = _statistics(actual, pick, spans)
+        truth = segment_statistics(actual, segment_length, where=pick, extent="record").isel(
+            segment=np.flatnonzero(keep))
         for name in _STATS:
-            ds[f"actual_{name}"] = ("segment", truth[name], {
+            ds[f"actual_{name}"] = ("segment", truth[name].values, {
                 "units": "m", "long_name": f"actual: {_DESCRIPTIONS[name]} (over the inferred samples)"})
-        if not np.all(np.isfinite(truth["D1_max"])):
+        if not np.all(np.isfinite(truth["D1_max"].values)):
             raise ValueError("line's actual_profile: D1 is not defined over every inferred segment: the actual "
                              "classes cannot be computed")
-        ds["actual_limit_class"] = ("segment", _classes(truth, segment_length, limits), {
+        ds["actual_limit_class"] = ("segment", _classes(truth, limits), {
             "long_name": "EN 13848-5 class of the actual D1 over the segment's inferred part"})
         for name in _STATS[:4]:
-            ds[f"{name}_error"] = ("segment", stats[name] - truth[name], {
+            ds[f"{name}_error"] = ("segment", stats[name].values - truth[name].values, {
                 "units": "m", "long_name": f"{name} inferred - actual"})
     inferred_x = x[mask]
     speeds = _speed_range_kmh(line)
@@ -290,7 +256,7 @@ def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None) -
     ds.attrs.update(
         limits_origin=origin, segment_length=segment_length, line_start=float(x[0]), line_end=float(x[-1]),
         line_spacing=float((x[-1] - x[0]) / (x.size - 1)), inferred_start=float(inferred_x[0]),
-        inferred_end=float(inferred_x[-1]), segments_on_line=int(starts.size), segments_not_inferred=int((~keep).sum()),
+        inferred_end=float(inferred_x[-1]), segments_on_line=int(keep.size), segments_not_inferred=int((~keep).sum()),
         band_filter=inferred.attrs.get("band_filter", ""))
     if speeds is not None:
         ds.attrs.update(speed_min_kmh=speeds[0], speed_max_kmh=speeds[1])
@@ -364,7 +330,7 @@ def write_segments_csv(segments, path, *, overwrite: bool = False) -> Path:
 
 
 def class_rank(classes) -> np.ndarray:
-    """The rank of each class in :data:`railmc.inference.quality.LIMIT_CLASSES` (0 for "ok")."""
+    """The rank of each class in :data:`railmc.quality.LIMIT_CLASSES` (0 for "ok")."""
     return np.array([_RANK[str(c)] for c in np.asarray(classes).ravel()], dtype=int)
 
 

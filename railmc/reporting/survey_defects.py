@@ -14,7 +14,8 @@ import numbers
 import numpy as np
 import pandas as pd
 
-from ..inference.quality import LEVEL_BANDS, QualityLimits
+from ..quality.filters import LEVEL_BANDS
+from ..quality.limits import QualityLimits
 from .survey import MM_PER_M, NOT_INFERRED, check_line, class_rank, line_quality, segments_limits
 
 __all__ = ["DEFECT_KINDS", "DEFECT_MARGIN", "line_defects", "defect_detection"]

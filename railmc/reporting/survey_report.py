@@ -15,8 +15,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from ..inference.quality import LIMIT_CLASSES
 from ..io import atomic_output
+from ..quality.limits import LIMIT_CLASSES
 from .document import render_markdown
 from .figures import PNG_DPI, new_figure
 from .survey import (MM_PER_M, check_line, check_new_files, class_rank, detection_table, segments_frame,

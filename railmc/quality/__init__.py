@@ -1,0 +1,42 @@
+"""Track quality: the level bands and chord of a profile, its segments, their statistics and limits.
+
+- :mod:`.filters`: the EN 13848-1 level bands (:func:`band_pass`), the chord mid-ordinate
+  (:func:`chord_mid_ordinate`) and the anti-alias resampler in time (:func:`resample_in_time`);
+- :mod:`.segments`: cutting a record into consecutive segments (:func:`cut_segments`);
+- :mod:`.statistics`: :func:`segment_statistics`, the one per-segment statistics routine of
+  :func:`track_quality` and of a line's survey (``segments.csv``);
+- :mod:`.limits`: the EN 13848-5 and 49 CFR 213.63 limits (:func:`quality_limits`,
+  :class:`QualityLimits`) and each segment's class (:func:`limit_class`);
+- :mod:`.profile`: :func:`track_quality`, all of it for one profile.
+
+Importing this package loads no scipy (the filters import it on first use).
+"""
+from .filters import (
+    ANTI_ALIAS_FRACTION,
+    ANTI_ALIAS_ORDER,
+    BAND_FILTER_ORDER,
+    CHORD_HALF_LENGTH,
+    LEVEL_BANDS,
+    UNIFORM_STEPS,
+    band_pass,
+    chord_mid_ordinate,
+    resample_in_time,
+)
+from .limits import BOUNDS, LIMIT_CLASSES, LIMITS_FILE, QualityLimits, limit_class, quality_limits
+from .profile import SPACING_TOLERANCE, track_quality, uniform_spacing
+from .segments import Segments, cut_segments
+from .statistics import SEGMENT_EXTENTS, SEGMENT_STATISTICS, segment_statistics
+
+__all__ = [
+    # filters
+    "LEVEL_BANDS", "BAND_FILTER_ORDER", "CHORD_HALF_LENGTH", "band_pass", "chord_mid_ordinate",
+    "ANTI_ALIAS_FRACTION", "ANTI_ALIAS_ORDER", "UNIFORM_STEPS", "resample_in_time",
+    # segments
+    "Segments", "cut_segments",
+    # statistics
+    "SEGMENT_STATISTICS", "SEGMENT_EXTENTS", "segment_statistics",
+    # limits
+    "LIMIT_CLASSES", "BOUNDS", "LIMITS_FILE", "QualityLimits", "quality_limits", "limit_class",
+    # profiles
+    "SPACING_TOLERANCE", "uniform_spacing", "track_quality",
+]
