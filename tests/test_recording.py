@@ -15,7 +15,9 @@ import pytest
 import xarray as xr
 
 import railmc
+import railmc.quality.filters as filters
 import railmc.recording as recording
+import railmc.recording.resample as resample
 from railmc import DataFileError, read_recording, write_recording
 
 G = 9.81
@@ -284,7 +286,7 @@ def test_anti_alias_filter_removes_a_tone_above_the_grids_nyquist_rate(tmp_path,
     assert ds.attrs["anti_alias_cutoff"] == pytest.approx(200.0, rel=1e-9)
     assert abs(amplitude - 1.0) < 0.005
     assert left < 0.01
-    monkeypatch.setattr(recording, "ANTI_ALIAS_FRACTION", 100.0)  # the cut-off above 500 Hz: no filter
+    monkeypatch.setattr(resample, "ANTI_ALIAS_FRACTION", 100.0)  # the cut-off above 500 Hz: no filter
     ds, _, left = measure()
     assert ds.attrs["anti_alias"] == "none: upsampled" and left > 0.5
 
@@ -311,7 +313,7 @@ def test_irregular_time_steps_are_made_uniform_before_the_filter(tmp_path, monke
     ds, error = worst()
     assert "uniform time steps" in ds.attrs["anti_alias"]
     assert error < 0.005
-    monkeypatch.setattr(recording, "UNIFORM_STEPS", 1.0)  # take the irregular steps as uniform
+    monkeypatch.setattr(filters, "UNIFORM_STEPS", 1.0)  # take the irregular steps as uniform
     ds, error = worst()
     assert "uniform time steps" not in ds.attrs["anti_alias"] and error > 0.01
 
@@ -509,8 +511,9 @@ def test_split_at_gaps_cuts_the_record_into_its_moving_pieces(tmp_path, motion):
         read_recording(path)
     with pytest.raises(DataFileError, match=r"data row 601: .*\(a stop\)"):
         read_recording(path, max_gap=2.0)
-    with pytest.warns(UserWarning, match=r"dropped 1 piece\(s\).*data rows 651-655"):
+    with pytest.warns(UserWarning, match=r"dropped 1 piece\(s\).*data rows 651-655") as warned:
         pieces = read_recording(path, split_at_gaps=True, spacing=0.15)
+    assert warned[0].filename == __file__  # the warning points at the caller of read_recording
     rows = [(1, 300), (301, 600), (701, 1000)]
     assert [p.attrs["source_rows"] for p in pieces] == [f"{f}-{l}" for f, l in rows]
     assert [p.attrs["piece"] for p in pieces] == [0, 1, 2]

@@ -1,0 +1,52 @@
+"""Recordings: an accelerometer's file from a train in service, made railmc's input.
+
+A recording holds time stamps at the logger's rate, a vertical acceleration channel and
+the train's motion from an odometer or GNSS, the speed or the position, over any length.
+:func:`read_recording` checks it, converts it to SI and resamples it onto a uniform grid
+in position, as railmc's simulations are laid out; :func:`write_recording` writes one
+from a simulation.
+
+Formats (by suffix, or ``format=``): CSV ``.csv``, NetCDF ``.nc``, Parquet ``.parquet``.
+The default CSV layout::
+
+    # any comment lines (ignored)
+    # units: time=s; acceleration=m s-2; speed=m/s
+    time,acceleration,speed
+    0.000,0.0132,41.67
+    0.002,-0.0871,41.67
+    ...
+
+optional ``#`` comment lines, one of which may state the columns' units (``# units:`` then
+``column=unit`` pairs separated by semicolons, before the header); one header row naming
+the columns; then one numeric row per sample. The columns are ``time`` (s),
+``acceleration`` (m s-2) and either ``speed`` (m/s) or ``position`` (m); other names are
+given to :func:`read_recording`, and other columns are ignored. NetCDF files hold the
+columns as 1-D variables of one dimension with a ``units`` attribute each; Parquet files
+as columns whose field metadata ``units`` names the unit (or a file-level metadata key
+``units`` holding ``column=unit; ...``).
+
+Units (a call's ``*_units`` override the file's): time ``s``, ``ms``; acceleration ``m s-2``
+(also ``m/s^2``, ``m/s2``, ``m s^-2``) or ``g`` (9.81 m s-2, :data:`railmc.params.GRAVITY`);
+speed ``m/s`` (``m s-1``), ``km/h``; position ``m``, ``km``.
+
+The position ``x`` of the result is the file's position column as it is, or the speed
+integrated from 0 at the first row (of each piece, with ``split_at_gaps``: a gap leaves
+the distance across it unknown). With a position column the speed is its time derivative
+(``numpy.gradient``), and a stop is any row at which it, or the speed over a step next to
+the row, is below ``min_speed``: an odometer whose counts are coarse against the logger's
+step reads as stops; give its speed instead.
+
+The package by job: :mod:`.read` (the formats and units, :func:`read_recording`),
+:mod:`.checks` (the row checks: time going back, ranges, gaps and stops), :mod:`.resample`
+(a piece onto the uniform position grid, by :func:`railmc.quality.resample_in_time`, passed
+on here) and :mod:`.write` (:func:`write_recording`).
+"""
+from ..quality.filters import ANTI_ALIAS_FRACTION, ANTI_ALIAS_ORDER, UNIFORM_STEPS, resample_in_time
+from .checks import GAP_FACTOR, MAX_ACCELERATION, MAX_SPEED, MIN_PIECE_LENGTH, MIN_ROWS
+from .read import RECORDING_FORMATS, SUFFIX_FORMATS, UNITS, read_recording
+from .resample import COINCIDENT
+from .write import write_recording
+
+__all__ = ["RECORDING_FORMATS", "SUFFIX_FORMATS", "UNITS", "MIN_ROWS", "MIN_PIECE_LENGTH", "MAX_SPEED",
+           "MAX_ACCELERATION", "GAP_FACTOR", "ANTI_ALIAS_FRACTION", "ANTI_ALIAS_ORDER", "COINCIDENT",
+           "UNIFORM_STEPS", "read_recording", "write_recording", "resample_in_time"]

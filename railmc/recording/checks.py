@@ -1,0 +1,169 @@
+"""The row checks of a recording: time going back, speeds and accelerations out of range, gaps and stops.
+
+:func:`check_rows` checks a record's rows in SI units, refusing the first bad one by its
+row, and cuts it into the pieces between its gaps and stops (with ``split_at_gaps``), each
+with its position, from the position column or the speed integrated from 0 at its first row.
+"""
+from __future__ import annotations
+
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+
+from ..errors import DataFileError
+from ..params import GRAVITY
+
+__all__ = ["MIN_ROWS", "MIN_PIECE_LENGTH", "MAX_SPEED", "MAX_ACCELERATION", "GAP_FACTOR", "Piece", "check_rows"]
+
+#: Fewest data rows of a recording, and of a piece of one cut by ``split_at_gaps``.
+MIN_ROWS = 16
+#: Shortest piece (m) that ``split_at_gaps`` keeps.
+MIN_PIECE_LENGTH = 2.0
+#: Largest plausible speed (m/s, 540 km/h): above it the speed's units are almost surely wrong.
+MAX_SPEED = 150.0
+#: Default largest plausible |acceleration| (m s-2): 50 g.
+MAX_ACCELERATION = 50 * GRAVITY
+#: Default largest time step, as a multiple of the median step, before a step is a gap.
+GAP_FACTOR = 1.5
+
+
+class Piece(NamedTuple):
+    """A stretch of a record between its gaps and stops, in SI units."""
+
+    #: Its first and last data rows (0-based).
+    first: int
+    last: int
+    #: Time (s), acceleration (m s-2), position (m) and speed (m/s) at its rows.
+    t: np.ndarray
+    a: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    #: Its lowest speed (m/s), at its rows and over its steps.
+    v_min: float
+
+
+def _first_true(mask) -> int | None:
+    found = np.flatnonzero(mask)
+    return int(found[0]) if found.size else None
+
+
+def check_rows(t, a, m, *, motion: str, units: dict, where, path, max_gap: float | None, min_speed: float,
+               max_acceleration: float, split_at_gaps: bool):
+    """Check a record's rows and cut it into pieces (see the module).
+
+    Parameters
+    ----------
+    t, a, m : numpy.ndarray
+        Time (s), acceleration (m s-2) and the motion column (m/s or m) at each row.
+    motion : {"speed", "position"}
+        What ``m`` is.
+    units : dict
+        ``role -> (unit, factor to SI)`` as read, which the messages name.
+    where : callable
+        0-based data row -> the file and row as the messages name them.
+    path : Path
+        The file, as the messages name it.
+    max_gap, min_speed, max_acceleration, split_at_gaps
+        As :func:`railmc.read_recording` takes them (``max_gap`` None: :data:`GAP_FACTOR`
+        x the median step).
+
+    Returns
+    -------
+    (float, float, list of Piece)
+        The median time step (s), the largest step that is not a gap (s) and the pieces
+        (one, the whole record, without ``split_at_gaps``).
+
+    Raises
+    ------
+    DataFileError
+        Naming the first row that breaks a check.
+    """
+    n = t.size
+    if n < MIN_ROWS:
+        raise DataFileError(f"{path}: {n} data row(s), fewer than the {MIN_ROWS} a recording needs")
+
+    row = _first_true(np.diff(t) <= 0)
+    if row is not None:
+        raise DataFileError(f"{where(row + 1)}: time {t[row + 1]:.9g} s is not after the previous row's "
+                            f"{t[row]:.9g} s: time must be strictly increasing (non-monotonic time)")
+    steps = np.diff(t)
+    step = float(np.median(steps))
+    if motion == "speed":
+        v = m
+        row = _first_true(v < 0)
+        if row is not None:
+            raise DataFileError(f"{where(row)}: speed {v[row]:.6g} m/s is negative: a recording runs in the "
+                                "direction of travel")
+        low = v
+    else:
+        row = _first_true(np.diff(m) < 0)
+        if row is not None:
+            raise DataFileError(f"{where(row + 1)}: position {m[row + 1]:.9g} m is behind the previous row's "
+                                f"{m[row]:.9g} m: the position must not decrease")
+        v = np.gradient(m, t)
+        segment = np.diff(m) / steps
+        low = np.minimum(v, np.minimum(np.r_[segment, np.inf], np.r_[np.inf, segment]))
+    row = _first_true(v > MAX_SPEED)
+    if row is not None:
+        what = "speed" if motion == "speed" else "speed (the position's time derivative)"
+        raise DataFileError(f"{where(row)}: {what} {v[row]:.6g} m/s is above {MAX_SPEED:g} m/s "
+                            f"({MAX_SPEED * 3.6:g} km/h): check the {motion}'s units (read as {units[motion][0]!r})")
+    row = _first_true(np.abs(a) > max_acceleration)
+    if row is not None:
+        raise DataFileError(f"{where(row)}: acceleration {a[row]:.6g} m s-2 is beyond max_acceleration = "
+                            f"{max_acceleration:.6g} m s-2 ({max_acceleration / GRAVITY:.4g} g) in magnitude: "
+                            f"check its units (read as {units['acceleration'][0]!r}) or raise max_acceleration=")
+
+    gap_limit = GAP_FACTOR * step if max_gap is None else max_gap
+    gap_text = f"{GAP_FACTOR} x the median step {step:.6g} s" if max_gap is None else "given"
+    gap = steps > gap_limit  # between rows i and i + 1
+    stopped = low < min_speed
+    if not split_at_gaps:
+        first_gap, first_stop = _first_true(gap), _first_true(stopped)
+        if first_gap is not None and (first_stop is None or first_gap + 1 <= first_stop):
+            row = first_gap + 1
+            raise DataFileError(f"{where(row)}: a gap of {steps[first_gap]:.6g} s since the previous row, more "
+                                f"than max_gap = {gap_limit:.6g} s ({gap_text}): cut the record there with "
+                                "split_at_gaps=True, or accept it with a larger max_gap=")
+        if first_stop is not None:
+            row = first_stop
+            raise DataFileError(f"{where(row)}: speed {low[row]:.6g} m/s, below min_speed = {min_speed:g} m/s "
+                                "(a stop): cut the record there with split_at_gaps=True, or lower min_speed=")
+        spans = [(0, n - 1)]
+    else:
+        keep = ~stopped
+        after_gap = np.r_[False, gap]
+        starts = np.flatnonzero(keep & (np.r_[True, ~keep[:-1]] | after_gap))
+        ends = np.flatnonzero(keep & (np.r_[~keep[1:], True] | np.r_[after_gap[1:], False]))
+        spans = list(zip(starts.tolist(), ends.tolist()))
+
+    pieces, dropped = [], []
+    for first, last in spans:
+        sl = slice(first, last + 1)
+        tp, ap = t[sl], a[sl]
+        if motion == "speed":
+            from scipy.integrate import cumulative_trapezoid
+
+            vp = v[sl]
+            xp = cumulative_trapezoid(vp, tp, initial=0.0)
+            v_min = float(vp.min())
+        else:
+            xp = m[sl]
+            if xp.size > 1:  # the piece's own speeds: at its rows, and over its steps
+                vp = np.gradient(xp, tp)
+                v_min = float(min(vp.min(), (np.diff(xp) / np.diff(tp)).min()))
+            else:
+                vp, v_min = np.zeros(1), 0.0
+        if split_at_gaps and (xp.size < MIN_ROWS or xp[-1] - xp[0] < MIN_PIECE_LENGTH):
+            dropped.append((first, last, xp[-1] - xp[0]))
+            continue
+        pieces.append(Piece(first, last, tp, ap, xp, vp, v_min))
+    if split_at_gaps and dropped:
+        listed = ", ".join(f"{f + 1}-{last_row + 1} ({length:.3g} m)" for f, last_row, length in dropped)
+        warnings.warn(f"{path}: dropped {len(dropped)} piece(s) shorter than {MIN_ROWS} rows or "
+                      f"{MIN_PIECE_LENGTH:g} m between gaps and stops: data rows {listed}", stacklevel=3)
+    if not pieces:
+        raise DataFileError(f"{path}: no piece of at least {MIN_ROWS} rows and {MIN_PIECE_LENGTH:g} m between "
+                            "its gaps and stops")
+    return float(step), float(gap_limit), pieces
