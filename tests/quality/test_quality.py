@@ -9,7 +9,7 @@ import xarray as xr
 
 import railmc
 from railmc import DataFileError, QualityLimits, limit_class, profile_errors, quality_limits, track_quality
-from railmc.inference.quality import LIMITS_FILE
+from railmc.quality import LIMITS_FILE
 
 if sys.version_info >= (3, 11):
     import tomllib
