@@ -54,7 +54,7 @@ def main() -> None:
     t0 = time.perf_counter()
     run, model, u0, d0 = prepared(50.0)
     t_setup0 = time.perf_counter()
-    model.fast_arrays  # factorisation of the track's effective stiffness
+    _ = model.kernel_inputs  # factorisation of the track's effective stiffness
     t_factor = time.perf_counter() - t_setup0
     t_fast, n = kernel_time(run, model, u0, d0, args.repeat)
     t_import = time.perf_counter() - t0

@@ -34,6 +34,10 @@ from the solved compression at ``t + theta h`` as Wilson-theta interpolates acce
 the force from the interpolated displacements instead amplifies their error by the contact
 spring's stiffness (about 15 times the track's).
 
+Besides the states, the kernels take their arrays in the named groups of
+:mod:`railmc.kernels.vti_inputs` (:class:`WheelMotion`, :class:`TrackSystem`,
+:class:`VehicleSystem`, :class:`StaticLoads`, :class:`StepScheme`, :class:`ContactLaw`).
+
 State arrays have shape ``(n_candidates, n_dof)``: track DOFs first (node by node,
 ``[w, theta, z_s, z_ba]``), then the 10 vehicle DOFs.
 """
@@ -46,8 +50,10 @@ import numpy as np
 from .banded import band_cholesky_solve_rows, band_cholesky_solve_vector, diagonal_matvec_add
 from .decorators import kernel
 from .shape import hermite_shape
+from .vti_inputs import ContactLaw, StaticLoads, StepScheme, TrackSystem, VehicleSystem, VTIInputs, WheelMotion
 
-__all__ = ["COEFFICIENTS", "LAW_LINEAR", "LAW_HERTZ", "scheme_coefficients", "window_origin", "vti_run", "vti_adjoint"]
+__all__ = ["COEFFICIENTS", "LAW_LINEAR", "LAW_HERTZ", "scheme_coefficients", "window_origin", "vti_run", "vti_adjoint",
+           "WheelMotion", "TrackSystem", "VehicleSystem", "StaticLoads", "StepScheme", "ContactLaw", "VTIInputs"]
 
 #: Order of the per-step scheme coefficients: sub-step h, theta, c1, c2, ca, c3, cb, cc, beta.
 #: ``K^ = K + c1 M + c3 C``; ``F^ = F_tau + M (c1 u + c2 v + ca a) + C (c3 u + cb v + cc a)``;
@@ -88,31 +94,40 @@ def window_origin(x_lead, ahead, element_length, n_window, n_full):
 
 
 @kernel
-def _lead(x0_track, dx, lead_track, s, t):
+def _lead(motion, s, t):
     """Leading wheel position on the track (m) at fractional scan ``s + t`` (``0 <= t <= 1``).
 
-    At a constant speed (``lead_track`` empty) ``x0_track + (s + t) dx``; otherwise linear
-    between the positions ``lead_track`` gives at every scan.
+    At a constant speed (``motion.lead_track`` empty) ``x0_track + (s + t) dx``; otherwise
+    linear between the positions ``lead_track`` gives at every scan.
     """
+    lead_track = motion.lead_track
     if lead_track.shape[0] == 0:
-        return x0_track + (s + t) * dx
+        return motion.x0_track + (s + t) * motion.dx
     if t == 0.0:
         return lead_track[s]
     return lead_track[s] + t * (lead_track[s + 1] - lead_track[s])
 
 
 @kernel
-def _wheel_grid(wheel_grid, wheel_offset_int, wheel_offset_frac, s, t, edge, base, frac):
+def _origin(motion, s):
+    """First element of the track window at scan ``s``."""
+    return window_origin(_lead(motion, s, 0.0), motion.window_ahead, motion.element_length, motion.n_elements,
+                         motion.n_full_elements)
+
+
+@kernel
+def _wheel_grid(motion, s, t, edge, base, frac):
     """Where each wheel reads the profile at fractional scan ``s + t``: grid point ``base[j] + frac[j]``.
 
-    At a constant speed (``wheel_grid`` empty) the grid points are the scans: the wheels
-    stand whole and fractional scans behind the leading one. Otherwise ``wheel_grid[edge]``
-    holds each wheel's fractional grid point at that sub-step edge.
+    At a constant speed (``motion.wheel_grid`` empty) the grid points are the scans: the
+    wheels stand whole and fractional scans behind the leading one. Otherwise
+    ``wheel_grid[edge]`` holds each wheel's fractional grid point at that sub-step edge.
     """
+    wheel_grid = motion.wheel_grid
     if wheel_grid.shape[0] == 0:
         for j in range(4):
-            base[j] = s - wheel_offset_int[j]
-            frac[j] = t - wheel_offset_frac[j]
+            base[j] = s - motion.wheel_offset_int[j]
+            frac[j] = t - motion.wheel_offset_frac[j]
         return
     for j in range(4):
         g = wheel_grid[edge, j]
@@ -181,7 +196,7 @@ def _hertz_contact(H, b, d, P, J, Jinv, hertz_G):
     r = np.empty(4)
     dp = np.empty(4)
     trial = np.empty(4)
-    for it in range(NEWTON_ITERATIONS):
+    for _ in range(NEWTON_ITERATIONS):
         for j in range(4):
             dj = d[j]
             P[j] = (dj ** 1.5) / g15 if dj > 0.0 else 0.0
@@ -280,13 +295,7 @@ def _shift_window(u, v, a, nt, k_nodes, node_static):
 
 
 @kernel
-def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
-            x0_track, dx, lead_track, wheel_grid, wheel_offsets, wheel_offset_int, wheel_offset_frac,
-            element_length, n_elements, n_full_elements, window_ahead, node_static, end_loads,
-            m_offsets, m_diagonals, c_offsets, c_diagonals,
-            chol_ab, chol_diag_inv, column_cache, cache_owner,
-            mv, cv, av0_inv, gravity, coefficients, step_matrix, substeps,
-            law, k_hertz, hertz_G, hertz_d0, record_dofs):
+def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps, motion, track, vehicle, loads, scheme, contact):
     """Advance a batch of coupled states ``n_steps`` scans.
 
     Parameters
@@ -299,66 +308,42 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
     elev : (n_cand, n_grid) float64
         Profile elevations (m) at the grid points (the leading wheel's scan positions at a
         constant speed); column 0 is grid point ``grid_offset``; points before it read 0.
-    x0_track, dx : float
-        Leading wheel position on the full track (m) at scan 0, and distance per scan (m)
-        at a constant speed: grid point ``i`` lies at ``x0_track + i dx``.
-    lead_track : (n_scans,) or (0,) float64
-        At a varying speed, the leading wheel's track position (m) at every scan (linear
-        between scans); empty at a constant speed.
-    wheel_grid : (n_edges, 4) or (0, 4) float64
-        At a varying speed, each wheel's fractional grid point at every sub-step edge
-        (edge ``s * substeps + sub`` at fractional scan ``s + sub / substeps``); empty at a
-        constant speed.
-    wheel_offsets : (4,) float64
-        Distance (m) of each wheel behind the leading wheel.
-    wheel_offset_int, wheel_offset_frac : (4,) int64, float64
-        Wheel j reads the profile at fractional scan ``s - int_j - frac_j``.
-    element_length, n_elements, n_full_elements : float, int, int
-        Element length (m); elements of the window (the track the matrices hold) and of
-        the full track (equal for the full-line path).
-    window_ahead : float
-        Track (m) the window keeps in front of the leading wheel (see :func:`window_origin`).
-    node_static : (4,) float64
-        The state of a node entering the window (static under the track's own weight).
-    end_loads : (2, 2) float64
-        Loads (N, N m) added to the (w, theta) of the window's first node while the window
-        starts at the track's start (row 0), and of its last node while it ends at the
-        track's end (row 1): ``gravity`` loads the window as the inside of a longer track.
-    m_offsets, m_diagonals, c_offsets, c_diagonals
-        Track mass and damping by their non-zero diagonals: ``M[i, i + k] = m_diagonals[d, i]``
-        for ``k = m_offsets[d]``.
-    chol_ab, chol_diag_inv : (n_mat, bw + 1, n_track), (n_mat, n_track) float64
-        Banded Cholesky factors of the track's effective stiffness, one per step matrix.
-    column_cache, cache_owner : (n_mat, n_slots, n_track) float64, (n_mat, n_slots) int64
-        Inverse-column caches (owner -1: empty slot); updated in place.
-    mv, cv : (10, 10) float64
-        Vehicle mass and damping.
-    av0_inv : (n_mat, 10, 10) float64
-        Inverse of the vehicle's effective stiffness, per step matrix.
-    gravity : (n_dof,) float64
-        Gravity loads.
-    coefficients : (n_mat, 9) float64
-        :data:`COEFFICIENTS` of the sub-steps of each step matrix.
-    step_matrix : (n_scans,) int64
-        Step matrix of the step that ends at each scan.
-    substeps : int
-        Sub-steps per scan step.
-    law, k_hertz, hertz_G, hertz_d0
-        :data:`LAW_LINEAR` (``P = k_hertz d``) or :data:`LAW_HERTZ` (``P = (d / hertz_G)^1.5``,
-        the compression ``d = G^T u + r + hertz_d0`` including the static compression).
-    record_dofs : (n_rec,) int64
-        DOFs whose acceleration is recorded at every scan.
+    grid_offset, start_scan, n_steps : int
+        The grid point of ``elev``'s column 0, the scan the states are at, and the scans to advance.
+    motion : WheelMotion
+        The wheels' positions over the track and the profile, and the track window.
+    track : TrackSystem
+        The window's matrices and factored effective stiffness (its column cache updated in place).
+    vehicle : VehicleSystem
+        The car's matrices and the recorded DOFs.
+    loads : StaticLoads
+        Gravity and the window's weight (zeros for a run linear in the elevations).
+    scheme : StepScheme
+        The integration's coefficients and sub-steps per scan.
+    contact : ContactLaw
+        The contact law.
 
     Returns
     -------
     acc : (n_cand, n_steps, n_rec) float64
-        Accelerations of ``record_dofs`` at scans ``start_scan + 1 ..``.
+        Accelerations of ``vehicle.record_dofs`` at scans ``start_scan + 1 ..``.
     force : (n_cand, n_steps, 4) float64
         Wheel-rail contact forces (N, compression positive) at the same scans.
     """
     nc, n_dof = u.shape
     nt = n_dof - 10
+    record_dofs = vehicle.record_dofs
     n_rec = record_dofs.shape[0]
+    m_offsets, m_diagonals, c_offsets, c_diagonals, ab, dinv, cache, owner = track
+    wheel_offsets, element_length = motion.wheel_offsets, motion.element_length
+    mv, cv, avi = vehicle.mass, vehicle.damping, vehicle.effective_inverse
+    gravity, end_loads = loads.gravity, loads.end_loads
+    n_elements, n_full_elements = motion.n_elements, motion.n_full_elements
+    substeps = scheme.substeps
+    co = scheme.coefficients
+    hs, theta, c1, c2, ca, c3, cb, cc, beta = co[0], co[1], co[2], co[3], co[4], co[5], co[6], co[7], co[8]
+    hh = hs * hs
+    law, k_hertz, hertz_G, hertz_d0 = contact.law, contact.k_hertz, contact.hertz_G, contact.hertz_d0
     acc = np.empty((nc, n_steps, n_rec))
     force = np.empty((nc, n_steps, 4))
 
@@ -386,32 +371,22 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
     frac0 = np.empty(4)
     frac1 = np.empty(4)
 
-    origin = window_origin(_lead(x0_track, dx, lead_track, start_scan, 0.0), window_ahead, element_length,
-                           n_elements, n_full_elements)
+    origin = _origin(motion, start_scan)
     for step in range(n_steps):
         s = start_scan + step
-        new_origin = window_origin(_lead(x0_track, dx, lead_track, s + 1, 0.0), window_ahead, element_length,
-                                   n_elements, n_full_elements)
+        new_origin = _origin(motion, s + 1)
         if new_origin != origin:
-            _shift_window(u, v, a, nt, new_origin - origin, node_static)
+            _shift_window(u, v, a, nt, new_origin - origin, loads.node_static)
             origin = new_origin
-        k = step_matrix[s + 1]
-        co = coefficients[k]
-        hs, theta, c1, c2, ca, c3, cb, cc, beta = co[0], co[1], co[2], co[3], co[4], co[5], co[6], co[7], co[8]
-        ab = chol_ab[k]
-        dinv = chol_diag_inv[k]
-        cache = column_cache[k]
-        owner = cache_owner[k]
-        avi = av0_inv[k]
         for sub in range(substeps):
             t1 = (sub + 1.0) / substeps  # the sub-step ends at fractional scan s + t1
             t0 = sub / substeps
-            _couplings(_lead(x0_track, dx, lead_track, s, t1) - origin * element_length, wheel_offsets,
-                       element_length, n_elements, ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
+            _couplings(_lead(motion, s, t1) - origin * element_length, wheel_offsets, element_length, n_elements,
+                       ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
             if law == LAW_LINEAR:
                 _invert4(S, Sinv)
-            _wheel_grid(wheel_grid, wheel_offset_int, wheel_offset_frac, s, t0, s * substeps + sub, base0, frac0)
-            _wheel_grid(wheel_grid, wheel_offset_int, wheel_offset_frac, s, t1, s * substeps + sub + 1, base1, frac1)
+            _wheel_grid(motion, s, t0, s * substeps + sub, base0, frac0)
+            _wheel_grid(motion, s, t1, s * substeps + sub + 1, base1, frac1)
 
             # effective load without the contact: F^ = g + M (c1 u + c2 v + ca a) + C (c3 u + cb v + cc a)
             for c in range(nc):
@@ -468,7 +443,6 @@ def vti_run(u, v, a, comp, elev, grid_offset, start_scan, n_steps,
                     comp[c, j] += (d[j] - comp[c, j]) / theta
                 l0, l1, l2, l3 = P[0], P[1], P[2], P[3]
                 h0, h1, h2, h3 = h[0], h[1], h[2], h[3]
-                hh = hs * hs
                 for i in range(nt):
                     us = yc[i] - (h0[i] * l0 + h1[i] * l1 + h2[i] * l2 + h3[i] * l3)
                     a_old = ac[i]
@@ -514,12 +488,7 @@ def _elevation_adjoint(grad, c, base, t, grid_offset, value):
 
 
 @kernel
-def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
-                x0_track, dx, lead_track, wheel_grid, wheel_offsets, wheel_offset_int, wheel_offset_frac,
-                element_length, n_elements, n_full_elements, window_ahead,
-                m_offsets, m_diagonals, c_offsets, c_diagonals,
-                chol_ab, chol_diag_inv, column_cache, cache_owner,
-                mv, cv, av0_inv, coefficients, step_matrix, substeps, k_hertz, record_dofs):
+def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps, motion, track, vehicle, scheme, contact):
     """The transpose of :func:`vti_run`'s map from elevations to recorded accelerations (linear law).
 
     :func:`vti_run` from a zero state with no gravity is linear in the elevations:
@@ -533,13 +502,24 @@ def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
         Weights of the recorded accelerations at scans ``start_scan + 1 ..``.
     grad : (n_cand, n_grid) float64
         Accumulates ``G^T ybar`` over the elevations, column 0 at grid point ``grid_offset``.
-    Others
+    grid_offset, start_scan, n_steps, motion, track, vehicle, scheme
         As for :func:`vti_run` (the same layout, matrices and scheme).
+    contact : ContactLaw
+        The contact law; the adjoint is of the linear spring ``contact.k_hertz``.
     """
     nc = ybar.shape[0]
-    nt = chol_ab.shape[2]
+    m_offsets, m_diagonals, c_offsets, c_diagonals, ab, dinv, cache, owner = track
+    wheel_offsets, element_length, n_elements = motion.wheel_offsets, motion.element_length, motion.n_elements
+    nt = ab.shape[1]
     n_dof = nt + 10
+    record_dofs = vehicle.record_dofs
     n_rec = record_dofs.shape[0]
+    mv, cv, avi = vehicle.mass, vehicle.damping, vehicle.effective_inverse
+    substeps = scheme.substeps
+    co = scheme.coefficients
+    hs, theta, c1, c2, ca, c3, cb, cc, beta = co[0], co[1], co[2], co[3], co[4], co[5], co[6], co[7], co[8]
+    hh = hs * hs
+    k_hertz = contact.k_hertz
     ub = np.zeros((nc, n_dof))  # adjoints of the state after the current (sub-)step
     vb = np.zeros((nc, n_dof))
     ab_ = np.zeros((nc, n_dof))
@@ -565,28 +545,18 @@ def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
 
     for step in range(n_steps - 1, -1, -1):
         s = start_scan + step
-        origin = window_origin(_lead(x0_track, dx, lead_track, s + 1, 0.0), window_ahead, element_length,
-                               n_elements, n_full_elements)
-        k = step_matrix[s + 1]
-        co = coefficients[k]
-        hs, theta, c1, c2, ca, c3, cb, cc, beta = co[0], co[1], co[2], co[3], co[4], co[5], co[6], co[7], co[8]
-        ab = chol_ab[k]
-        dinv = chol_diag_inv[k]
-        cache = column_cache[k]
-        owner = cache_owner[k]
-        avi = av0_inv[k]
-        hh = hs * hs
+        origin = _origin(motion, s + 1)
         for c in range(nc):  # the accelerations recorded at scan s + 1
             for kr in range(n_rec):
                 ab_[c, record_dofs[kr]] += ybar[c, step, kr]
         for sub in range(substeps - 1, -1, -1):
             t1 = (sub + 1.0) / substeps
             t0 = sub / substeps
-            _couplings(_lead(x0_track, dx, lead_track, s, t1) - origin * element_length, wheel_offsets,
-                       element_length, n_elements, ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
+            _couplings(_lead(motion, s, t1) - origin * element_length, wheel_offsets, element_length, n_elements,
+                       ab, dinv, cache, owner, avi, inv_k, shape, dofs, h, Hm, S)
             _invert4(S, Sinv)
-            _wheel_grid(wheel_grid, wheel_offset_int, wheel_offset_frac, s, t0, s * substeps + sub, base0, frac0)
-            _wheel_grid(wheel_grid, wheel_offset_int, wheel_offset_frac, s, t1, s * substeps + sub + 1, base1, frac1)
+            _wheel_grid(motion, s, t0, s * substeps + sub, base0, frac0)
+            _wheel_grid(motion, s, t1, s * substeps + sub + 1, base1, frac1)
             for c in range(nc):
                 ubc, vbc, abc = ub[c], vb[c], ab_[c]
                 # v' = v + h (a' + a) / 2 and u' = u + h v + h^2 (beta a' + (1/2 - beta) a)
@@ -649,8 +619,7 @@ def vti_adjoint(ybar, grad, grid_offset, start_scan, n_steps,
                     vbc[i] += c2 * pb[i] + cb * qb[i]
                     abc[i] += ca * pb[i] + cc * qb[i]
         # the window's move before this step: the kept nodes' adjoints go back where they came from
-        previous = window_origin(_lead(x0_track, dx, lead_track, s, 0.0), window_ahead, element_length, n_elements,
-                                 n_full_elements)
+        previous = _origin(motion, s)
         if previous != origin:
             shift = 4 * (origin - previous)
             keep = max(0, nt - shift)

@@ -16,6 +16,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..kernels.vti import LAW_HERTZ, LAW_LINEAR, scheme_coefficients, vti_adjoint, vti_run
+from ..kernels.vti_inputs import ContactLaw, StaticLoads, StepScheme, TrackSystem, VehicleSystem, VTIInputs, WheelMotion
 from ..params import GRAVITY, ContactParams, SimulationParams, TrackParams, VehicleParams
 from .contact import coupling_vectors, hertz_stiffness
 from .layout import RunLayout
@@ -156,47 +157,45 @@ class VTIModel:
         return self.coupling(scan).T @ np.asarray(u) + r + self.compression_offset
 
     # -- the fast path's arrays --
-    @property
-    def n_step_matrices(self) -> int:
-        return 1
-
-    def step_coefficients(self) -> np.ndarray:
-        """The kernel's scheme coefficients, one row per step matrix."""
-        sim = self.sim
-        return scheme_coefficients(sim.integrator, sim.dt / sim.substeps, sim.theta)[None, :]
-
     @cached_property
-    def fast_arrays(self) -> dict:
-        """The kernel's matrices: diagonals of M and C, the banded factors, the vehicle blocks."""
-        coefficients = self.step_coefficients()
-        chol, diag_inv, av0_inv = [], [], []
-        for co in coefficients:
-            c1, c3 = co[2], co[5]
-            A_t = (self.Kt + c1 * self.Mt + c3 * self.Ct).tocsr()
-            factor = sla.cholesky_banded(to_upper_banded(A_t, HALF_BANDWIDTH), lower=False)
-            chol.append(factor)
-            diag_inv.append(1.0 / factor[-1])
-            av0_inv.append(np.linalg.inv(self.Kv + c1 * self.Mv + c3 * self.Cv))
+    def kernel_inputs(self) -> VTIInputs:
+        """The kernels' arrays of this model, grouped as :func:`railmc.kernels.vti_run` takes them; made once.
+
+        The banded factor of the track's effective stiffness, the vehicle's block, the
+        diagonals of the track's M and C, the wheels' motion and the window. The inverse-column
+        cache in its track group belongs to this model (the kernels fill it in place).
+        """
+        sim, lay = self.sim, self.layout
+        coefficients = scheme_coefficients(sim.integrator, sim.dt / sim.substeps, sim.theta)
+        c1, c3 = coefficients[2], coefficients[5]
+        A_t = (self.Kt + c1 * self.Mt + c3 * self.Ct).tocsr()
+        factor = sla.cholesky_banded(to_upper_banded(A_t, HALF_BANDWIDTH), lower=False)
         m_offsets, m_diag = diagonals(self.Mt)
         c_offsets, c_diag = diagonals(self.Ct)
         # the cache must hold every rail DOF the wheels span at once, with room to spare
-        span = 2 * (int(math.ceil(self.vehicle.length / self.layout.element_length)) + 3)
+        span = 2 * (int(math.ceil(self.vehicle.length / lay.element_length)) + 3)
         n_slots = 1 << int(math.ceil(math.log2(span)))
-        n_mat = len(coefficients)
-        return dict(m_offsets=m_offsets, m_diagonals=m_diag, c_offsets=c_offsets, c_diagonals=c_diag,
-                    chol_ab=np.ascontiguousarray(chol), chol_diag_inv=np.ascontiguousarray(diag_inv),
-                    av0_inv=np.ascontiguousarray(av0_inv), coefficients=np.ascontiguousarray(coefficients),
-                    mv=np.ascontiguousarray(self.Mv), cv=np.ascontiguousarray(self.Cv),
-                    column_cache=np.zeros((n_mat, n_slots, self.n_track)),
-                    cache_owner=np.full((n_mat, n_slots), -1, dtype=np.int64))
-
-    def step_matrix(self) -> np.ndarray:
-        """The step matrix of the step ending at each scan (one matrix: all zero)."""
-        return np.zeros(self.layout.n_scans, dtype=np.int64)
+        track = TrackSystem(m_offsets, m_diag, c_offsets, c_diag, np.ascontiguousarray(factor),
+                            np.ascontiguousarray(1.0 / factor[-1]), np.zeros((n_slots, self.n_track)),
+                            np.full(n_slots, -1, dtype=np.int64))
+        vehicle = VehicleSystem(np.ascontiguousarray(self.Mv), np.ascontiguousarray(self.Cv),
+                                np.ascontiguousarray(np.linalg.inv(self.Kv + c1 * self.Mv + c3 * self.Cv)),
+                                self.record_dofs)
+        if lay.varies:
+            oi, of = np.zeros(4, dtype=np.int64), np.zeros(4)
+        else:
+            oi, of = lay.wheel_offset_scans()
+        motion = WheelMotion(lay.x0_track, lay.dx, lay.kernel_motion, lay.wheel_grid_table(sim.substeps),
+                             np.asarray(lay.wheel_offsets, dtype=np.float64), oi, of,
+                             lay.element_length, lay.n_elements, lay.n_full_elements, lay.window_ahead)
+        return VTIInputs(motion, track, vehicle, StaticLoads(self.gravity, self.node_static, self.end_loads),
+                         StepScheme(coefficients, int(sim.substeps)),
+                         ContactLaw(LAW_HERTZ if self.hertz else LAW_LINEAR, self.k_hertz, self.contact.G,
+                                    self.compression_offset))
 
     @cached_property
-    def _step_matrix(self) -> np.ndarray:
-        return self.step_matrix()
+    def _homogeneous_inputs(self) -> VTIInputs:
+        return self.kernel_inputs.homogeneous()
 
     def _check_run(self, n_grid: int, start_scan: int, n_steps: int, grid_offset: int) -> None:
         lay = self.layout
@@ -208,18 +207,6 @@ class VTIModel:
             raise ValueError(f"elevations cover {n_grid} scans, the run needs {need}")
         if start_scan + n_steps > lay.n_scans - 1 and lay.dx > 0:
             raise ValueError(f"run to scan {start_scan + n_steps} leaves the layout's {lay.n_scans} scans")
-
-    @cached_property
-    def _kernel_layout(self):
-        """The layout's arguments of the kernels (positions, wheel offsets, window), made once per model."""
-        lay = self.layout
-        if lay.varies:
-            oi, of = np.zeros(4, dtype=np.int64), np.zeros(4)
-        else:
-            oi, of = lay.wheel_offset_scans()
-        return (lay.x0_track, lay.dx, lay.kernel_motion, lay.wheel_grid_table(self.sim.substeps),
-                np.asarray(lay.wheel_offsets, dtype=np.float64), oi, of,
-                lay.element_length, lay.n_elements, lay.n_full_elements, lay.window_ahead)
 
     def run(self, u, v, a, comp, elevations, start_scan: int, n_steps: int, grid_offset: int = 0, *,
             homogeneous: bool = False):
@@ -234,17 +221,9 @@ class VTIModel:
         :data:`railmc.model.vehicle.RECORDED_DOFS`, force (n_cand, n_steps, 4)).
         """
         self._check_run(elevations.shape[1], start_scan, n_steps, grid_offset)
-        f = self.fast_arrays
-        zero = homogeneous
-        return vti_run(
-            u, v, a, comp, np.ascontiguousarray(elevations, dtype=np.float64), int(grid_offset),
-            int(start_scan), int(n_steps), *self._kernel_layout,
-            np.zeros(4) if zero else self.node_static, np.zeros((2, 2)) if zero else self.end_loads,
-            f["m_offsets"], f["m_diagonals"], f["c_offsets"], f["c_diagonals"],
-            f["chol_ab"], f["chol_diag_inv"], f["column_cache"], f["cache_owner"], f["mv"], f["cv"],
-            f["av0_inv"], np.zeros(self.n_dof) if zero else self.gravity, f["coefficients"], self._step_matrix,
-            int(self.sim.substeps), LAW_HERTZ if self.hertz else LAW_LINEAR, self.k_hertz, self.contact.G,
-            0.0 if zero else self.compression_offset, self.record_dofs)
+        inputs = self._homogeneous_inputs if homogeneous else self.kernel_inputs
+        return vti_run(u, v, a, comp, np.ascontiguousarray(elevations, dtype=np.float64), int(grid_offset),
+                       int(start_scan), int(n_steps), *inputs)
 
     def linear_response(self, elevations, start_scan: int, n_steps: int, grid_offset: int = 0) -> np.ndarray:
         """``G x``: the recorded accelerations (n_cand, n_steps, 6) due to the elevations alone.
@@ -270,17 +249,14 @@ class VTIModel:
         if weights.ndim == 2:
             weights = weights[None]
         self._check_run(n_grid, start_scan, n_steps, grid_offset)
-        f = self.fast_arrays
+        inputs = self.kernel_inputs
         grad = np.zeros((weights.shape[0], int(n_grid)))
-        vti_adjoint(weights, grad, int(grid_offset), int(start_scan), int(n_steps), *self._kernel_layout,
-                    f["m_offsets"], f["m_diagonals"], f["c_offsets"], f["c_diagonals"],
-                    f["chol_ab"], f["chol_diag_inv"], f["column_cache"], f["cache_owner"], f["mv"], f["cv"],
-                    f["av0_inv"], f["coefficients"], self._step_matrix, int(self.sim.substeps), self.k_hertz,
-                    self.record_dofs)
+        vti_adjoint(weights, grad, int(grid_offset), int(start_scan), int(n_steps), inputs.motion, inputs.track,
+                    inputs.vehicle, inputs.scheme, inputs.contact)
         return grad
 
     def wheel_grid(self, scan: float) -> tuple[np.ndarray, np.ndarray]:
-        """Where each wheel reads the profile grid at a (fractional) scan: lower point ``i0`` and weight ``w1`` of the next.
+        """Where each wheel reads the profile grid at a (fractional) scan: point ``i0``, weight ``w1`` of the next.
 
         The elevation under wheel j is ``(1 - w1[j]) elev[i0[j]] + w1[j] elev[i0[j] + 1]``, as the kernel reads it.
         """
