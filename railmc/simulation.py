@@ -11,8 +11,9 @@ from .model.coupled import VTIModel
 from .model.integrate import reference_vti
 from .model.layout import RunLayout
 from .model.vehicle import CHANNELS, RECORDED_DOFS
-from .resources import check_memory
+from .numerics import FRACTION_TOLERANCE
 from .params import SIMULATION_METHODS, ContactParams, SimulationParams, TrackParams, VehicleParams
+from .resources import check_memory
 
 __all__ = ["METHODS", "MAX_ELEVATION", "resolve_params", "as_profile", "simulate", "params_attrs",
            "params_from_attrs"]
@@ -112,7 +113,7 @@ def prepare_run(profile: xr.DataArray, vehicle, track, contact, sim, duration=No
     # outputs and elevations per scan; matrices, factor and inverse-column cache per DOF
     check_memory(200.0 * layout.n_scans + 8.0 * layout.n_grid + 800.0 * n_dof, f"a run over {length:g} m of profile")
     xi = layout.grid_x
-    inside = (xi >= -1e-12) & (xi <= length + 1e-12)
+    inside = (xi >= -FRACTION_TOLERANCE) & (xi <= length + FRACTION_TOLERANCE)
     elev = np.zeros(layout.n_grid)
     tapered = profile.values * taper_window(x - x_start, length, sim.taper_length)
     elev[inside] = np.interp(xi[inside], x - x_start, tapered)

@@ -66,6 +66,8 @@ LAW_HERTZ = 1
 #: Newton iterations of the nonlinear contact, and the compression tolerance (m).
 NEWTON_ITERATIONS = 50
 NEWTON_TOLERANCE = 1e-15
+#: railmc.numerics.WHOLE_NUMBER_TOLERANCE, restated: kernels import nothing else of railmc.
+WHOLE_NUMBER_TOLERANCE = 1e-9
 
 
 def scheme_coefficients(scheme: str, h: float, theta: float) -> np.ndarray:
@@ -85,7 +87,7 @@ def window_origin(x_lead, ahead, element_length, n_window, n_full):
     The window of ``n_window`` elements keeps at least ``ahead`` m of track in front of the
     leading wheel, within the full track of ``n_full`` elements.
     """
-    o = int(math.ceil((x_lead + ahead) / element_length - 1e-9)) - n_window
+    o = int(math.ceil((x_lead + ahead) / element_length - WHOLE_NUMBER_TOLERANCE)) - n_window
     if o > n_full - n_window:
         o = n_full - n_window
     if o < 0:

@@ -17,6 +17,7 @@ import scipy.sparse.linalg as spla
 
 from ..kernels.vti import LAW_HERTZ, LAW_LINEAR, scheme_coefficients, vti_adjoint, vti_run
 from ..kernels.vti_inputs import ContactLaw, StaticLoads, StepScheme, TrackSystem, VehicleSystem, VTIInputs, WheelMotion
+from ..numerics import FRACTION_TOLERANCE, WHOLE_NUMBER_TOLERANCE
 from ..params import GRAVITY, ContactParams, SimulationParams, TrackParams, VehicleParams
 from .contact import coupling_vectors, hertz_stiffness
 from .layout import RunLayout
@@ -200,7 +201,7 @@ class VTIModel:
     def _check_run(self, n_grid: int, start_scan: int, n_steps: int, grid_offset: int) -> None:
         lay = self.layout
         if lay.varies:
-            need = int(math.floor(lay.grid_position(start_scan + n_steps) + 1e-9)) + 2 - grid_offset
+            need = int(math.floor(lay.grid_position(start_scan + n_steps) + WHOLE_NUMBER_TOLERANCE)) + 2 - grid_offset
         else:
             need = start_scan + n_steps - grid_offset + 1
         if n_grid < need:
@@ -272,8 +273,8 @@ class VTIModel:
         oi, of = lay.wheel_offset_scans()
         for j in range(4):
             p = scan - oi[j] - of[j]
-            i0[j] = int(math.floor(p + 1e-12))
-            w[j] = p - i0[j] if p - i0[j] > 1e-12 else 0.0
+            i0[j] = int(math.floor(p + FRACTION_TOLERANCE))
+            w[j] = p - i0[j] if p - i0[j] > FRACTION_TOLERANCE else 0.0
         return i0, w
 
     def _refuse_nonlinear(self, what: str) -> None:

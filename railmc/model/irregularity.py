@@ -27,6 +27,7 @@ import numpy as np
 import xarray as xr
 
 from ..kernels.spectral import spectral_sum
+from ..numerics import whole_intervals
 from ..resources import check_memory
 from ..seeding import check_seed, describe_seed
 
@@ -214,7 +215,7 @@ def fra_profile(length: float, *, track_class: int = 4, seed=0, band=(1.0, 50.0)
     elif n_frequencies < 1:
         raise ValueError(f"n_frequencies must be an int >= 1 or None, got {n_frequencies!r}")
     n_frequencies = int(n_frequencies)
-    n_points = max(1, math.ceil(length / spacing - 1e-9)) + 1
+    n_points = max(1, whole_intervals(length, spacing)) + 1
     check_memory(8.0 * (4 * n_points + 4 * n_frequencies), f"fra_profile({length:g} m)")
 
     d_omega = (w_hi - w_lo) / n_frequencies
@@ -223,8 +224,7 @@ def fra_profile(length: float, *, track_class: int = 4, seed=0, band=(1.0, 50.0)
     rng = np.random.default_rng(seed)
     phase = rng.uniform(0.0, 2.0 * math.pi, size=n_frequencies)
 
-    # 1e-9 guards length / spacing landing a rounding error above an integer.
-    n_intervals = max(1, math.ceil(length / spacing - 1e-9))
+    n_intervals = max(1, whole_intervals(length, spacing))
     x = np.linspace(0.0, length, n_intervals + 1)
     values = _spectral_sum(length / n_intervals, n_intervals + 1, omega, amp, phase)
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kernels.vti import window_origin
+from ..numerics import FRACTION_TOLERANCE, POSITION_TOLERANCE, whole_intervals, whole_steps
 from ..params import SimulationParams, SpeedProfile, TrackParams, VehicleParams
 
 __all__ = ["RunLayout", "MIN_WINDOW_MARGIN", "lead_positions"]
@@ -62,7 +63,7 @@ def lead_positions(profile: SpeedProfile, first_x: float, dt: float, last_x: flo
         with np.errstate(divide="ignore", invalid="ignore"):
             positions = np.where(kp != 0, starts_x[piece] + v_starts[piece] * np.expm1(kp * dtp) / kp,
                                  starts_x[piece] + v_starts[piece] * dtp)
-    return positions[positions <= last_x + 1e-9]
+    return positions[positions <= last_x + POSITION_TOLERANCE]
 
 
 @dataclass(frozen=True)
@@ -127,7 +128,7 @@ class RunLayout:
                 lead_x = lead_positions(sim.speed, first_x, sim.dt, last_x)
                 n_scans = lead_x.size
             else:
-                n_scans = math.floor((last_x - first_x) / dx + 1e-9) + 1
+                n_scans = whole_steps(last_x - first_x, dx) + 1
         else:
             first_x = -(sim.lead_in - need)
             n_scans = 0
@@ -146,11 +147,11 @@ class RunLayout:
         if n_scans < 2:
             raise ValueError("the run has fewer than two scans: give a duration at zero speed")
         track_length = sim.lead_in + profile_length + sim.lead_out
-        n_full = math.ceil(track_length / track.Ls - 1e-9)
+        n_full = whole_intervals(track_length, track.Ls)
         n_window, ahead = n_full, float(n_full * track.Ls)
         window = sim.window_length
         if window is not None and window < n_full * track.Ls:
-            n_window = math.ceil(window / track.Ls - 1e-9)
+            n_window = whole_intervals(window, track.Ls)
             margin = (n_window * track.Ls - vehicle.length) / 2
             if margin < MIN_WINDOW_MARGIN:
                 raise ValueError(
@@ -213,7 +214,7 @@ class RunLayout:
             return self.n_scans
         if self.grid is not None:
             return int(self.grid.size) + 1
-        return int(math.floor((self.lead_x[-1] - self.first_x) / self.dx + 1e-9)) + 2
+        return int(whole_steps(self.lead_x[-1] - self.first_x, self.dx)) + 2
 
     @property
     def grid_x(self) -> np.ndarray:
@@ -264,10 +265,10 @@ class RunLayout:
         """Leading wheel position on the track (m from its start) at a (fractional) scan, as the kernel moves it."""
         if not self.varies:
             return self.x0_track + scan * self.dx
-        s = int(math.floor(scan + 1e-12))
+        s = int(math.floor(scan + FRACTION_TOLERANCE))
         t = scan - s
         lead = self.lead_x[s] + self.lead_in
-        if t <= 1e-12:
+        if t <= FRACTION_TOLERANCE:
             return float(lead)
         return float(lead + t * (self.lead_x[s + 1] + self.lead_in - lead))
 
@@ -286,7 +287,7 @@ class RunLayout:
     def profile_scans(self) -> np.ndarray:
         """Indices of the scans whose leading wheel stands on the profiled section."""
         x = self.scan_x
-        return np.flatnonzero((x >= -1e-9) & (x <= self.profile_length + 1e-9))
+        return np.flatnonzero((x >= -POSITION_TOLERANCE) & (x <= self.profile_length + POSITION_TOLERANCE))
 
     def wheel_offset_scans(self) -> tuple[np.ndarray, np.ndarray]:
         """Offsets of the wheels behind the leading one in scans, split in whole and fraction (constant speed)."""
@@ -296,7 +297,7 @@ class RunLayout:
             # standing still: the trailing wheels stand on the flat lead-in
             return np.array([0, 10**9, 10**9, 10**9], dtype=np.int64), np.zeros(4)
         d = np.asarray(self.wheel_offsets) / self.dx
-        whole = np.floor(d + 1e-12)
+        whole = np.floor(d + FRACTION_TOLERANCE)
         return whole.astype(np.int64), np.clip(d - whole, 0.0, 1.0)
 
     @property

@@ -21,6 +21,7 @@ import numpy as np
 import xarray as xr
 
 from ..errors import DataFileError
+from ..numerics import RELATIVE_TOLERANCE
 from .filters import LEVEL_BANDS
 
 if sys.version_info >= (3, 11):
@@ -246,7 +247,7 @@ def limit_class(quality_ds: xr.Dataset, limits: QualityLimits) -> xr.DataArray:
     if not isinstance(limits, QualityLimits):
         raise TypeError(f"limits must be a QualityLimits (see railmc.quality_limits), got {type(limits).__name__}")
     segment_length = quality_ds.attrs.get("segment_length")
-    if segment_length is not None and not math.isclose(segment_length, limits.std_segment_length, rel_tol=1e-9):
+    if segment_length is not None and not math.isclose(segment_length, limits.std_segment_length, rel_tol=RELATIVE_TOLERANCE):
         raise ValueError(f"the standard-deviation limit applies per {limits.std_segment_length:g} m, but the "
                          f"segments are {segment_length:g} m long: run track_quality with "
                          f"segment_length={limits.std_segment_length:g}")

@@ -13,11 +13,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Segments", "cut_segments"]
+from ..numerics import WHOLE_NUMBER_TOLERANCE, whole_intervals
 
-# Keeps a rounding error in x from opening an extra segment or moving a sample that lies on a
-# boundary into the segment before it (relative to the segment length).
-_BOUNDARY_TOLERANCE = 1e-9
+__all__ = ["Segments", "cut_segments"]
 
 
 class Segments(NamedTuple):
@@ -56,9 +54,10 @@ def cut_segments(x, segment_length: float) -> Segments:
             math.isfinite(segment_length) and segment_length > 0):
         raise ValueError(f"segment_length must be a finite number of metres > 0, got {segment_length!r}")
     span = x[-1] - x[0]
-    n_segments = max(1, math.ceil(span / segment_length - _BOUNDARY_TOLERANCE))
+    # a rounding error in x must not open an extra segment nor move a sample on a boundary into the one before
+    n_segments = max(1, whole_intervals(span, segment_length))
     starts = x[0] + segment_length * np.arange(n_segments)
     ends = np.append(starts[1:], x[-1])
-    index = np.minimum(np.floor((x - x[0]) / segment_length + _BOUNDARY_TOLERANCE).astype(int), n_segments - 1)
+    index = np.minimum(np.floor((x - x[0]) / segment_length + WHOLE_NUMBER_TOLERANCE).astype(int), n_segments - 1)
     bounds = np.searchsorted(index, np.arange(1, n_segments))
     return Segments(starts, ends, np.concatenate([[0], bounds]), np.concatenate([bounds, [x.size]]))

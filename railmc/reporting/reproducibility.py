@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..numerics import POSITION_TOLERANCE
 from .results import as_results, levels, ok_mask
 
 #: Suffix of the round-off twin's store name: ``<store stem>_roundoff.zarr``.
@@ -66,7 +67,7 @@ def roundoff_comparison(ds, twin) -> pd.DataFrame:
               for name in ("ssd_error", "rms_error")}
     rows, worst = [], []
     for i, level in enumerate(lv):
-        hit = np.flatnonzero(np.isclose(lv_twin, level, rtol=0, atol=1e-9))
+        hit = np.flatnonzero(np.isclose(lv_twin, level, rtol=0, atol=POSITION_TOLERANCE))
         a = b = rms_a = rms_b = np.array([])
         common = np.array([], dtype=int)
         if hit.size:

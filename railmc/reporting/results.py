@@ -12,6 +12,7 @@ import numpy as np
 import xarray as xr
 
 from ..errors import StoreError
+from ..numerics import POSITION_TOLERANCE
 from ..studies.store import check_store_version
 
 #: Variables a railmc store must hold for the analysis.
@@ -118,9 +119,9 @@ def level_label(level: float) -> str:
 
 
 def level_index(ds, level: float) -> int:
-    """Index of an uncertainty level in the store (matched to 1e-9); ValueError if absent."""
+    """Index of an uncertainty level in the store (matched to :data:`railmc.numerics.POSITION_TOLERANCE`); ValueError if absent."""
     values = levels(ds)
-    hit = np.flatnonzero(np.isclose(values, float(level), rtol=0, atol=1e-9))
+    hit = np.flatnonzero(np.isclose(values, float(level), rtol=0, atol=POSITION_TOLERANCE))
     if hit.size == 0:
         raise ValueError(f"uncertainty level {level!r} is not in the store; its levels are {values.tolist()}")
     return int(hit[0])

@@ -43,6 +43,7 @@ import xarray as xr
 
 from ..errors import DataFileError
 from ..io import atomic_output
+from ..numerics import RELATIVE_TOLERANCE, whole_intervals
 from ..quality.filters import CHORD_HALF_LENGTH, LEVEL_BANDS
 from ..quality.limits import LIMIT_CLASSES, QualityLimits, limit_class, quality_limits
 from ..quality.profile import track_quality
@@ -147,7 +148,7 @@ def _limits_for(line, limits, speed_kmh):
                 raise ValueError(f"the line's speed is never above 0 (max {speeds[1]:g} km/h): pass speed_kmh "
                                  "or limits")
             # the tolerance keeps 150 km/h stored as 41.666... m/s from rounding up to 160
-            speed = 10.0 * math.ceil(speeds[1] / 10.0 - 1e-9)
+            speed = 10.0 * whole_intervals(speeds[1], 10.0)
             origin = (f"for {speed:g} km/h, the line's maximum speed ({speeds[1]:.1f} km/h) rounded up to a whole "
                       "10 km/h")
     try:
@@ -206,7 +207,7 @@ def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None) -
     if segment_length is None:
         segment_length = limits.std_segment_length
     if isinstance(segment_length, bool) or not isinstance(segment_length, numbers.Real) or not math.isclose(
-            segment_length, limits.std_segment_length, rel_tol=1e-9):
+            segment_length, limits.std_segment_length, rel_tol=RELATIVE_TOLERANCE):
         raise ValueError(f"segment_length must be the limits' std_segment_length, {limits.std_segment_length:g} m "
                          f"(the segment the D1 standard-deviation limit applies to), got {segment_length!r}")
     segment_length = float(segment_length)
