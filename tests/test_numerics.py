@@ -6,10 +6,10 @@ from railmc import numerics
 
 
 def test_whole_intervals_does_not_count_a_rounding_error_as_one_more():
-    assert 1.1 / 0.1 > 11  # the quotient lands a rounding error above 11
-    assert math.ceil(1.1 / 0.1) == 12
-    assert numerics.whole_intervals(1.1, 0.1) == 11
-    assert numerics.whole_intervals(1.1 + 1e-6, 0.1) == 12  # a real excess still counts
+    assert 2.1 / 0.7 > 3  # the quotient lands a rounding error above 3
+    assert math.ceil(2.1 / 0.7) == 4
+    assert numerics.whole_intervals(2.1, 0.7) == 3
+    assert numerics.whole_intervals(2.1 + 1e-6, 0.7) == 4  # a real excess still counts
 
 
 def test_whole_steps_does_not_count_a_rounding_error_as_one_fewer():
