@@ -10,10 +10,19 @@ import numbers
 
 import numpy as np
 
-__all__ = ["PURPOSES", "check_seed", "as_generator", "child_seed", "describe_seed"]
+__all__ = ["PURPOSES", "CHANNEL_NOISE_KEY", "LINE_SEGMENT_KEY", "SENSITIVITY_KEY", "check_seed", "as_generator",
+           "child_seed", "describe_seed"]
 
 #: Each random draw of an inference has its own stream.
 PURPOSES = {"noise": 0, "properties": 1, "ce": 2, "roundoff": 3, "posterior": 4}
+# The first spawn keys of draws that are not one case's: each a block clear of the others and of every study
+# case's (level, test, purpose) keys. Their values are what past results were drawn with: never change them.
+#: First key of the noise of each channel other than the paper's sensor (:func:`railmc.add_noise`): 1000 + i.
+CHANNEL_NOISE_KEY = 1000
+#: First key of a line's segments' posterior draws (:func:`railmc.infer_line`): 7000 + the segment's index.
+LINE_SEGMENT_KEY = 7000
+#: First key of the sensitivity analysis's own draws, clear of every study case's (level, test) keys.
+SENSITIVITY_KEY = 2**20
 
 
 def check_seed(seed, name: str = "seed"):

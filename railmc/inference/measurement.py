@@ -6,7 +6,7 @@ import xarray as xr
 
 from ..model.vehicle import CHANNELS
 from ..params import check_fraction
-from ..seeding import as_generator, child_seed, describe_seed
+from ..seeding import CHANNEL_NOISE_KEY, as_generator, child_seed, describe_seed
 
 __all__ = ["add_noise", "PAPER_CHANNEL"]
 
@@ -18,7 +18,7 @@ def _channel_seed(seed, index: int):
     """The seed of channel ``index`` (of :data:`CHANNELS`) other than the paper's sensor: a child of ``seed``."""
     if isinstance(seed, np.random.Generator):
         return seed  # a generator given by the caller draws every channel in turn
-    return child_seed(seed, 1000 + index)
+    return child_seed(seed, CHANNEL_NOISE_KEY + index)
 
 
 def add_noise(simulation: xr.Dataset, level: float = 0.03, seed=0, channels=None) -> xr.Dataset:
@@ -35,7 +35,8 @@ def add_noise(simulation: xr.Dataset, level: float = 0.03, seed=0, channels=None
     seed : int, SeedSequence or Generator
         Source of the noise. The leading bogie's (the paper's sensor) is drawn from it
         directly; every other channel from its own child seed (``SeedSequence(seed,
-        spawn_key=(1000 + i,))``, i its place in :data:`railmc.model.vehicle.CHANNELS`), so
+        spawn_key=(CHANNEL_NOISE_KEY + i,))``, :data:`railmc.seeding.CHANNEL_NOISE_KEY`
+        = 1000, i its place in :data:`railmc.model.vehicle.CHANNELS`), so
         that adding or dropping a channel changes no other channel's noise.
     channels : list of str, optional
         The channels to noise (default: every recorded channel the simulation has).

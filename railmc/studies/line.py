@@ -45,7 +45,7 @@ from ..inference.estimate import SETTLING_LENGTH, infer, is_recording
 from ..io import ZARR_FORMAT, atomic_output
 from ..params import ContactParams, LSParams, SimulationParams, TrackParams, VehicleParams
 from ..provenance import provenance
-from ..seeding import child_seed
+from ..seeding import LINE_SEGMENT_KEY, child_seed
 from ..simulation import params_attrs, resolve_params
 from . import store as _store
 from .cluster import CONNECT_TIMEOUT, check_workers, client_for, map_parts, scatter
@@ -182,7 +182,7 @@ def infer_segment(recording: xr.Dataset, settings: LineSettings, plan: SegmentPl
         warnings.simplefilter("ignore", category=RuntimeWarning)
         result = infer(part, method="least_squares", vehicle=settings.vehicle, track=settings.track,
                        contact=settings.contact, sim=settings.sim, ls=settings.ls, settling=settings.settling,
-                       seed=child_seed(settings.seed, 7000 + int(k)))
+                       seed=child_seed(settings.seed, LINE_SEGMENT_KEY + int(k)))
     return {"status": "ok", "error": "", "profile": result["inferred_profile"].values,
             "profile_std": result["inferred_profile_std"].values,
             "regularisation_weight": float(result["regularisation_weight"]),

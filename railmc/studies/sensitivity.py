@@ -27,14 +27,12 @@ import numpy as np
 import xarray as xr
 
 from ..inference.uncertainty import PROPERTY_OWNER, property_units
-from ..seeding import PURPOSES, child_seed
+from ..seeding import PURPOSES, SENSITIVITY_KEY, child_seed
 from .cluster import CONNECT_TIMEOUT, client_for, map_parts, scatter
 
 #: Every property that one-at-a-time moves: Table 2 (less side_fraction) and Table 3.
 ALL_PROPERTIES = tuple(PROPERTY_OWNER)
 DIRECTIONS = ("-", "+")
-#: First spawn key of the sensitivity's own draws, clear of every study case's (level, test) keys.
-SENSITIVITY_KEY = 2**20
 
 
 def oat(names: Sequence[str], response: Callable[[list[dict]], np.ndarray], step: float = 0.10) -> xr.Dataset:
