@@ -32,7 +32,7 @@ _LAYERS = {
         "read_recording": "recording", "write_recording": "recording",
     },
     "inference": {
-        "infer": "inference.estimate", "add_noise": "inference.measurement", "perturb": "inference.uncertainty",
+        "infer": "inference.entry", "add_noise": "inference.measurement", "perturb": "inference.uncertainty",
         "ssd_error": "inference.metrics", "profile_errors": "inference.metrics",
         "track_quality": "inference.quality", "quality_limits": "inference.quality",
         "limit_class": "inference.quality", "QualityLimits": "inference.quality",
@@ -48,25 +48,8 @@ _LAYERS = {
 }
 _PUBLIC = {name: module for names in _LAYERS.values() for name, module in names.items()}
 
-__all__ = [
-    # parameters
-    "VehicleParams", "TrackParams", "ContactParams", "SimulationParams", "CEParams", "LSParams", "SpeedProfile",
-    # errors
-    "RailmcError", "StudyError", "StoreError", "StoreLockedError", "DataFileError",
-    # model
-    "vehicle_matrices", "track_matrices", "hertz_stiffness", "fra_psd", "fra_profile",
-    # simulation
-    "simulate",
-    # recordings
-    "read_recording", "write_recording",
-    # inference
-    "infer", "add_noise", "perturb", "ssd_error", "profile_errors", "track_quality", "quality_limits",
-    "limit_class", "QualityLimits", "double_integration",
-    # studies
-    "load_study", "run_study", "open_results", "infer_line", "line_profile", "LineSettings",
-    # reporting
-    "write_report", "write_survey",
-]
+#: The public names, layer by layer in the order of :data:`_LAYERS`.
+__all__ = [name for names in _LAYERS.values() for name in names]
 
 
 def __getattr__(name):

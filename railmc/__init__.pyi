@@ -15,7 +15,7 @@ from .simulation import simulate
 # recordings
 from .recording import read_recording, write_recording
 # inference
-from .inference.estimate import infer
+from .inference.entry import infer
 from .inference.measurement import add_noise
 from .inference.uncertainty import perturb
 from .inference.metrics import ssd_error, profile_errors

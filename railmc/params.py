@@ -9,14 +9,19 @@ model specification (wheel-rail contact, integration, track margins).
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import numbers
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any, ClassVar
 
 __all__ = [
-    "GRAVITY", "THETA_STABLE", "METHODS", "REGULARISATIONS", "ENDS", "LS_SOLVERS", "EVALUATORS", "SIMULATION_METHODS", "INTEGRATORS", "CONTACT_LAWS", "AUTO_TRACK_WINDOW", "VehicleParams", "TrackParams", "ContactParams", "SimulationParams",
-    "CEParams", "LSParams", "SpeedProfile", "SPEED_AXES", "parameter_info", "check_fraction",
+    "GRAVITY", "THETA_STABLE", "METHODS", "REGULARISATIONS", "ENDS", "LS_SOLVERS", "EVALUATORS", "SIMULATION_METHODS",
+    "INTEGRATORS", "CONTACT_LAWS", "AUTO_TRACK_WINDOW", "VehicleParams", "TrackParams", "ContactParams",
+    "SimulationParams", "CEParams", "LSParams", "DoubleIntegrationParams", "SpeedProfile", "SPEED_AXES",
+    "parameter_info", "check_fraction", "MethodOption", "METHOD_PARAMS", "METHOD_OPTIONS", "method_options",
+    "option_declarations", "check_method_options", "is_unset", "resolve_params", "params_attrs", "params_from_attrs",
 ]
 
 #: Standard gravity (m/s^2).
@@ -135,7 +140,14 @@ def _range_text(meta) -> str:
 
 
 class _Params:
-    """Validation from the field metadata, and the dictionary round trip."""
+    """Validation from the field metadata, and the dictionary round trip.
+
+    An inference method's class also declares the method (``METHOD``) and its options of
+    :func:`railmc.infer` (``OPTIONS``, see :class:`MethodOption`).
+    """
+
+    METHOD: ClassVar[str | None] = None
+    OPTIONS: ClassVar[tuple] = ()
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -445,7 +457,290 @@ class LSParams(_Params):
     prior_length: float = _param(50.0, "m", "waves longer than this are held near zero by the 'fra' prior", **_POS)
 
 
-PARAMETER_CLASSES = (VehicleParams, TrackParams, ContactParams, SimulationParams, CEParams, LSParams)
+@dataclass(frozen=True)
+class DoubleIntegrationParams(_Params):
+    """Double integration, the naive baseline (:mod:`railmc.inference.double_integration`).
+
+    It has no settings of its own; its one option, ``band``, is declared in :attr:`OPTIONS`.
+    """
+
+
+# ---- the options of each inference method, declared once -------------------------------------------------------
+# railmc.infer()'s keywords, the [methods.<label>] tables of study files (railmc.studies.methods.MethodSpec) and
+# the command line's flags are all read from these declarations, and so accept and refuse the same values.
+
+_UNSET = object()
+
+
+@dataclass(frozen=True)
+class MethodOption:
+    """One option of an inference method, as :func:`railmc.infer`, study files and the command line take it.
+
+    Parameters
+    ----------
+    name : str
+        The keyword of :func:`railmc.infer` (and the key of a ``[methods.<label>]`` table).
+    method : str
+        The method of :data:`METHODS` that takes it.
+    default
+        The value the method uses when the option is not given (None: see ``doc``).
+    doc : str
+        What it is, in one line.
+    unit : str
+        Its unit ("-": none).
+    allowed : tuple or callable, optional
+        The allowed values (a callable returning them, for names declared in a heavier module).
+    unset
+        The value of :func:`railmc.infer`'s keyword that means "not given" (by default ``default``).
+    help : str
+        The command line's help of its flag; empty when the command line takes no such flag.
+    study : bool
+        Whether a ``[methods.<label>]`` table of a study file takes it.
+    settings : type, optional
+        The parameter class when the option is a method's settings (``ce``, ``ls``): an
+        instance for :func:`railmc.infer`, a table of its fields in a study file.
+    """
+
+    name: str
+    method: str
+    default: Any
+    doc: str
+    unit: str = "-"
+    allowed: Any = None
+    unset: Any = _UNSET
+    help: str = ""
+    study: bool = True
+    settings: type | None = None
+    checker: Callable[[MethodOption, Any], Any] | None = field(default=None, repr=False, compare=False)
+    parser: Callable[[str], Any] | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.unset is _UNSET:
+            object.__setattr__(self, "unset", self.default)
+
+    @property
+    def choices(self) -> tuple | None:
+        """The allowed values, or None when any value of the right kind passes :meth:`check`."""
+        return tuple(self.allowed()) if callable(self.allowed) else self.allowed
+
+    @property
+    def flag(self) -> str:
+        """The command line's flag (``--noise-level`` for ``noise_level``)."""
+        return "--" + self.name.replace("_", "-")
+
+    def check(self, value):
+        """The value checked and normalised; ValueError or TypeError naming the option and its allowed values."""
+        if value is None and self.default is None:
+            return None
+        if self.checker is None:
+            return value
+        return self.checker(self, value)
+
+    def resolve(self, value):
+        """The value a method runs with: ``default`` when ``value`` is the "not given" one, else :meth:`check`'s."""
+        return self.check(self.default if is_unset(value, self.unset) else value)
+
+    def parse(self, text: str):
+        """A command-line string as the option's value (then checked)."""
+        return self.check(self.parser(text) if self.parser is not None else text)
+
+
+def is_unset(value, unset) -> bool:
+    """Whether an option holds the value that means "not given" (arrays and odd types never do)."""
+    if value is unset:
+        return True
+    try:
+        same = value == unset
+    except (TypeError, ValueError):
+        return False
+    return bool(same) if isinstance(same, bool) or type(same).__name__ == "bool_" else False
+
+
+def _one_of(option: MethodOption, value):
+    choices = option.choices
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{option.name} must be one of {list(choices)}, got {value!r}")
+    return value
+
+
+def _names_of(option: MethodOption, value):
+    choices = option.choices
+    if isinstance(value, str) or not hasattr(value, "__iter__"):
+        raise ValueError(f"{option.name} must be a list of names among {list(choices)}, got {value!r}")
+    value = list(value)
+    if not value:
+        raise ValueError(f"{option.name} must name at least one of {list(choices)}")
+    unknown = [c for c in value if c not in choices]
+    if unknown:
+        raise ValueError(f"unknown {option.name} name(s) {unknown}; allowed: {list(choices)}")
+    if len(set(value)) != len(value):
+        raise ValueError(f"{option.name} repeat: {value}")
+    return value
+
+
+def _channels(option: MethodOption, value):
+    try:
+        return _names_of(option, value)
+    except ValueError as exc:
+        # the wording study files and infer() have always used
+        raise ValueError(str(exc).replace("unknown channels name(s)", "unknown channel(s)")) from None
+
+
+def _channel_names() -> tuple[str, ...]:
+    from .model.vehicle import CHANNELS
+
+    return tuple(CHANNELS)
+
+
+def _property_names() -> tuple[str, ...]:
+    from .inference.uncertainty import PROPERTY_OWNER
+
+    return tuple(PROPERTY_OWNER)
+
+
+def _properties(option: MethodOption, value):
+    from .inference.uncertainty import check_properties
+
+    return list(check_properties(value))
+
+
+def _regularisation(option: MethodOption, value):
+    if isinstance(value, str):
+        if value in option.choices:
+            return value
+    elif not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(value) and value > 0:
+        return float(value)
+    raise ValueError(f"{option.name} must be one of {list(option.choices)} or a number > 0, got {value!r}")
+
+
+def _number_or_name(text: str):
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def _noise_level(option: MethodOption, value):
+    value = check_fraction(option.name, value)
+    if value == 0:
+        raise ValueError(f"{option.name} must be > 0: it sets the channels' weights")
+    return value
+
+
+def _relative_std(option: MethodOption, value):
+    return check_fraction(option.name, value, high_open=True)
+
+
+def _flag(option: MethodOption, value):
+    if not (isinstance(value, bool) or type(value).__name__ == "bool_"):
+        raise TypeError(f"{option.name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _band(option: MethodOption, value):
+    try:
+        shortest, longest = (float(v) for v in value)
+        good = (not any(isinstance(v, (bool, str)) for v in value) and math.isfinite(longest)
+                and 0 < shortest < longest)
+    except (TypeError, ValueError):
+        good = False
+    if not good:
+        raise ValueError(f"{option.name} must be two wavelengths 0 < min < max (m), got {value!r}")
+    return (shortest, longest)
+
+
+def _settings(option: MethodOption, value):
+    # a study file gives a table of the fields (railmc.studies.methods), infer() the object
+    if not isinstance(value, option.settings):
+        raise TypeError(f"{option.name} must be a {option.settings.__name__} or None, got {type(value).__name__}")
+    return value
+
+
+def _comma_list(text: str) -> list[str]:
+    return [c.strip() for c in text.split(",") if c.strip()]
+
+
+def _declare(cls, method: str, *options: MethodOption) -> None:
+    cls.METHOD = method
+    cls.OPTIONS = tuple(dataclasses.replace(o, method=method) for o in options)
+
+
+_declare(CEParams, "ce",
+         MethodOption("ce", "", CEParams(), "the CE's settings", settings=CEParams, unset=None, checker=_settings),
+         MethodOption("evaluator", "", EVALUATORS[0], "how the CE evaluates its candidates: 'superposition' (the "
+                      "linear contact law) or 'brute' (a run of the model per candidate)", allowed=EVALUATORS,
+                      unset=None, checker=_one_of,
+                      help=f"ce: how the CE evaluates its candidates (default {EVALUATORS[0]})"),
+         MethodOption("history", "", False, "whether to return every iteration's means and sigmas", study=False,
+                      checker=_flag))
+_declare(LSParams, "least_squares",
+         MethodOption("channels", "", ("bogie_acceleration",), "the measured channels stacked in the solve (the "
+                      "leading bogie's bounce, the paper's sensor, by default)", allowed=_channel_names, unset=None,
+                      checker=_channels, parser=_comma_list,
+                      help="least_squares: comma-separated channels to stack (default bogie_acceleration)"),
+         MethodOption("regularisation", "", REGULARISATIONS[0], "how the prior's weight is chosen from the data "
+                      "(type-II maximum likelihood, generalised cross-validation, the discrepancy principle), or "
+                      "the weight", unit="m-2", allowed=REGULARISATIONS, checker=_regularisation,
+                      parser=_number_or_name, help="least_squares: ml (default), gcv, discrepancy, or a number"),
+         MethodOption("noise_level", "", None, "the noise std as a fraction of each channel's std (needed by "
+                      "'discrepancy'; otherwise estimated)", unit="1", checker=_noise_level, parser=float,
+                      help="least_squares: the noise std as a fraction of each channel's (default: estimated)"),
+         MethodOption("ends", "", ENDS[0], "what is assumed beyond the inferred section: nothing ('open'), or the "
+                      "known flat lead-out ('known', an optimistic bound for simulations)", allowed=ENDS,
+                      checker=_one_of,
+                      help="least_squares: 'open' (default) or 'known' (the flat lead-out as known: optimistic)"),
+         MethodOption("solver", "", LS_SOLVERS[0], "conjugate gradients (linear cost) or the dense matrix (the "
+                      "oracle)", allowed=LS_SOLVERS, checker=_one_of,
+                      help="least_squares: 'cg' (default) or 'dense' (the oracle)"),
+         MethodOption("ls", "", LSParams(), "least squares' settings", settings=LSParams, unset=None,
+                      checker=_settings),
+         MethodOption("estimate", "", None, "vehicle and track properties estimated with the profile, their prior "
+                      "centred on the believed values with relative std estimate_uncertainty",
+                      allowed=_property_names, checker=_properties),
+         MethodOption("estimate_uncertainty", "", None, "the relative std of the estimated properties' prior (a "
+                      "study's uncertainty level)", unit="1", study=False, checker=_relative_std))
+_declare(DoubleIntegrationParams, "double_integration",
+         MethodOption("band", "", (1.0, 50.0), "the wavelengths (shortest, longest) kept", unit="m", checker=_band,
+                      parser=lambda text: tuple(float(v) for v in _comma_list(text)),
+                      help="double_integration: the wavelengths kept, 'shortest,longest' in m (default 1,50)"))
+
+#: The parameter class of each inference method of :data:`METHODS`, which declares its options.
+METHOD_PARAMS = {method: next(c for c in (LSParams, CEParams, DoubleIntegrationParams) if c.METHOD == method)
+                 for method in METHODS}
+
+
+def method_options(method: str) -> tuple[MethodOption, ...]:
+    """The options :func:`railmc.infer` takes for one method (see :class:`MethodOption`)."""
+    if method not in METHOD_PARAMS:
+        raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
+    return METHOD_PARAMS[method].OPTIONS
+
+
+def option_declarations() -> tuple[MethodOption, ...]:
+    """Every method's options, method by method in the order of :data:`METHODS`.
+
+    The command line builds its flags of ``railmc infer`` from those with a ``help``:
+    ``option.flag``, ``option.choices``, ``option.default``, ``option.help``, and
+    ``option.parse(text)`` for the value (the checks of :func:`railmc.infer`).
+    """
+    return tuple(o for method in METHODS for o in method_options(method))
+
+
+#: Options of :func:`railmc.infer` that belong to one method, with the value that means "not given".
+METHOD_OPTIONS = {method: {o.name: o.unset for o in method_options(method)} for method in METHODS}
+
+
+def check_method_options(method: str, given: Mapping[str, Any]) -> None:
+    """Refuse options of :func:`railmc.infer` given (not at their "unset" value) that belong to another method."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    for option in option_declarations():
+        if option.method != method and option.name in given and not is_unset(given[option.name], option.unset):
+            raise ValueError(f"{option.name} is an option of method {option.method!r}, not of {method!r}")
+
+
+PARAMETER_CLASSES = (VehicleParams, TrackParams, ContactParams, SimulationParams, CEParams, LSParams,
+                     DoubleIntegrationParams)
 
 
 def parameter_info(name: str, cls=None) -> tuple[str, str]:
@@ -474,3 +769,33 @@ def check_fraction(name: str, value, *, high: float = 1.0, high_open: bool = Fal
         bound = f"< {high:g}" if high_open else f"<= {high:g}"
         raise ValueError(f"{name} must be a finite number >= 0 and {bound}, got {value!r}")
     return value
+
+
+def _check_params(name, value, cls):
+    if value is None:
+        return cls()
+    if not isinstance(value, cls):
+        raise TypeError(f"{name} must be a {cls.__name__} or None, got {type(value).__name__}")
+    return value
+
+
+def resolve_params(vehicle=None, track=None, contact=None, sim=None):
+    """Defaults for missing parameter sets, and a type check of the given ones."""
+    return (_check_params("vehicle", vehicle, VehicleParams), _check_params("track", track, TrackParams),
+            _check_params("contact", contact, ContactParams), _check_params("sim", sim, SimulationParams))
+
+
+def params_attrs(vehicle, track, contact, sim) -> dict:
+    """Parameter sets as JSON strings, the form every railmc dataset stores them in."""
+    return {name: json.dumps(p.to_dict()) for name, p in
+            (("vehicle", vehicle), ("track", track), ("contact", contact), ("sim", sim))}
+
+
+def params_from_attrs(attrs) -> tuple:
+    """Parameter sets back from a railmc dataset's attributes."""
+    try:
+        return tuple(cls.from_dict(json.loads(attrs[name])) for name, cls in
+                     (("vehicle", VehicleParams), ("track", TrackParams),
+                      ("contact", ContactParams), ("sim", SimulationParams)))
+    except KeyError as exc:
+        raise ValueError(f"dataset has no {exc.args[0]!r} attribute: not a railmc simulation") from None

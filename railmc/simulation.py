@@ -1,7 +1,6 @@
 """Simulate the vehicle over a rail profile: the public entry of the VTI."""
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,8 +10,17 @@ from .model.coupled import VTIModel
 from .model.integrate import reference_vti
 from .model.layout import RunLayout
 from .model.vehicle import CHANNELS, RECORDED_DOFS
+from .params import (
+    SIMULATION_METHODS,
+    ContactParams,
+    SimulationParams,
+    TrackParams,
+    VehicleParams,
+    params_attrs,
+    params_from_attrs,
+    resolve_params,
+)
 from .resources import check_memory
-from .params import SIMULATION_METHODS, ContactParams, SimulationParams, TrackParams, VehicleParams
 
 __all__ = ["METHODS", "MAX_ELEVATION", "resolve_params", "as_profile", "simulate", "params_attrs",
            "params_from_attrs"]
@@ -20,20 +28,6 @@ __all__ = ["METHODS", "MAX_ELEVATION", "resolve_params", "as_profile", "simulate
 METHODS = SIMULATION_METHODS
 #: Largest plausible rail elevation (m): a profile beyond it is almost surely in millimetres.
 MAX_ELEVATION = 0.1
-
-
-def _check_params(name, value, cls):
-    if value is None:
-        return cls()
-    if not isinstance(value, cls):
-        raise TypeError(f"{name} must be a {cls.__name__} or None, got {type(value).__name__}")
-    return value
-
-
-def resolve_params(vehicle=None, track=None, contact=None, sim=None):
-    """Defaults for missing parameter sets, and a type check of the given ones."""
-    return (_check_params("vehicle", vehicle, VehicleParams), _check_params("track", track, TrackParams),
-            _check_params("contact", contact, ContactParams), _check_params("sim", sim, SimulationParams))
 
 
 def as_profile(profile, spacing: float | None = None) -> xr.DataArray:
@@ -178,22 +172,6 @@ CONTACT_FORCE_READING = (
     "scheme's equation time (t + theta h for Wilson-theta, t + h for Newmark) as the scheme interpolates "
     "accelerations; not kH (w_r + r - z_w) of the interpolated displacements, whose error the contact "
     "spring amplifies")
-
-
-def params_attrs(vehicle, track, contact, sim) -> dict:
-    """Parameter sets as JSON strings, the form every railmc dataset stores them in."""
-    return {name: json.dumps(p.to_dict()) for name, p in
-            (("vehicle", vehicle), ("track", track), ("contact", contact), ("sim", sim))}
-
-
-def params_from_attrs(attrs) -> tuple:
-    """Parameter sets back from a railmc dataset's attributes."""
-    try:
-        return tuple(cls.from_dict(json.loads(attrs[name])) for name, cls in
-                     (("vehicle", VehicleParams), ("track", TrackParams),
-                      ("contact", ContactParams), ("sim", SimulationParams)))
-    except KeyError as exc:
-        raise ValueError(f"dataset has no {exc.args[0]!r} attribute: not a railmc simulation") from None
 
 
 def simulation_dataset(run: PreparedRun, acc, force, method: str) -> xr.Dataset:

@@ -1,5 +1,6 @@
 """The package's layering rules, checked on its source: private names stay private, kernels stand alone."""
 import ast
+from importlib import import_module
 from pathlib import Path
 
 import pytest
@@ -101,3 +102,26 @@ def test_public_names_importable_and_grouped():
         assert name in stub, f"{name} missing from __init__.pyi"
     for name in ("simulate", "infer", "run_study", "open_results", "VehicleParams", "StudyError", "StoreError"):
         assert name in railmc.__all__
+
+
+def test_the_stub_declares_exactly_the_public_names():
+    tree = ast.parse((PACKAGE / "__init__.pyi").read_text(encoding="utf-8"))
+    stubbed = [(f"railmc.{node.module}", alias.asname or alias.name) for node in tree.body
+               if isinstance(node, ast.ImportFrom) and node.module != "__future__" for alias in node.names]
+    assert [name for _, name in stubbed] == railmc.__all__, "the stub's imports, in order, are railmc.__all__"
+    for module, name in stubbed:
+        assert getattr(import_module(module), name) is getattr(railmc, name), f"{name} of {module}"
+
+
+def test_inference_does_not_import_the_simulation():
+    for path in (PACKAGE / "inference").rglob("*.py"):
+        me = module_name(path)
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                target = resolve(me, path.name == "__init__.py", node.level, node.module)
+                names = [target] + [f"{target}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            assert "railmc.simulation" not in names, f"{path.name} imports railmc.simulation"

@@ -91,3 +91,23 @@ def test_frozen():
 def test_speed_constructor():
     assert SimulationParams.from_kmh(150).speed == pytest.approx(41.6667, rel=1e-5)
     assert SimulationParams.from_kmh(90, dt=0.001).speed_kmh == pytest.approx(90)
+
+
+def test_parameter_helpers_moved_to_params_keep_their_old_import_path():
+    import railmc.params as params
+    import railmc.simulation as simulation
+
+    for name in ("resolve_params", "params_attrs", "params_from_attrs"):
+        assert getattr(simulation, name) is getattr(params, name) and name in simulation.__all__
+    sets = params.resolve_params(sim=SimulationParams.from_kmh(100.0))
+    assert params.params_from_attrs(params.params_attrs(*sets)) == sets
+    with pytest.raises(TypeError, match="track must be a TrackParams"):
+        params.resolve_params(track=VehicleParams())
+
+
+def test_seed_purposes_keep_the_spawn_keys_past_results_were_drawn_with():
+    from railmc import seeding
+    from railmc.studies import sensitivity
+
+    assert (seeding.CHANNEL_NOISE_KEY, seeding.LINE_SEGMENT_KEY, seeding.SENSITIVITY_KEY) == (1000, 7000, 2**20)
+    assert sensitivity.SENSITIVITY_KEY is seeding.SENSITIVITY_KEY

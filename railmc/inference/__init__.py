@@ -1,6 +1,9 @@
 """Inference of the rail profile from a measured bogie acceleration.
 
-- :mod:`.estimate`: :func:`infer`, the one validated entry of every method;
+- :mod:`.entry`: :func:`infer`, the one validated entry of every method (its options are
+  declared in :mod:`railmc.params`);
+- :mod:`.problem` and :mod:`.recording_problem`: a simulation's or a recording's measurement
+  laid on the believed model (:class:`InferenceProblem`);
 - :mod:`.ce`: the paper's phased Cross Entropy;
 - :mod:`.window`: runs of the believed model over a window, and its affine response (the
   design matrix ``a = a0 + G x``);
@@ -12,8 +15,8 @@
 - :mod:`.double_integration`: :func:`double_integration`, the naive baseline.
 """
 from .ce import EVALUATORS, cross_entropy, phase_windows
-from .estimate import METHODS, InferenceProblem, infer
 from .double_integration import double_integration
+from .entry import METHODS, InferenceProblem, infer
 from .measurement import add_noise
 from .metrics import profile_errors, ssd_error
 from .quality import QualityLimits, limit_class, quality_limits, track_quality

@@ -40,12 +40,13 @@ import numbers
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
+from ..params import method_options
 from .quality import band_pass
 
 __all__ = ["DOUBLE_INTEGRATION_BAND", "double_integration"]
 
-#: Default band of :func:`double_integration`: (shortest, longest) wavelength (m).
-DOUBLE_INTEGRATION_BAND = (1.0, 50.0)
+#: Default band of :func:`double_integration`: (shortest, longest) wavelength (m), the ``band`` option's default.
+DOUBLE_INTEGRATION_BAND = next(o.default for o in method_options("double_integration") if o.name == "band")
 
 
 def _positive(name: str, value) -> float:

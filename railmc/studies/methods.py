@@ -20,83 +20,31 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
 
-from ..inference.estimate import LS_CHANNEL, check_method_options
-from ..inference.uncertainty import check_properties
-from ..model.vehicle import CHANNELS
-from ..params import ENDS, EVALUATORS, LS_SOLVERS, METHODS, REGULARISATIONS, CEParams, LSParams
+from ..inference.problem import LS_CHANNEL
+from ..params import METHODS, CEParams, LSParams, check_method_options, method_options, option_declarations
 
 __all__ = ["MethodSpec", "MethodVariant", "check_channels", "resolve_variants"]
 
 _LABEL = r"^[A-Za-z][A-Za-z0-9_]*$"
+_CHANNELS = next(o for o in method_options("least_squares") if o.name == "channels")
 
 
 def check_channels(v):
-    """Channel names of :data:`railmc.model.vehicle.CHANNELS`, at least one, none twice."""
-    if v is None:
-        return v
-    if not v:
-        raise ValueError(f"channels must name at least one of {list(CHANNELS)}")
-    unknown = [c for c in v if c not in CHANNELS]
-    if unknown:
-        raise ValueError(f"unknown channel(s) {unknown}; the channels are {list(CHANNELS)}")
-    if len(set(v)) != len(v):
-        raise ValueError(f"channels repeat: {v}")
-    return list(v)
+    """Channel names of :data:`railmc.model.vehicle.CHANNELS`, at least one, none twice (the ``channels`` option).
+
+    None (not given) passes as None.
+    """
+    return None if v is None else _CHANNELS.check(v)
 
 
-class MethodSpec(BaseModel):
-    """A ``[methods.<label>]`` table: one method of :func:`railmc.infer` and its options."""
+class _MethodTable(BaseModel):
+    """What every ``[methods.<label>]`` table has: its method, and the check that it gives only that method's keys."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     method: Literal[METHODS]
-    # least squares
-    channels: list[str] | None = Field(None, description="channels stacked (default the study's channels)")
-    ends: Literal[ENDS] | None = None
-    regularisation: Literal[REGULARISATIONS] | float | None = None
-    noise_level: float | None = Field(None, gt=0, lt=1)
-    solver: Literal[LS_SOLVERS] | None = None
-    ls: dict[str, Any] = Field(default_factory=dict)
-    estimate: list[str] | None = Field(None, description="properties estimated with the profile, their prior at "
-                                                         "the case's uncertainty level")
-    # ce
-    ce: dict[str, Any] = Field(default_factory=dict)
-    evaluator: Literal[EVALUATORS] | None = None
-    # double integration
-    band: tuple[float, float] | None = None
-
-    _channels = field_validator("channels")(lambda cls, v: check_channels(v))
-
-    @field_validator("regularisation")
-    @classmethod
-    def _positive(cls, v):
-        if isinstance(v, float) and not v > 0:
-            raise ValueError(f"regularisation must be one of {REGULARISATIONS} or a number > 0, got {v}")
-        return v
-
-    @field_validator("estimate")
-    @classmethod
-    def _estimate(cls, v):
-        return None if v is None else list(check_properties(v))
-
-    @field_validator("ls")
-    @classmethod
-    def _ls(cls, v):
-        return _fields_of(LSParams, v)
-
-    @field_validator("ce")
-    @classmethod
-    def _ce(cls, v):
-        return _fields_of(CEParams, v)
-
-    @field_validator("band")
-    @classmethod
-    def _band(cls, v):
-        if v is not None and not (0 < v[0] < v[1]):
-            raise ValueError(f"band must be two wavelengths 0 < min < max (m), got {list(v)}")
-        return v
 
     @model_validator(mode="after")
     def _options_of_the_method(self):
@@ -117,15 +65,35 @@ class MethodSpec(BaseModel):
         return out
 
 
-def _fields_of(cls, value: dict[str, Any]) -> dict[str, Any]:
-    unknown = sorted(set(value) - set(cls.field_names()))
-    if unknown:
-        raise ValueError(f"unknown field(s) {unknown}; allowed: {list(cls.field_names())}")
-    try:
-        cls(**value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(str(exc)) from None
-    return value
+def _validator(option):
+    """The declaration's check of one option, as a pydantic validator (a settings option stays a table)."""
+
+    def check(cls, value):
+        if value is None:
+            return None
+        try:
+            if option.settings is not None:  # a table of the settings' fields, kept as the table
+                option.check(option.settings.from_dict(value))
+                return dict(value)
+            return option.check(value)
+        except TypeError as exc:
+            raise ValueError(str(exc)) from None
+
+    return field_validator(option.name)(check)
+
+
+def _table_field(option):
+    kind = dict[str, Any] if option.settings is not None else Any
+    return (kind | None, Field(None, description=f"{option.method}: {option.doc}"))
+
+
+#: A ``[methods.<label>]`` table: one method of :func:`railmc.infer` and its options, the keys and their checks
+#: those the methods declare (:func:`railmc.params.option_declarations`) for study files.
+MethodSpec = create_model(
+    "MethodSpec", __base__=_MethodTable, __module__=__name__,
+    __doc__="A ``[methods.<label>]`` table: one method of :func:`railmc.infer` and its options.",
+    __validators__={f"_check_{o.name}": _validator(o) for o in option_declarations() if o.study},
+    **{o.name: _table_field(o) for o in option_declarations() if o.study})
 
 
 @dataclass(frozen=True)
@@ -169,6 +137,7 @@ def resolve_variants(entries, tables: dict[str, MethodSpec], *, ce: dict, evalua
             raise ValueError(f"method entry {label!r} is neither a method {list(METHODS)} nor a [methods.<label>] "
                              f"table {sorted(tables)}")
         given = spec.options()
+        # the study's own settings, under the table's
         options: dict[str, Any] = {}
         if spec.method == "ce":
             options["ce"] = CEParams(**{**ce, **given.get("ce", {})})
@@ -176,11 +145,8 @@ def resolve_variants(entries, tables: dict[str, MethodSpec], *, ce: dict, evalua
         elif spec.method == "least_squares":
             options["ls"] = LSParams(**{**ls, **given.get("ls", {})})
             options["channels"] = list(given.get("channels") or channels or [LS_CHANNEL])
-            for key in ("ends", "regularisation", "noise_level", "solver", "estimate"):
-                if key in given:
-                    options[key] = given[key]
-        else:
-            if "band" in given:
-                options["band"] = tuple(given["band"])
+        for option in method_options(spec.method):
+            if option.name in given and option.name not in options:
+                options[option.name] = given[option.name]
         out.append(MethodVariant(label, spec.method, options))
     return out

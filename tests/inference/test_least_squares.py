@@ -231,7 +231,7 @@ def test_output_contract(clean20):
     (dict(ends="closed"), "ends must be one of"),
     (dict(solver="lsqr"), "solver must be one of"),
     (dict(regularisation="discrepancy"), "needs the noise level"),
-    (dict(channels=["wheel_acceleration"]), "lacks the channel"),
+    (dict(channels=["wheel_acceleration"]), "unknown channel"),
     (dict(noise_level=0.0), "noise_level must be > 0"),
     (dict(ce=railmc.CEParams()), "ce is an option of method 'ce'"),
 ])

@@ -1,0 +1,387 @@
+"""``infer()``: the one validated entry of every inference method.
+
+It checks the measurement, the method's options (declared in :mod:`railmc.params`, see
+:func:`railmc.params.method_options`) and the believed model, lays the model on the
+measurement (:mod:`.problem` for a simulation, :mod:`.recording_problem` for a recording)
+and hands the problem to one ``_solve_<method>`` function per method, then returns one
+output contract for every method: the inferred profile on the measurement's scans, the
+measured signal, whether the method converged and, when the actual profile is known, the
+errors of :func:`railmc.profile_errors`.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+import xarray as xr
+
+from ..model.vehicle import CHANNELS
+from ..params import (
+    METHOD_OPTIONS,
+    METHODS,
+    CEParams,
+    LSParams,
+    SimulationParams,
+    check_method_options,
+    method_options,
+    params_attrs,
+)
+from ..seeding import as_generator
+from .ce import cross_entropy
+from .least_squares import least_squares
+from .metrics import profile_errors
+from .problem import LS_CHANNEL, InferenceProblem, check_measurement, simulation_problem
+from .recording_problem import (
+    MIN_INFERRED_LENGTH,
+    RECORDING_LEAD_IN,
+    SETTLING_LENGTH,
+    check_recording,
+    is_recording,
+    recording_problem,
+    samples_at_steps,
+)
+from .uncertainty import PROPERTY_OWNER, with_properties
+
+__all__ = ["METHODS", "METHOD_OPTIONS", "LS_CHANNEL", "SETTLING_LENGTH", "RECORDING_LEAD_IN", "MIN_INFERRED_LENGTH",
+           "InferenceProblem", "samples_at_steps", "is_recording", "check_method_options", "infer"]
+
+
+def _problem(measured, vehicle, track, contact, sim) -> InferenceProblem:
+    if is_recording(measured):
+        return recording_problem(measured, vehicle, track, contact, sim)
+    return simulation_problem(measured, vehicle, track, contact, sim)
+
+
+def _solve_ce(problem: InferenceProblem, *, ce: CEParams, evaluator: str, history: bool,
+              seed, progress) -> tuple[np.ndarray, dict, dict]:
+    """The paper's phased Cross Entropy: the estimate, per-phase records and attributes."""
+    if evaluator == "superposition" and problem.model.hertz:
+        raise ValueError("evaluator 'superposition' assumes the linear contact law (ContactParams.law = 'linear'); "
+                         "with the 'hertz' law use evaluator='brute'")
+    first, last, n_scans = problem.first, problem.last, problem.acceleration.size
+    if last - first + 1 < ce.window:
+        raise ValueError(f"CEParams.window ({ce.window}) is longer than the signal's "
+                         f"{last - first + 1} inferred scans")
+    if last + ce.lag > n_scans - 1:
+        raise ValueError(f"CEParams.lag ({ce.lag}) reaches past the end of the signal")
+    rec = cross_entropy(problem.model, problem.acceleration, first, last, ce, evaluator, as_generator(seed),
+                        history=history, progress=progress)
+    data = {
+        "phase_first_scan": ("phase", rec["first"], {"long_name": "first scan of the phase window"}),
+        "phase_length": ("phase", rec["length"], {"long_name": "elevations in the phase window"}),
+        "phase_iterations": ("phase", rec["iterations"], {"long_name": "CE iterations of the phase"}),
+        "phase_max_sigma": ("phase", rec["sigma"], {"units": "mm", "long_name": "largest final sigma of the phase"}),
+        "phase_converged": ("phase", rec["converged"],
+                            {"long_name": "max sigma fell below the threshold (else capped)"}),
+        "phase_wall_time": ("phase", rec["wall"], {"units": "s", "long_name": "wall time of the phase"}),
+    }
+    if history:
+        dims = ("phase", "iteration", "window_index")
+        data["mean_history"] = (dims, rec["mean_history"], {"units": "m", "long_name": "CE mean by iteration"})
+        data["sigma_history"] = (dims, rec["sigma_history"], {"units": "m", "long_name": "CE sigma by iteration"})
+    capped = int(np.count_nonzero(~np.asarray(rec["converged"], dtype=bool)))
+    stopped = () if not capped else (
+        f"{capped} of {len(rec['converged'])} CE phases stopped at CEParams.max_iterations ({ce.max_iterations}) "
+        f"before their largest sigma fell below CEParams.threshold_mm ({ce.threshold_mm:g} mm): usual at the paper's "
+        "threshold, which lies far below what the elevations' errors can reach",)
+    data["converged"] = _converged(stopped)
+    return rec["estimate"], data, {"ce": json.dumps(ce.to_dict()), "evaluator": evaluator,
+                                   "convergence_note": "; ".join(stopped)}
+
+
+def _solve_double_integration(problem: InferenceProblem, *, band) -> tuple[np.ndarray, dict, dict]:
+    """The naive baseline: the leading bogie's acceleration band-passed and integrated twice."""
+    from .double_integration import double_integration
+
+    sim = problem.model.sim
+    profile = double_integration(problem.acceleration, sim.dt, sim.speed, band=band)
+    estimate = np.zeros(problem.acceleration.size)
+    estimate[problem.first:problem.last + 1] = profile[problem.first:problem.last + 1]
+    return estimate, {"converged": _converged(())}, {"band": json.dumps(list(band)), "convergence_note": ""}
+
+
+def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, channels, regularisation, noise_level,
+                         ends, solver, settings, seed, estimate=None, estimate_uncertainty=None,
+                         problem_for=None, settling: float = 0.0) -> tuple[np.ndarray, dict, dict]:
+    """Regularised least squares over the whole record (:mod:`railmc.inference.least_squares`).
+
+    The options arrive checked (:func:`railmc.params.method_options`); ``channels`` a list.
+    """
+    model = problem.model
+    if model.hertz:
+        raise ValueError("method 'least_squares' assumes the linear contact law (the record's response is then "
+                         "affine in the elevations); with ContactParams.law = 'hertz' use method 'ce' with "
+                         "evaluator 'brute'")
+    missing = [c for c in channels if c not in measured]
+    if missing:
+        raise ValueError(f"measured dataset lacks the channel(s) {missing}; it has "
+                         f"{[c for c in CHANNELS if c in measured]}")
+    n_scans = problem.acceleration.size
+
+    recording = problem.recording
+
+    def data_for(response):
+        if recording:
+            data = problem.acceleration[None, response.first:response.data_last + 1]
+        else:
+            data = np.stack([measured[c].values[response.first:response.data_last + 1].astype(float)
+                             for c in channels])
+        return response.weigh(data)
+
+    skip = 0
+    if recording:
+        skip = int(np.searchsorted(problem.model.layout.lead_x, settling)) - problem.first
+
+    if estimate and estimate_uncertainty is None:  # refused before any solve
+        raise ValueError("estimate needs estimate_uncertainty: the relative std of the properties' prior")
+
+    def solve(problem):
+        response = problem.record_response(channels, ends)
+        return least_squares(response, data_for(response), regularisation=regularisation, noise_level=noise_level,
+                             anchored=not recording, end=ends, solver=solver, settings=settings, seed=seed,
+                             search_skip=max(skip, 0))
+
+    result = solve(problem)
+    found = None
+    if estimate and estimate_uncertainty > 0:
+        from .properties import estimate_properties
+
+        found = estimate_properties(problem_for, model.vehicle, model.track, estimate, estimate_uncertainty,
+                                    data_for, channels=channels, ends=ends, settings=settings, weight=result.weight)
+        problem = problem_for(*with_properties(model.vehicle, model.track, found.names, found.estimate))
+        result = solve(problem)
+    section = slice(0, problem.last - problem.first + 1)
+    profile = np.zeros(n_scans)
+    profile[problem.first:problem.last + 1] = result.estimate[section]
+    std = np.full(n_scans, np.nan)
+    std[problem.first:problem.last + 1] = result.std[section]
+    units = [measured[c].attrs.get("units", "") for c in channels]
+    out = {
+        "inferred_profile_std": ("scan", std, {"units": "m", "long_name": "posterior standard deviation of the "
+                                              "inferred elevation"}),
+        "regularisation_weight": ((), result.weight, {"units": "m-2 (channels divided by their std)",
+                                                      "long_name": "weight lam of the profile's prior"}),
+        "channel": ("channel", list(channels), {"long_name": "measured channel stacked in the solve"}),
+        "noise_std": ("channel", result.noise_std, {"long_name": "estimated noise std of each channel (its units)",
+                                                    "channel_units": " ".join(units)}),
+        "noise_level_estimate": ("channel", result.noise_level,
+                                 {"units": "1", "long_name": "estimated noise std as a fraction of the channel's std"}),
+        "iterations": ((), result.iterations, {"units": "1", "long_name": "conjugate-gradient iterations"}),
+    }
+    attrs = {"regularisation": regularisation if isinstance(regularisation, str) else float(regularisation),
+             "ends": ends, "solver": solver, "channels": " ".join(channels), "ls": json.dumps(settings.to_dict()),
+             "converged": int(result.converged)}
+    stopped = _stopped_short(result, settings) + (_stopped_short(found, settings) if found is not None else ())
+    out["converged"] = _converged(stopped)
+    attrs["convergence_note"] = "; ".join(stopped)
+    if ends == "known":
+        attrs["ends_note"] = ("the lead-out after the section taken as known and flat: an optimistic bound, true of "
+                              "a simulation and of no real line")
+    if estimate:
+        from .uncertainty import property_units
+
+        names = list(estimate)
+        believed = [float(getattr(model.vehicle if PROPERTY_OWNER[n] == "vehicle" else model.track, n)) for n in names]
+        values = found.estimate if found is not None else np.asarray(believed)
+        out["estimated_property"] = ("property", np.asarray(values, dtype=float),
+                                     {"long_name": "property estimated with the profile (marginal likelihood)",
+                                      "units": "per property: see the units coordinate"})
+        out["believed_property"] = ("property", np.asarray(believed, dtype=float),
+                                    {"long_name": "believed property value (the prior's mean)"})
+        out["property"] = ("property", names)
+        out["property_units"] = ("property", property_units(names))
+        attrs["estimate_uncertainty"] = float(estimate_uncertainty)
+        attrs["estimate_evaluations"] = int(found.evaluations) if found is not None else 0
+    return profile, out, attrs
+
+
+def _converged(stopped: tuple[str, ...]) -> tuple:
+    """The ``converged`` variable of every method's result: True iff no stage stopped short."""
+    return ((), not stopped, {"long_name": "whether every stage of the method met its convergence criterion "
+                                           "(else see the convergence_note attribute)"})
+
+
+def _stopped_short(result, settings: LSParams) -> tuple[str, ...]:
+    """The stages of a least-squares solve (or property estimate) that ended at their cap, one message each."""
+    if hasattr(result, "stopped_short"):
+        return tuple(result.stopped_short)
+    if getattr(result, "converged", True):
+        return ()
+    return (f"conjugate gradients stopped at LSParams.max_iterations ({settings.max_iterations}) before reaching "
+            "their tolerance",)
+
+
+def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track=None, contact=None,
+          sim: SimulationParams | None = None, seed=0, progress: Callable[[int, int], None] | None = None,
+          ce: CEParams | None = None, evaluator: str | None = None, history: bool = False,
+          channels=None, regularisation="ml", noise_level: float | None = None, ends: str = "open",
+          solver: str = "cg", ls: LSParams | None = None, estimate=None, estimate_uncertainty: float | None = None,
+          band=(1.0, 50.0), settling: float | None = None) -> xr.Dataset:
+    """Infer the rail profile from a measured train's accelerations.
+
+    The options of a method are declared in its parameter class (:func:`railmc.params.method_options`),
+    which checks them; an option of another method is refused.
+
+    Parameters
+    ----------
+    measured : xarray.Dataset
+        A :func:`railmc.simulate` output, usually through :func:`railmc.add_noise`; or a
+        recording (:func:`railmc.read_recording`: scans on a uniform position grid, with
+        their times), which starts anywhere, in motion, and is inferred by least squares
+        alone: the believed model runs in steps of ``sim.dt`` as the recording moves, from
+        rest on level track at its first scan.
+    method : {"ce", "least_squares", "double_integration"}
+        ``"ce"``: the paper's phased Cross Entropy; ``"least_squares"``: regularised least
+        squares over the whole record (:mod:`railmc.inference.least_squares`);
+        ``"double_integration"``: the naive baseline, the leading bogie's acceleration
+        band-passed and integrated twice.
+    vehicle, track, contact : parameter sets, optional
+        The model the inference believes (perhaps perturbed); by default the ones that
+        made the measurement (from its attrs).
+    sim : SimulationParams, optional
+        Must have the measurement's speed and dt; default the measurement's.
+    seed : int, SeedSequence or Generator
+        Source of the method's random draws (the CE's candidates).
+    progress : callable(done, total), optional
+        Called as the method advances (after each CE phase).
+    ce, evaluator, history
+        CE only: its settings (CEParams); how it evaluates its candidates
+        (``"superposition"``, the default, or ``"brute"``); whether to return every
+        iteration's means and sigmas.
+    channels : list of str, optional
+        Least squares: the measured channels stacked in the solve (default the leading
+        bogie's bounce, the paper's sensor; see :data:`railmc.model.vehicle.CHANNELS`).
+    regularisation : {"ml", "gcv", "discrepancy"} or float
+        Least squares: how the prior's weight is chosen from the data, or the weight.
+    noise_level : float, optional
+        Least squares: the noise std as a fraction of each channel's std (needed by
+        ``"discrepancy"``; otherwise estimated).
+    ends : {"open", "known"}
+        Least squares: ``"open"`` assumes nothing beyond the inferred section (the data stop
+        where the leading wheel leaves it); ``"known"`` also uses the record after it, the
+        lead-out taken as known and flat (an optimistic bound for simulations).
+    solver : {"cg", "dense"}
+        Least squares: conjugate gradients (linear cost) or the dense matrix (the oracle).
+    ls : LSParams, optional
+        Least squares: its settings.
+    estimate : list of str, optional
+        Least squares: vehicle and track properties estimated jointly with the profile
+        (:mod:`railmc.inference.properties`), their prior centred on the believed values
+        with relative std ``estimate_uncertainty`` (a study's uncertainty level; at 0 nothing
+        is estimated). Off by default.
+    estimate_uncertainty : float, optional
+    band : (float, float)
+        Double integration: the wavelengths (m) kept.
+    settling : float, optional
+        A recording's first stretch (m) reported as not inferred (NaN): the believed start
+        (at rest on level track) is wrong there, and the error it causes settles out over it.
+        Default :data:`SETTLING_LENGTH` for a recording; a simulation's start is known (0).
+
+    Returns
+    -------
+    xarray.Dataset
+        Over ``scan`` (coords as the measurement's): ``inferred_profile`` (m, NaN outside the
+        inferred section), ``actual_profile`` and ``measured_acceleration``; the method's own
+        records (CE: over ``phase``, ``phase_first_scan``, ``phase_length``,
+        ``phase_iterations``, ``phase_max_sigma`` (mm), ``phase_converged``,
+        ``phase_wall_time`` (s); least squares: ``inferred_profile_std`` (m),
+        ``regularisation_weight``, over ``channel`` ``noise_std`` and
+        ``noise_level_estimate``, ``iterations``); ``converged``, True iff no stage of the
+        method stopped at its cap, and the attr ``convergence_note`` saying which did (empty
+        when none did; a CE phase capped at ``CEParams.max_iterations`` is usual at the
+        paper's threshold); the errors of :func:`railmc.profile_errors` as scalars when the
+        actual profile is known.
+    """
+    given = dict(ce=ce, evaluator=evaluator, history=history, channels=channels, regularisation=regularisation,
+                 noise_level=noise_level, ends=ends, solver=solver, ls=ls, estimate=estimate,
+                 estimate_uncertainty=estimate_uncertainty, band=band)
+    check_method_options(method, given)
+    options = {o.name: o.resolve(given[o.name]) for o in method_options(method)}
+    recording = is_recording(measured)
+    if recording:
+        check_recording(measured)
+        if method != "least_squares":
+            raise ValueError(f"a recording is inferred by method 'least_squares' only, got {method!r}: the "
+                             "others need a railmc simulation's scans (constant speed, a known flat lead-in)")
+        settling = SETTLING_LENGTH if settling is None else settling
+    else:
+        check_measurement(measured)
+        settling = 0.0 if settling is None else settling
+    if isinstance(settling, bool) or not isinstance(settling, (int, float)) or not (
+            math.isfinite(settling) and settling >= 0):
+        raise ValueError(f"settling must be a finite length >= 0 m, got {settling!r}")
+    if settling and not recording:
+        raise ValueError("settling is for recordings: a simulation starts at rest on its known flat lead-in")
+    settling = float(settling)
+    problem = _problem(measured, vehicle, track, contact, sim)
+    if recording:
+        length = float(problem.model.layout.lead_x[-1])
+        if length < settling + MIN_INFERRED_LENGTH:
+            raise ValueError(f"the recording covers {length:.4g} m: less than its settling ({settling:g} m) plus the "
+                             f"{MIN_INFERRED_LENGTH:g} m an inference needs past it; give a shorter settling or a "
+                             "longer recording")
+    t_start = time.perf_counter()
+    if method == "ce":
+        estimate, data, method_attrs = _solve_ce(problem, ce=options["ce"], evaluator=options["evaluator"],
+                                                 history=options["history"], seed=seed, progress=progress)
+    elif method == "least_squares":
+        settings = options.pop("ls")
+        estimate, data, method_attrs = _solve_least_squares(
+            problem, measured=measured, **options, settings=settings, seed=seed,
+            problem_for=lambda v, t: _problem(measured, v, t, contact, sim), settling=settling)
+    else:
+        estimate, data, method_attrs = _solve_double_integration(problem, band=options["band"])
+    wall = time.perf_counter() - t_start
+
+    first, last = problem.first, problem.last
+    inferred = np.full(problem.acceleration.size, np.nan)
+    inferred[first:last + 1] = estimate[first:last + 1]
+    acceleration = problem.acceleration
+    if recording:
+        # from the model's steps (the leading wheel's positions then) to the recording's uniform scans
+        x0 = measured["sample_position"].values[0] if "sample_position" in measured else measured["x"].values[0]
+        along = measured["x"].values - x0
+        lead = problem.model.layout.lead_x
+        inside = (along >= lead[first]) & (along <= lead[last])
+        settled = along < settling
+
+        def to_scans(values):
+            out = np.full(along.size, np.nan)
+            out[inside] = np.interp(along[inside], lead[first:last + 1], values[first:last + 1])
+            out[settled] = np.nan
+            return out
+
+        inferred = to_scans(inferred)
+        if "inferred_profile_std" in data:
+            dims, std, attrs = data["inferred_profile_std"]
+            data["inferred_profile_std"] = (dims, to_scans(std), attrs)
+        acceleration = measured["bogie_acceleration"].values.astype(float)
+        inside_scans = np.flatnonzero(inside & ~settled)
+        first, last = (int(inside_scans[0]), int(inside_scans[-1])) if inside_scans.size else (0, -1)
+    coords = {c: measured.coords[c] for c in ("scan", "x", "time") if c in measured.coords}
+    data = {
+        "inferred_profile": ("scan", inferred, {"units": "m", "long_name": "inferred rail elevation"}),
+        "measured_acceleration": ("scan", acceleration,
+                                  {"units": "m s-2", "long_name": "measured leading bogie acceleration"}),
+        **data,
+    }
+    ds = xr.Dataset(data, coords=coords)
+    ds = ds.set_coords([c for c in ("channel", "property", "property_units") if c in ds.data_vars])
+    if "profile" in measured:
+        ds["actual_profile"] = ("scan", measured["profile"].values,
+                                {"units": "m", "long_name": "actual rail elevation"})
+        ds = ds.merge(profile_errors(ds["inferred_profile"], ds["actual_profile"]))
+    model = problem.model
+    ds.attrs.update(params_attrs(model.vehicle, model.track, model.contact, model.sim))
+    ds.attrs.update(method=method, **method_attrs, wall_time=wall, first_profile_scan=first,
+                    last_profile_scan=last, noise_level=float(measured.attrs.get("noise_level", 0.0)))
+    if recording:
+        ds.attrs.update(start="unknown", settling_length=settling,
+                        start_note="the believed model starts at rest on level track at the first scan; the first "
+                                   f"{settling:g} m are reported as not inferred")
+        if "speed" in measured:
+            ds["speed"] = measured["speed"]
+    return ds

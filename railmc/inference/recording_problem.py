@@ -1,0 +1,124 @@
+"""A recording laid on the believed model: the set-up of a recording's inference.
+
+A recording (:func:`railmc.read_recording`) starts anywhere, in motion: the believed model
+runs in steps of ``sim.dt`` as the recording moves, from rest on level track at its first
+scan, and its first metres are tapered in and reported as not inferred (its settling).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import xarray as xr
+
+from ..model.coupled import VTIModel
+from ..model.layout import RunLayout
+from ..params import SimulationParams, resolve_params
+from .problem import InferenceProblem
+
+__all__ = ["SETTLING_LENGTH", "MIN_INFERRED_LENGTH", "START_TAPER", "RECORDING_LEAD_IN", "is_recording",
+           "check_recording", "samples_at_steps", "recording_problem"]
+
+_REQUIRED = ("bogie_acceleration",)
+#: The stretch (m) at a recording's start reported as not inferred by default: the believed model starts
+#: from rest on level track there while the train was running on rough track.
+SETTLING_LENGTH = 60.0
+#: A recording must run on this far (m) past its settling: D1's longest wave, and room for the weight's search.
+MIN_INFERRED_LENGTH = 25.0
+#: The data of a recording's first metres are brought in over this length (m, a raised cosine from 0): there
+#: the believed start (at rest on level track) is wrong by far more than the noise.
+START_TAPER = 20.0
+#: Track (m) the believed model of a recording lays behind its rear wheel at the first scan, so that the
+#: free end of the meshed track lies far from the car.
+RECORDING_LEAD_IN = 25.0
+
+
+def is_recording(measured) -> bool:
+    """Whether a measurement is a recording (:func:`railmc.read_recording`): it starts anywhere, in motion."""
+    return isinstance(measured, xr.Dataset) and measured.attrs.get("start") == "unknown"
+
+
+def check_recording(measured) -> None:
+    """Refuse a recording that :func:`railmc.read_recording` would not give, naming what is wrong."""
+    if not isinstance(measured, xr.Dataset):
+        raise TypeError(f"measured must be an xarray.Dataset, got {type(measured).__name__}")
+    missing = [v for v in _REQUIRED if v not in measured] + [c for c in ("x", "time") if c not in measured.coords]
+    if missing:
+        raise ValueError(f"recording lacks {missing}: read it with railmc.read_recording")
+    for name in ("bogie_acceleration", "x", "time"):
+        values = measured[name]
+        if values.dims != ("scan",):
+            raise ValueError(f"{name} must be over dim 'scan', got {values.dims}")
+        bad = int(np.count_nonzero(~np.isfinite(values.values)))
+        if bad:
+            raise ValueError(f"{name} has {bad} non-finite value(s)")
+    if measured.sizes["scan"] < 16:
+        raise ValueError(f"the recording has {measured.sizes['scan']} scans: too short to infer")
+    if not np.all(np.diff(measured["time"].values) > 0):
+        raise ValueError("the recording's time must increase from scan to scan")
+
+
+def samples_at_steps(t, a, steps) -> np.ndarray:
+    """A logger's samples ``a`` at times ``t`` read at the model's time steps ``steps`` (s).
+
+    Samples that fall on the steps (a logger at the model's rate) are taken as they are;
+    otherwise a cubic spline in time (:func:`railmc.recording.resample_in_time`), after the
+    recording's anti-alias low-pass at :data:`railmc.recording.ANTI_ALIAS_FRACTION` of the
+    steps' Nyquist rate when the logger samples faster than the model steps.
+    """
+    from ..recording import ANTI_ALIAS_FRACTION, resample_in_time
+
+    t, a, steps = (np.asarray(v, dtype=float) for v in (t, a, steps))
+    dt = steps[1] - steps[0] if steps.size > 1 else 1.0
+    index = np.rint((steps - t[0]) / dt).astype(np.int64)
+    if (steps.size <= t.size and index[-1] < t.size and np.allclose(np.diff(t), dt, rtol=1e-9, atol=0)
+            and np.allclose(t[index], steps, rtol=0, atol=1e-9 * dt)):
+        return a[index].copy()
+    faster = float(np.median(np.diff(t))) < dt
+    return resample_in_time(t, a, steps, ANTI_ALIAS_FRACTION * 0.5 / dt if faster else None)[0]
+
+
+def recording_problem(measured, vehicle, track, contact, sim, sleeper_phase: float = 0.0) -> InferenceProblem:
+    """A recording laid on the believed model: the model runs in steps of ``sim.dt`` as the recording moves.
+
+    The problem's scans are the model's time steps, and its profile grid the leading wheel's
+    positions at them; the data are the logger's samples read at the steps
+    (:func:`samples_at_steps`). ``sleeper_phase`` (m, in ``[0, Ls)``) is where the first
+    sleeper lies after the recording's first sample.
+    """
+    if sim is not None and not isinstance(sim, SimulationParams):
+        raise TypeError(f"sim must be a SimulationParams or None, got {type(sim).__name__}")
+    if sim is not None and sim.varies:
+        raise ValueError("sim.speed must not be a SpeedProfile for a recording: the recording gives the motion")
+    vehicle, track, contact, sim = resolve_params(vehicle, track, contact, sim)
+    if "sample_time" in measured:
+        t = measured["sample_time"].values.astype(float)
+        a = measured["sample_acceleration"].values.astype(float)
+        x = measured["sample_position"].values.astype(float)
+    else:  # a recording given by its scans alone
+        t = measured["time"].values.astype(float)
+        a = measured["bogie_acceleration"].values.astype(float)
+        x = measured["x"].values.astype(float)
+    if not (np.all(np.diff(t) > 0) and np.all(np.diff(x) >= 0)):
+        raise ValueError("the recording's samples must move forward: time increasing, position not decreasing")
+    n_steps = int(math.floor((t[-1] - t[0]) / sim.dt + 1e-9)) + 1
+    steps = t[0] + sim.dt * np.arange(n_steps)
+    lead = np.interp(steps, t, x) - x[0]
+    if not np.all(np.diff(lead) > 0):
+        raise ValueError("the recording stands still between two of the model's steps: cut its stops out "
+                         "(railmc.read_recording(..., split_at_gaps=True))")
+    mean_speed = float(lead[-1] / (steps[-1] - steps[0]))
+    spacing = mean_speed * sim.dt
+    lead_in = vehicle.length + sim.end_clearance + RECORDING_LEAD_IN
+    # sleepers lie at whole bays from the track's start: put the first one sleeper_phase after the first sample
+    lead_in += (-(lead_in + sleeper_phase)) % track.Ls
+    geometry = dataclasses.replace(sim, speed=mean_speed, lead_in=lead_in, lead_out=sim.end_clearance + 1.0)
+    layout = RunLayout.build(float(lead[-1]), vehicle, track, geometry)
+    layout = dataclasses.replace(layout, dx=float(spacing)).with_motion(lead, grid=lead)
+    model = VTIModel(layout, vehicle, track, contact, dataclasses.replace(sim, speed=mean_speed))
+    data = samples_at_steps(t, a, steps)
+    first, last = 1, n_steps - 1
+    along = lead[first:last + 1]
+    row_weight = np.where(along < START_TAPER, 0.5 * (1.0 - np.cos(np.pi * np.clip(along / START_TAPER, 0, 1))), 1.0)
+    return InferenceProblem(model, data, first, last, row_weight, recording=True)
