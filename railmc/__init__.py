@@ -19,7 +19,7 @@ _LAYERS = {
     },
     "errors": {
         "RailmcError": "errors", "StudyError": "errors", "StoreError": "errors",
-        "StoreLockedError": "errors", "DataFileError": "errors",
+        "StoreLockedError": "errors", "DataFileError": "errors", "ConvergenceWarning": "errors",
     },
     "model": {
         "vehicle_matrices": "model.vehicle", "track_matrices": "model.track",
@@ -52,7 +52,7 @@ __all__ = [
     # parameters
     "VehicleParams", "TrackParams", "ContactParams", "SimulationParams", "CEParams", "LSParams", "SpeedProfile",
     # errors
-    "RailmcError", "StudyError", "StoreError", "StoreLockedError", "DataFileError",
+    "RailmcError", "StudyError", "StoreError", "StoreLockedError", "DataFileError", "ConvergenceWarning",
     # model
     "vehicle_matrices", "track_matrices", "hertz_stiffness", "fra_psd", "fra_profile",
     # simulation

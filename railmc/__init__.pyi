@@ -4,7 +4,7 @@ from __future__ import annotations
 # parameters
 from .params import VehicleParams, TrackParams, ContactParams, SimulationParams, CEParams, LSParams, SpeedProfile
 # errors
-from .errors import RailmcError, StudyError, StoreError, StoreLockedError, DataFileError
+from .errors import RailmcError, StudyError, StoreError, StoreLockedError, DataFileError, ConvergenceWarning
 # model
 from .model.vehicle import vehicle_matrices
 from .model.track import track_matrices

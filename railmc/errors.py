@@ -1,11 +1,13 @@
-"""The error types railmc raises for input it cannot use.
+"""The error types railmc raises for input it cannot use, and the warning of a solve that stopped short.
 
-Each is a :class:`ValueError` too, so that code catching bad values catches them; the
+Each error is a :class:`ValueError` too, so that code catching bad values catches them; the
 command line reports any of them as one line on stderr with exit status 2.
+:class:`ConvergenceWarning` is no error of input: it says that an iterative stage ended at
+its cap, and the result it comes with records the same message.
 """
 from __future__ import annotations
 
-__all__ = ["RailmcError", "StudyError", "StoreError", "StoreLockedError", "DataFileError"]
+__all__ = ["RailmcError", "StudyError", "StoreError", "StoreLockedError", "DataFileError", "ConvergenceWarning"]
 
 
 class RailmcError(ValueError):
@@ -26,3 +28,12 @@ class StoreLockedError(StoreError):
 
 class DataFileError(RailmcError):
     """A data file (profile, simulation, recording) that cannot be read; names the file and line."""
+
+
+class ConvergenceWarning(RuntimeWarning):
+    """An iterative stage stopped at its cap short of its target; the message names the stage, cap and gap.
+
+    A :class:`RuntimeWarning`, not a :class:`RailmcError`: the input was good and the result is
+    returned, only less exact than asked (its ``stopped_short`` lists the same messages).
+    Turn it into an error with ``warnings.simplefilter("error", ConvergenceWarning)``.
+    """

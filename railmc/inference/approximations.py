@@ -20,6 +20,7 @@ factor; two approximations of ``G^T W^2 G`` stand in for it where an exact one i
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.fft as fft
@@ -29,7 +30,8 @@ from ..kernels.banded import banded_inverse_band
 from ..kernels.normal import phase_matvec, phase_normal_band, phase_rmatvec
 from .response import RecordResponse
 
-__all__ = ["band_matvec", "BandedFactor", "DenseFactor", "SearchProblem", "DenseProblem", "StationaryModel"]
+__all__ = ["band_matvec", "BandedFactor", "DenseFactor", "SearchProblem", "DenseProblem", "StationaryModel",
+           "SolveInfo"]
 
 
 def band_matvec(band: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -186,6 +188,21 @@ class DenseProblem(_Criteria):
         return self.G @ x
 
 
+@dataclass(frozen=True)
+class SolveInfo:
+    """How far an iterative solve got: its iterations, its cap, its worst relative residual and its target."""
+
+    iterations: int
+    max_iterations: int
+    relative_residual: float  #: the largest over the right sides, |r| / |rhs|
+    tolerance: float
+
+    @property
+    def capped(self) -> bool:
+        """Whether it stopped at its cap short of the target."""
+        return self.iterations >= self.max_iterations and self.relative_residual > self.tolerance
+
+
 class StationaryModel:
     """``G_s^T W^2 G_s + lam Q`` with G_s Toeplitz: one long kernel per channel, applied by FFT.
 
@@ -272,23 +289,27 @@ class StationaryModel:
     def _circulant_solve(self, r: np.ndarray) -> np.ndarray:
         return fft.irfft(fft.rfft(r, self.size, axis=-1) / self.symbol, self.size, axis=-1)[..., :self.n]
 
-    def solve(self, rhs: np.ndarray, tolerance: float = 1e-4, max_iterations: int = 500) -> np.ndarray:
+    def solve(self, rhs: np.ndarray, tolerance: float = 1e-4, max_iterations: int = 500,
+              full_output: bool = False):
         """Solve ``(G_s^T W^2 G_s + lam Q) x = rhs`` (one right side per row) by conjugate gradients.
 
         Preconditioned by the circulant matrix of the same symbol, which misses only the
-        record's ends.
+        record's ends. With ``full_output`` also a :class:`SolveInfo` of how far it got.
         """
         rhs = np.atleast_2d(rhs)
         if self._dense is not None:
-            return sla.cho_solve(self._dense, rhs.T, check_finite=False).T
+            x = sla.cho_solve(self._dense, rhs.T, check_finite=False).T
+            return (x, SolveInfo(0, max_iterations, 0.0, tolerance)) if full_output else x
         x = self._circulant_solve(rhs)
         r = rhs - self.normal(x)
         z = self._circulant_solve(r)
         p = z.copy()
         rz = np.sum(r * z, axis=-1)
         target = tolerance * np.linalg.norm(rhs, axis=-1)
-        for _ in range(max_iterations):
+        iterations = max_iterations
+        for it in range(max_iterations):
             if np.all(np.linalg.norm(r, axis=-1) <= target):
+                iterations = it
                 break
             Ap = self.normal(p)
             alpha = rz / np.sum(p * Ap, axis=-1)
@@ -298,19 +319,25 @@ class StationaryModel:
             rz_new = np.sum(r * z, axis=-1)
             p = z + (rz_new / rz)[:, None] * p
             rz = rz_new
-        return x
+        if not full_output:
+            return x
+        norm = np.linalg.norm(rhs, axis=-1)
+        relative = np.linalg.norm(r, axis=-1) / np.where(norm > 0, norm, 1.0)
+        return x, SolveInfo(iterations, max_iterations, float(relative.max()), tolerance)
 
-    def posterior_samples(self, n_samples: int, rng: np.random.Generator, tolerance: float = 1e-2) -> np.ndarray:
+    def posterior_samples(self, n_samples: int, rng: np.random.Generator, tolerance: float = 1e-2,
+                          full_output: bool = False):
         """Draws from ``N(0, (G_s^T W^2 G_s + lam Q)^-1)`` (n_samples, n): perturb, then solve.
 
         ``x = N^-1 (G_s^T W e1 + sqrt(lam) U^T e2)`` with e1, e2 standard normal and
-        ``Q = U^T U`` has exactly that covariance.
+        ``Q = U^T U`` has exactly that covariance. With ``full_output`` also the solve's
+        :class:`SolveInfo`.
         """
         n_ch = self.spectra.shape[0]
         e1 = rng.standard_normal((n_samples, n_ch, self.n_data))
         e2 = rng.standard_normal((n_samples, self.n))
         rhs = self.adjoint(e1) + math.sqrt(self.lam) * _upper_banded_t_matvec(self.U, e2)
-        return self.solve(rhs, tolerance=tolerance)
+        return self.solve(rhs, tolerance=tolerance, full_output=full_output)
 
 
 def _upper_banded_t_matvec(U: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ uses :class:`~railmc.inference.window.AffineWindowResponse`.
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -54,8 +54,17 @@ def cross_entropy(model: VTIModel, acceleration: np.ndarray, first: int, last: i
     dict
         ``estimate`` (n_scans,) elevations (m; zero outside first..last), per phase
         ``first``, ``length``, ``iterations``, ``sigma`` (final max sigma, mm),
-        ``converged``, ``wall`` (s); with ``history`` also ``mean_history`` and
-        ``sigma_history`` (phase, iteration, window index) in m.
+        ``converged``, ``wall`` (s); ``capped_phases``, how many phases ended at
+        ``ce.max_iterations`` with their max sigma still at or above the threshold; with
+        ``history`` also ``mean_history`` and ``sigma_history`` (phase, iteration, window
+        index) in m.
+
+    Notes
+    -----
+    A phase is ``converged`` when its largest sigma fell below ``ce.threshold_mm`` within
+    ``ce.max_iterations`` iterations, else capped. With the paper's threshold (1e-13 mm, below
+    what the elite's spread reaches in double precision within the cap) capped phases are the
+    normal end, not a failure: no warning is given, and the count is recorded instead.
     """
     n_scans = acceleration.size
     estimate = np.zeros(n_scans)
@@ -111,4 +120,5 @@ def cross_entropy(model: VTIModel, acceleration: np.ndarray, first: int, last: i
         if progress is not None:
             progress(k + 1, n_ph)
     rec["estimate"] = estimate
+    rec["capped_phases"] = int(np.count_nonzero(~rec["converged"]))
     return rec

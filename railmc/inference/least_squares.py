@@ -48,10 +48,12 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import ConvergenceWarning
 from ..model.irregularity import FRA_CLASSES
 from ..params import LS_SOLVERS, REGULARISATIONS, LSParams
 from .approximations import DenseProblem, SearchProblem, StationaryModel, band_matvec
@@ -70,8 +72,10 @@ class LeastSquaresResult:
     noise_std: np.ndarray  #: estimated noise std of each channel (its units)
     noise_level: np.ndarray  #: the same as a fraction of the channel's std
     iterations: int  #: conjugate-gradient iterations of the final solve (0 for the dense solver)
-    converged: bool
+    converged: bool  #: every stage reached its target: True exactly when ``stopped_short`` is empty
     search: dict = field(default_factory=dict)  #: the weights tried and their criterion
+    #: one message for each stage that ended at its cap (naming the stage, the cap and how far it got)
+    stopped_short: tuple[str, ...] = ()
 
 
 def check_regularisation(regularisation):
@@ -121,8 +125,12 @@ def search_problem(response: RecordResponse, residual: np.ndarray, weights: np.n
     return SearchProblem((table[0], table[1][skip:skip + k], table[2][skip:skip + k]), rows, weights, Q, rank)
 
 
-def _search(problem, regularisation: str, decades: float) -> tuple[float, dict]:
-    """The weight by the criterion: a grid of decades, then golden sections (discrepancy: bisection)."""
+def _search(problem, regularisation: str, decades: float) -> tuple[float, dict, str | None]:
+    """The weight by the criterion: a grid of decades, then golden sections (discrepancy: bisection).
+
+    Also the message, if any, of a search that ended at an edge of its grid, where the
+    criterion's optimum may lie beyond it (``None`` when it lies inside).
+    """
     top = math.log10(problem.scale) + 2.0
     grid = np.arange(top - decades, top + 0.5, 1.0)
     tried = {}
@@ -151,6 +159,7 @@ def _search(problem, regularisation: str, decades: float) -> tuple[float, dict]:
                 lo, hi = (mid, hi) if gap(mid) < 0 else (lo, mid)
             best = 0.5 * (lo + hi)
         key = "rss"
+        note = _discrepancy_edge(problem, grid, at, above, decades)
     else:
         key = regularisation
         values = np.array([at(g)[key] for g in grid])
@@ -166,34 +175,78 @@ def _search(problem, regularisation: str, decades: float) -> tuple[float, dict]:
                 lo, a = a, b
                 b = lo + ratio * (hi - lo)
         best = min(tried, key=lambda g: tried[g][key])
+        note = _criterion_edge(regularisation, grid, values, best, decades)
     order = sorted(tried)
-    return 10.0**best, {"log10_weight": np.array(order), "criterion": np.array([tried[g][key] for g in order])}
+    return 10.0**best, {"log10_weight": np.array(order), "criterion": np.array([tried[g][key] for g in order])}, note
+
+
+def _grid_edge(grid: np.ndarray, lower: bool, decades: float) -> str:
+    """Which end of the weight's grid, in words, with what sets it."""
+    if lower:
+        return (f"the lower edge of its grid, lam = {10.0**grid[0]:.3g} (LSParams.search_decades = {decades:g} "
+                f"decades below the grid's top)")
+    return f"the upper edge of its grid, lam = {10.0**grid[-1]:.3g} (two decades above the data's own scale)"
+
+
+def _criterion_edge(regularisation: str, grid: np.ndarray, values: np.ndarray, best: float,
+                    decades: float) -> str | None:
+    """The message of a minimised criterion whose best weight is an end of the grid itself."""
+    if best != grid[0] and best != grid[-1]:
+        return None
+    if grid.size == 1:
+        return (f"the weight search ({regularisation!r}) had one weight to try, lam = {10.0**best:.3g} "
+                f"(LSParams.search_decades = {decades:g} < 1): its optimum is unknown")
+    lower = best == grid[0]
+    edge, inner = (values[0], values[1]) if lower else (values[-1], values[-2])
+    return (f"the weight search ({regularisation!r}) ended at {_grid_edge(grid, lower, decades)}: the criterion "
+            f"still falls towards it ({edge:.6g} there, {inner:.6g} one decade in), so its optimum may lie beyond")
+
+
+def _discrepancy_edge(problem, grid: np.ndarray, at, above: np.ndarray, decades: float) -> str | None:
+    """The message of a discrepancy principle that does not cross over the grid (the grid's end is taken)."""
+    if above.size and above[0] > 0:
+        return None
+    lower = above.size > 0
+    point = at(grid[0] if lower else grid[-1])
+    target = problem.n_data - point["trace_h"]
+    side = "above" if lower else "below"
+    cause = "lower" if lower else "higher"
+    return (f"the weight search ('discrepancy') never crossed its target and took {_grid_edge(grid, lower, decades)}:"
+            f" the residual's sum of squares there is {point['rss'] / target:.3g} times its target n - tr(H) = "
+            f"{target:.6g}, still {side} it; the noise level given may be {cause} than the data's")
 
 
 def _pcg(response: RecordResponse, c: np.ndarray, weights: np.ndarray, Q: np.ndarray, lam: float,
-         settings: LSParams, preconditioner: StationaryModel) -> tuple[np.ndarray, int, bool]:
+         settings: LSParams, preconditioner: StationaryModel) -> tuple[np.ndarray, int, list[str]]:
     """Conjugate gradients on the exact normal equations, preconditioned by the stationary model's solve.
 
     The preconditioner is itself an inexact solve, so the flexible (Polak-Ribiere) update.
+    Returns the solution, the iterations and the messages of what stopped at its cap.
     """
     w2 = (weights**2)[:, None]
+    inner = []
 
     def normal(x):
         return response.rmatvec(w2 * response.matvec(x)) + lam * band_matvec(Q, x)
 
     def precondition(r):
-        return preconditioner.solve(r, tolerance=settings.inner_tolerance)[0]
+        z, info = preconditioner.solve(r, tolerance=settings.inner_tolerance, full_output=True)
+        inner.append(info)
+        return z[0]
 
     x = precondition(c)
     r = c - normal(x)
-    tolerance = settings.varying_tolerance if response.model.layout.varies else settings.tolerance
+    varies = response.model.layout.varies
+    tolerance = settings.varying_tolerance if varies else settings.tolerance
     target = tolerance * float(np.linalg.norm(c))
     z = precondition(r)
     p = z.copy()
     rz = float(r @ z)
+    iterations = settings.max_iterations
     for it in range(settings.max_iterations):
         if float(np.linalg.norm(r)) <= target:
-            return x, it, True
+            iterations = it
+            break
         Np = normal(p)
         alpha = rz / float(p @ Np)
         x += alpha * p
@@ -202,7 +255,129 @@ def _pcg(response: RecordResponse, c: np.ndarray, weights: np.ndarray, Q: np.nda
         beta = float(r_new @ (z_new - z)) / rz
         p = z_new + beta * p
         r, z, rz = r_new, z_new, float(r_new @ z_new)
-    return x, settings.max_iterations, float(np.linalg.norm(r)) <= target
+    notes = []
+    if float(np.linalg.norm(r)) > target:
+        relative = float(np.linalg.norm(r)) / float(np.linalg.norm(c))
+        name = "LSParams.varying_tolerance" if varies else "LSParams.tolerance"
+        notes.append(f"conjugate gradients stopped at LSParams.max_iterations = {settings.max_iterations} with a "
+                     f"relative residual of {relative:.2g} (target {name} = {tolerance:.2g})")
+    capped = [info for info in inner if info.capped]
+    if capped:
+        notes.append(f"the preconditioner's solve (the stationary model's conjugate gradients) stopped at its cap "
+                     f"of {capped[0].max_iterations} iterations in {len(capped)} of its {len(inner)} applications, "
+                     f"with a relative residual up to {max(i.relative_residual for i in capped):.2g} "
+                     f"(target LSParams.inner_tolerance = {settings.inner_tolerance:.2g})")
+    return x, iterations, notes
+
+
+def _channel_weights(channel_std: np.ndarray, noise_level) -> np.ndarray:
+    """Each channel's first weight: 1 / its noise std, known from ``noise_level`` or taken as its std."""
+    return 1.0 / (noise_level * channel_std) if noise_level is not None else 1.0 / channel_std
+
+
+def _channel_passes(settings: LSParams, n_channels: int, noise_level) -> int:
+    """Solves that re-estimate each channel's noise: only stacked channels of unknown noise need more than one."""
+    return settings.channel_passes if (n_channels > 1 and noise_level is None) else 1
+
+
+def _weight(problem, regularisation, weights: np.ndarray, channel_std: np.ndarray,
+            settings: LSParams) -> tuple[float, dict, list[str]]:
+    """The weight lam on the solve's scale: the given one rescaled, or the criterion's search on ``problem``."""
+    if isinstance(regularisation, float):
+        return regularisation * float(weights[0] * channel_std[0]) ** 2, {}, []
+    lam, search, note = _search(problem, regularisation, settings.search_decades)
+    return lam, search, [note] if note else []
+
+
+def _noise(weighted_residual: np.ndarray, trace_h: float, weights: np.ndarray, noise_level) -> tuple[float, np.ndarray]:
+    """The noise variance s2 (weighted units) and each channel's noise std (its units) from a fit's residual.
+
+    s2 over the degrees of freedom the fit leaves (1 when ``noise_level`` gave the weights);
+    each channel's noise is its share of the residual, scaled to s2.
+    """
+    size, n_data = weighted_residual.size, weighted_residual.shape[1]
+    rss_c = np.sum(weighted_residual**2, axis=1)
+    rss = float(rss_c.sum())
+    s2 = rss / max(size - trace_h, 1.0)
+    if noise_level is not None:
+        s2 = 1.0  # the weights are the known noise
+    return s2, np.sqrt(s2 * (rss_c / n_data) / (rss / size)) / weights
+
+
+def _in_pass(notes: list[str], done: int, passes: int) -> list[str]:
+    """The messages of one channel pass, labelled by it when there are several."""
+    return notes if passes == 1 else [f"channel pass {done} of {passes}: {note}" for note in notes]
+
+
+def _result(x, variance, s2, lam, weights, channel_std, noise_std, iterations, search,
+            notes: list[str]) -> LeastSquaresResult:
+    """The result, its weight on the user's scale (the first channel divided by its own std)."""
+    std = np.sqrt(s2 * np.maximum(variance, 0.0))
+    reported = float(lam) / float(weights[0] * channel_std[0]) ** 2
+    stopped_short = tuple(dict.fromkeys(notes))
+    return LeastSquaresResult(x, std, reported, noise_std, noise_std / channel_std, iterations, not stopped_short,
+                              search, stopped_short)
+
+
+def _solve_dense(response: RecordResponse, residual: np.ndarray, channel_std: np.ndarray, Q: np.ndarray,
+                 rank_Q: int, *, regularisation, noise_level, settings: LSParams) -> LeastSquaresResult:
+    """The exact solve: G itself (N unit responses), factored; the weight's criteria on the same matrix."""
+    n = response.n_unknowns
+    weights = _channel_weights(channel_std, noise_level)
+    passes = _channel_passes(settings, residual.shape[0], noise_level)
+    notes = []
+    for done in range(1, passes + 1):
+        problem = DenseProblem(response, residual, weights, Q, rank_Q)
+        lam, search, found = _weight(problem, regularisation, weights, channel_std, settings)
+        notes += _in_pass(found, done, passes)
+        factor = problem.factor(lam)
+        x = factor.solve(problem.c)
+        weighted_residual = (weights[:, None] * residual) - (problem.G @ x).reshape(residual.shape)
+        s2, noise_std = _noise(weighted_residual, n - lam * factor.trace_Q_inverse(Q), weights, noise_level)
+        if done < passes:
+            weights = 1.0 / noise_std
+    return _result(x, factor.diag_inverse(), s2, lam, weights, channel_std, noise_std, 0, search, notes)
+
+
+def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.ndarray, Q: np.ndarray, *,
+              regularisation, noise_level, anchored: bool, end: str, settings: LSParams, seed,
+              search_skip: int) -> LeastSquaresResult:
+    """Conjugate gradients on the exact normal equations, the weight searched on the banded approximation."""
+    from ..seeding import as_generator
+
+    n, n_data = response.n_unknowns, residual.shape[1]
+    weights = _channel_weights(channel_std, noise_level)
+    passes = _channel_passes(settings, residual.shape[0], noise_level)
+    # the weight is searched where the record's kernels are tabled; at a varying speed the record is
+    # not stationary, and the preconditioner's one kernel is the middle's, nearest to most of it
+    table = response.phase_table(settings.kernel_length, settings.kernel_phases, pool_start=search_skip)
+    long_kernels = response.stationary_kernels(pool_start=n // 2 if response.model.layout.varies else 0)
+    notes = []
+    for done in range(1, passes + 1):
+        problem = search_problem(response, residual, weights, settings, anchored, end, table, search_skip)
+        lam, search, found = _weight(problem, regularisation, weights, channel_std, settings)
+        stationary = StationaryModel(long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
+                                     row_weight=response.row_weight)
+        stationary.set_weight(lam)
+        c = response.rmatvec((weights**2)[:, None] * residual)
+        x, iterations, capped = _pcg(response, c, weights, Q, lam, settings, stationary)
+        notes += _in_pass(found + capped, done, passes)
+        weighted_residual = weights[:, None] * (residual - response.matvec(x))
+        trace_h = problem.evaluate(lam)["trace_h"] * n / problem.n
+        s2, noise_std = _noise(weighted_residual, trace_h, weights, noise_level)
+        if done < passes:
+            weights = 1.0 / noise_std
+    if stationary.is_dense:
+        variance = stationary.variance()
+    else:
+        samples, info = stationary.posterior_samples(settings.posterior_samples, as_generator(seed), full_output=True)
+        variance = np.mean(samples**2, axis=0)
+        if info.capped:
+            notes.append(f"the posterior samples' solve (the stationary model's conjugate gradients) stopped at its "
+                         f"cap of {info.max_iterations} iterations with a relative residual up to "
+                         f"{info.relative_residual:.2g} (target {info.tolerance:.2g}): the standard deviations are "
+                         f"those of inexact draws")
+    return _result(x, variance, s2, lam, weights, channel_std, noise_std, iterations, search, notes)
 
 
 def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisation="ml", noise_level=None,
@@ -235,9 +410,14 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
         Source of the posterior samples (``"cg"``).
     search_skip : int
         Unknowns at the record's start left out of the weight's search (see :func:`search_problem`).
-    """
-    from ..seeding import as_generator
 
+    Warns
+    -----
+    ConvergenceWarning
+        Once for each stage that ended at its cap (conjugate gradients, the preconditioner's
+        or the posterior samples' solve, a weight search at its grid's edge), with the
+        message the result's ``stopped_short`` records.
+    """
     settings = settings or LSParams()
     regularisation = check_regularisation(regularisation)
     if solver not in LS_SOLVERS:
@@ -246,63 +426,16 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
         raise ValueError("regularisation 'discrepancy' needs the noise level (noise_level, a fraction of the "
                          "signal's std)")
     measured = np.atleast_2d(np.asarray(measured, dtype=float))
-    n_ch, n_data = measured.shape
-    n = response.n_unknowns
     residual = measured - response.offset()
     channel_std = measured.std(axis=1)
-    weights = 1.0 / (noise_level * channel_std) if noise_level is not None else 1.0 / channel_std
-    dx = response.model.layout.dx
-    Q, rank_Q = prior_precision(settings, n, dx, anchored, end)
-    if solver == "cg":
-        # the weight is searched where the record's kernels are tabled; at a varying speed the record is
-        # not stationary, and the preconditioner's one kernel is the middle's, nearest to most of it
-        table = response.phase_table(settings.kernel_length, settings.kernel_phases, pool_start=search_skip)
-        long_kernels = response.stationary_kernels(pool_start=n // 2 if response.model.layout.varies else 0)
-    passes = settings.channel_passes if (n_ch > 1 and noise_level is None) else 1
-    for done in range(1, passes + 1):
-        if solver == "dense":
-            problem = DenseProblem(response, residual, weights, Q, rank_Q)
-        else:
-            problem = search_problem(response, residual, weights, settings, anchored, end, table, search_skip)
-        if isinstance(regularisation, float):
-            lam, search = regularisation * float(weights[0] * channel_std[0]) ** 2, {}
-        else:
-            lam, search = _search(problem, regularisation, settings.search_decades)
-        if solver == "dense":
-            factor = problem.factor(lam)
-            x, iterations, converged = factor.solve(problem.c), 0, True
-            res = (weights[:, None] * residual) - (problem.G @ x).reshape(residual.shape)
-        else:
-            stationary = StationaryModel(long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
-                                         row_weight=response.row_weight)
-            stationary.set_weight(lam)
-            c = response.rmatvec((weights**2)[:, None] * residual)
-            x, iterations, converged = _pcg(response, c, weights, Q, lam, settings, stationary)
-            res = weights[:, None] * (residual - response.matvec(x))
-        rss_c = np.sum(res**2, axis=1)
-        rss = float(rss_c.sum())
-        # the noise variance (weighted units) from the residual, over the degrees of freedom the fit leaves
-        if solver == "dense":
-            trace_h = n - lam * factor.trace_Q_inverse(Q)
-        else:
-            trace_h = problem.evaluate(lam)["trace_h"] * n / problem.n
-        s2 = rss / max(residual.size - trace_h, 1.0)
-        if noise_level is not None:
-            s2 = 1.0  # the weights are the known noise
-        # each channel's own noise: its share of the residual, scaled to s2 (weighted units)
-        noise_std = np.sqrt(s2 * (rss_c / n_data) / (rss / residual.size)) / weights
-        if done < passes:
-            weights = 1.0 / noise_std
+    Q, rank_Q = prior_precision(settings, response.n_unknowns, response.model.layout.dx, anchored, end)
     if solver == "dense":
-        variance = factor.diag_inverse()
+        result = _solve_dense(response, residual, channel_std, Q, rank_Q, regularisation=regularisation,
+                              noise_level=noise_level, settings=settings)
     else:
-        if stationary.is_dense:
-            variance = stationary.variance()
-        else:
-            samples = stationary.posterior_samples(settings.posterior_samples, as_generator(seed))
-            variance = np.mean(samples**2, axis=0)
-    std = np.sqrt(s2 * np.maximum(variance, 0.0))
-    # the weight on the scale a user gives it: the first channel divided by its own std
-    reported = float(lam) / float(weights[0] * channel_std[0]) ** 2
-    return LeastSquaresResult(x, std, reported, noise_std, noise_std / channel_std, iterations, converged,
-                              search)
+        result = _solve_cg(response, residual, channel_std, Q, regularisation=regularisation,
+                           noise_level=noise_level, anchored=anchored, end=end, settings=settings, seed=seed,
+                           search_skip=search_skip)
+    for message in result.stopped_short:
+        warnings.warn(message, ConvergenceWarning, stacklevel=2)
+    return result

@@ -12,19 +12,23 @@ chooses least squares' weight, its weight held at the believed model's.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import optimize
 
+from ..errors import ConvergenceWarning
 from ..params import LSParams
 from .least_squares import search_problem
 from .uncertainty import PROPERTY_OWNER, check_properties, with_properties
 
-__all__ = ["PropertyEstimate", "estimate_properties", "Z_BOUND"]
+__all__ = ["PropertyEstimate", "estimate_properties", "Z_BOUND", "EVALUATIONS_PER_PROPERTY"]
 
 #: The search keeps each property within this many prior standard deviations of the belief.
 Z_BOUND = 4.0
+#: The optimiser's cap: this many evaluations of the criterion for each property estimated.
+EVALUATIONS_PER_PROPERTY = 40
 
 
 @dataclass
@@ -37,6 +41,9 @@ class PropertyEstimate:
     z: np.ndarray  #: the estimate in prior standard deviations, (p / p0 - 1) / u
     criterion: float  #: -2 log posterior (up to a constant) at the estimate
     evaluations: int
+    converged: bool = True  #: the optimiser reached its tolerances: True exactly when ``stopped_short`` is empty
+    #: the optimiser's message when it ended at its cap of evaluations (or otherwise short of its tolerances)
+    stopped_short: tuple[str, ...] = ()
 
 
 def estimate_properties(problem_for, vehicle, track, names, uncertainty: float, data_for, *, channels, ends: str,
@@ -58,6 +65,12 @@ def estimate_properties(problem_for, vehicle, track, names, uncertainty: float, 
     settings : LSParams
     weight : float
         Least squares' weight, on the scale of the channels divided by their std.
+
+    Warns
+    -----
+    ConvergenceWarning
+        When the optimiser ends at its cap of evaluations (:data:`EVALUATIONS_PER_PROPERTY`) or otherwise
+        short of its tolerances, with the message the result's ``stopped_short`` records.
     """
     names = check_properties(names)
     if not (uncertainty > 0 and math.isfinite(uncertainty)):
@@ -81,8 +94,34 @@ def estimate_properties(problem_for, vehicle, track, names, uncertainty: float, 
 
     d = len(names)
     start = np.zeros(d)
+    options = {"xtol": 1e-2, "ftol": 1e-4, "maxfev": EVALUATIONS_PER_PROPERTY * d}
+    iterates = []  # the criterion after each of the optimiser's iterations, to say how far it had got
+
+    def record(intermediate_result):
+        iterates.append(float(intermediate_result.fun))
+
     result = optimize.minimize(criterion, start, method="Powell", bounds=[(-Z_BOUND, Z_BOUND)] * d,
-                               options={"xtol": 1e-2, "ftol": 1e-4, "maxfev": 40 * d})
+                               options=options, callback=record)
     z = np.asarray(result.x, dtype=float)
+    stopped_short = () if result.success else (_stopped_message(result, options, iterates, d),)
+    for message in stopped_short:
+        warnings.warn(message, ConvergenceWarning, stacklevel=2)
     return PropertyEstimate(tuple(names), believed, believed * (1.0 + uncertainty * z), z, float(result.fun),
-                            count[0])
+                            count[0], not stopped_short, stopped_short)
+
+
+def _stopped_message(result, options: dict, iterates: list, d: int) -> str:
+    """What the optimiser's end short of its tolerances says: the cap, and its last iteration's gain."""
+    if len(iterates) >= 2:
+        before, after = iterates[-2], iterates[-1]
+        gain = 2.0 * (before - after) / max(abs(before) + abs(after), 1e-300)
+        progress = (f"its last complete iteration ({len(iterates)}) lowered the criterion by a relative {gain:.2g} "
+                    f"(target ftol = {options['ftol']:g})")
+    else:
+        progress = f"it completed {len(iterates)} iteration(s) (target ftol = {options['ftol']:g})"
+    if result.status == 1:
+        cap = (f"stopped at its maximum of {options['maxfev']} criterion evaluations "
+               f"({options['maxfev'] // d} per property)")
+    else:
+        cap = f"stopped short of its tolerances ({result.message})"
+    return f"the property estimate's optimiser (Powell) {cap}: {progress}"
