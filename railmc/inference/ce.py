@@ -62,9 +62,11 @@ def cross_entropy(model: VTIModel, acceleration: np.ndarray, first: int, last: i
     Notes
     -----
     A phase is ``converged`` when its largest sigma fell below ``ce.threshold_mm`` within
-    ``ce.max_iterations`` iterations, else capped. With the paper's threshold (1e-13 mm, below
-    what the elite's spread reaches in double precision within the cap) capped phases are the
-    normal end, not a failure: no warning is given, and the count is recorded instead.
+    ``ce.max_iterations`` iterations, else capped: it keeps the means of its last iteration.
+    With the paper's settings the elite's sigmas collapse in a few tens of iterations (20 m
+    of FRA class 4 at 3 % noise: all 48 phases within 17 to 37 of the 100 allowed); a smaller
+    cap or threshold caps phases, which is a choice, not a fault. So no warning is given for a
+    capped phase: the record holds each phase's ``converged`` and the count.
     """
     n_scans = acceleration.size
     estimate = np.zeros(n_scans)

@@ -43,6 +43,12 @@ criteria are evaluated on the :class:`~.approximations.SearchProblem` of the fir
 ``search_unknowns`` unknowns. The posterior standard deviations: exact with ``"dense"``;
 with ``"cg"`` the spread of ``posterior_samples`` draws from the stationary model's
 posterior (its error is that of the sample, about 1 / sqrt(2 n) relative).
+
+No stage stops short silently: conjugate gradients at ``max_iterations``, the stationary
+model's solves (the preconditioner's and the samples') at their cap, a weight search whose
+best weight is an end of its grid of decades (its optimum may lie beyond), a discrepancy
+principle that never crosses over that grid: each is named in the result's ``stopped_short``
+with its cap and how far it got, and warned of as :class:`~railmc.errors.ConvergenceWarning`.
 """
 from __future__ import annotations
 
