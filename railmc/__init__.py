@@ -52,7 +52,7 @@ __all__ = [
     # parameters
     "VehicleParams", "TrackParams", "ContactParams", "SimulationParams", "CEParams", "LSParams", "SpeedProfile",
     # errors
-    "RailmcError", "StudyError", "StoreError", "StoreLockedError", "DataFileError", "ConvergenceWarning",
+    "RailmcError", "StudyError", "StoreError", "StoreLockedError", "DataFileError",
     # model
     "vehicle_matrices", "track_matrices", "hertz_stiffness", "fra_psd", "fra_profile",
     # simulation
