@@ -19,7 +19,7 @@ _LAYERS = {
     },
     "errors": {
         "RailmcError": "errors", "StudyError": "errors", "StoreError": "errors",
-        "StoreLockedError": "errors", "DataFileError": "errors",
+        "StoreLockedError": "errors", "DataFileError": "errors", "ConvergenceWarning": "errors",
     },
     "model": {
         "vehicle_matrices": "model.vehicle", "track_matrices": "model.track",
