@@ -170,3 +170,30 @@ def test_simulate_warns_when_the_wheel_pulls_the_rail(tmp_path, capsys):
     assert main(["simulate", "--track-class", "1", "--length", "20", "--seed", "3", "--speed-kmh", "200"]) == 0
     out = capsys.readouterr().out
     assert "negative" in out and "pull the rail" in out
+
+
+def test_report_replaces_an_earlier_report_only_with_overwrite(small_store, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert main(["report", str(small_store), "--out", str(out)]) == 0  # other files: written beside them
+    assert (out / "report.md").exists() and (out / "notes.txt").read_text() == "mine"
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+    with monkeypatch.context() as m:  # the refusal comes before the store is read
+        m.setattr("railmc.reporting.report.as_results", lambda *a, **k: pytest.fail("the report was begun"))
+        assert main(["report", str(small_store), "--out", str(out)]) == 2
+    one_line_error(capsys, re.escape(str(out / "report.md")), "--overwrite")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    # a figure of an earlier report, alone: refused too, and nothing moved in
+    lone = tmp_path / "lone"
+    lone.mkdir()
+    (lone / "profiles.png").write_bytes(b"an older figure")
+    assert main(["report", str(small_store), "--out", str(lone)]) == 2
+    one_line_error(capsys, re.escape(str(lone / "profiles.png")), "--overwrite")
+    assert [p.name for p in lone.iterdir()] == ["profiles.png"]
+    assert (lone / "profiles.png").read_bytes() == b"an older figure"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    (out / "report.md").write_text("stale")
+    assert main(["report", str(small_store), "--out", str(out), "--overwrite"]) == 0
+    assert (out / "report.md").read_text() != "stale" and (out / "notes.txt").read_text() == "mine"

@@ -209,7 +209,7 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
     (tmp / "report.html").write_text(render_html(blocks, f"railmc report: study {name}"), encoding="utf-8")
 
 
-def write_report(store, out_dir, sensitivity=None, roundoff=None) -> Path:
+def write_report(store, out_dir, sensitivity=None, roundoff=None, *, overwrite: bool = True) -> Path:
     """Write the report of a study: figures (PNG and SVG), tables (CSV), report.md and report.html.
 
     Parameters
@@ -221,7 +221,7 @@ def write_report(store, out_dir, sensitivity=None, roundoff=None) -> Path:
         ``merge=True``: everything is written beside it first and moved into place only
         when complete, so a failure leaves nothing half-written; a missing or empty
         ``out_dir`` is replaced as a whole, an existing one receives the files (same-named
-        files replaced, others left).
+        files replaced when ``overwrite``, others left).
     sensitivity : path or xarray.Dataset, optional
         A sensitivity analysis (:mod:`railmc.sensitivity`) to draw. When None and ``store``
         is a path, ``<store stem>_sensitivity.zarr`` beside the store is used if it exists.
@@ -229,6 +229,10 @@ def write_report(store, out_dir, sensitivity=None, roundoff=None) -> Path:
         The study's round-off twin (:mod:`railmc.reporting.reproducibility`). When None and
         ``store`` is a path, ``<store stem>_roundoff.zarr`` beside the store is used if it
         exists.
+    overwrite : bool
+        Replace the files of the same names in an existing ``out_dir``. When False, such
+        files are refused (FileExistsError naming them): those every report writes
+        (:data:`REPORT_FILES`) before any work, the others before anything is moved in.
 
     Returns
     -------
@@ -239,12 +243,15 @@ def write_report(store, out_dir, sensitivity=None, roundoff=None) -> Path:
     railmc.store.StoreError
         ``store`` (or a given ``roundoff``) is not a railmc store, or one of another version.
     FileExistsError
-        ``out_dir`` exists and is not a directory (it is left untouched).
+        ``out_dir`` exists and is not a directory, or holds files of the report's names
+        and not ``overwrite`` (it is left untouched).
     """
     store_path = Path(store) if isinstance(store, (str, Path)) else None
     out_dir = Path(out_dir).resolve()
     if out_dir.exists() and not out_dir.is_dir():
         raise FileExistsError(f"{out_dir} exists and is not a directory")
+    if not overwrite:
+        _refuse_existing(out_dir, REPORT_FILES)
     every = as_results(store, all_methods=True)
     every = every.compute() if every.sizes.get("method", 1) > 1 else None
     ds = as_results(store)
@@ -265,4 +272,13 @@ def write_report(store, out_dir, sensitivity=None, roundoff=None) -> Path:
     ds = ds.compute()  # read the store once
     with atomic_output(out_dir, merge=True) as tmp:
         _build(ds, inputs, tmp)
+        if not overwrite:
+            _refuse_existing(out_dir, sorted(item.name for item in tmp.iterdir()))
     return out_dir / "report.md"
+
+
+def _refuse_existing(out_dir: Path, names) -> None:
+    existing = [str(out_dir / name) for name in names if (out_dir / name).exists()]
+    if existing:
+        raise FileExistsError(f"{', '.join(existing)} exist{'s' if len(existing) == 1 else ''}: replace "
+                              f"{'it' if len(existing) == 1 else 'them'} with --overwrite")

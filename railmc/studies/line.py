@@ -42,6 +42,7 @@ import xarray as xr
 
 from ..errors import StoreError
 from ..inference.estimate import SETTLING_LENGTH, infer, is_recording
+from ..inference.least_squares import check_regularisation
 from ..io import ZARR_FORMAT, atomic_output
 from ..params import ContactParams, LSParams, SimulationParams, TrackParams, VehicleParams
 from ..provenance import provenance
@@ -66,7 +67,8 @@ _SHORTEST_LAST = 0.5
 
 @dataclass(frozen=True)
 class LineSettings:
-    """How a line is cut and inferred: segment length, overlap and settling (m), the model and the seed."""
+    """How a line is cut and inferred: segment length, overlap and settling (m), the model, the seed and the
+    regularisation of least squares."""
 
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     track: TrackParams = field(default_factory=TrackParams)
@@ -77,6 +79,8 @@ class LineSettings:
     overlap: float | None = None
     settling: float = SETTLING_LENGTH
     seed: int = 0
+    #: how least squares chooses each segment's prior weight (see railmc.infer), or the weight
+    regularisation: str | float = "ml"
 
     def __post_init__(self):
         for name in ("segment_length", "settling"):
@@ -102,11 +106,16 @@ class LineSettings:
         resolve_params(self.vehicle, self.track, self.contact, self.sim)
         if not isinstance(self.ls, LSParams):
             raise TypeError(f"ls must be an LSParams, got {type(self.ls).__name__}")
+        object.__setattr__(self, "regularisation", check_regularisation(self.regularisation))
+        if self.regularisation == "discrepancy":
+            raise ValueError("regularisation 'discrepancy' needs a known noise level, which a recording does not "
+                             "give: choose 'ml', 'gcv' or a number")
 
     def to_attrs(self) -> dict:
         return {**params_attrs(self.vehicle, self.track, self.contact, self.sim), "ls": json.dumps(self.ls.to_dict()),
                 "segment_length": float(self.segment_length), "overlap": float(self.overlap),
-                "settling_length": float(self.settling), "seed": int(self.seed)}
+                "settling_length": float(self.settling), "seed": int(self.seed),
+                "regularisation": self.regularisation}
 
 
 @dataclass(frozen=True)
@@ -182,6 +191,7 @@ def infer_segment(recording: xr.Dataset, settings: LineSettings, plan: SegmentPl
         warnings.simplefilter("ignore", category=RuntimeWarning)
         result = infer(part, method="least_squares", vehicle=settings.vehicle, track=settings.track,
                        contact=settings.contact, sim=settings.sim, ls=settings.ls, settling=settings.settling,
+                       regularisation=settings.regularisation,
                        seed=child_seed(settings.seed, 7000 + int(k)))
     return {"status": "ok", "error": "", "profile": result["inferred_profile"].values,
             "profile_std": result["inferred_profile_std"].values,

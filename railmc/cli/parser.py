@@ -1,0 +1,40 @@
+"""The ``railmc`` parser and its entry point."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import infer, line, simulate, study
+from .common import EXIT_INTERRUPTED, EXIT_USAGE, Interrupted, Parser, UsageError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
+    parser = Parser(prog="railmc", description="The railmc command line: one sub-command a job.")
+    parser.add_argument("--version", action="version", version=f"railmc {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    simulate.add_parser(sub)
+    infer.add_parser(sub)
+    line.add_survey_parser(sub)
+    study.add_parsers(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a usage error already printed on one line
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    try:
+        return args.func(args)
+    except (UsageError, FileNotFoundError) as exc:
+        print(f"railmc {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except Interrupted as exc:
+        print(f"railmc {args.command}: {exc}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except KeyboardInterrupt:
+        print(f"railmc {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED

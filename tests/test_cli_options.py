@@ -1,0 +1,278 @@
+"""Every option of every sub-command either reaches the work or is refused (exit 2, one line naming it).
+
+The options are walked from ``build_parser()``'s sub-parsers, so a new one cannot escape: it
+needs a value in :data:`VALUES` (or is a switch or a choice) and every sub-command a branch in
+:data:`BRANCHES`. The jobs (``simulate``, ``infer``, ``infer_line``, ``run_study``,
+``write_report``, ``write_survey``, ...) are replaced by fakes that record their arguments; an
+option reaches the work when the recorded calls differ from those of the same command without it.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import railmc.inference
+import railmc.inference.measurement
+import railmc.io
+import railmc.model.irregularity
+import railmc.recording
+import railmc.reporting.report
+import railmc.reporting.survey
+import railmc.simulation
+import railmc.studies.line
+import railmc.studies.line_study
+import railmc.studies.runner
+import railmc.studies.sensitivity
+from railmc.cli import EXIT_USAGE, build_parser, main
+from railmc.params import ContactParams, SimulationParams, TrackParams, VehicleParams
+from railmc.studies.line import LineRun
+from railmc.studies.runner import StudyRun
+
+REPO = Path(__file__).resolve().parents[1]
+ADDRESS = "tcp://127.0.0.1:1"
+
+#: A non-default value of each option that takes one (switches and choices are found by themselves).
+VALUES = {
+    "track_class": "5", "length": "30", "seed": "7", "speed_kmh": "120", "noise": "0.05", "out": "{tmp}/other",
+    "uncertainty": "0.1", "properties": "kpw", "evaluator": "brute", "channels": "bogie_acceleration,body_acceleration",
+    "ends": "known", "regularisation": "gcv", "vehicle": "{tmp}/vehicle.toml", "track": "{tmp}/track.toml",
+    "time_column": "t", "acceleration_column": "acc", "speed_column": "v", "position_column": "pos",
+    "acceleration_units": "g", "spacing": "0.5", "segment_length": "300", "overlap": "150", "settling": "40",
+    "scheduler": ADDRESS, "workers": "2", "connect_timeout": "3", "store": "{tmp}/other.zarr",
+    "limits": "{tmp}/limits.toml", "line_speed_kmh": "140", "perturb_measurement": "1e-12",
+    "sensitivity": "{tmp}/sens.zarr", "roundoff": "{tmp}/twin.zarr",
+}
+#: Options that act only beside another: given to the command with and without the option.
+CONTEXT = {"evaluator": ["--method", "ce"], "connect_timeout": ["--scheduler", ADDRESS]}
+#: An output's suffix by branch, for --out.
+OUT_SUFFIX = {"simulate": ".nc", "infer simulation": ".nc", "infer recording": ".zarr", "run study": ".zarr",
+              "run line study": ".zarr", "sensitivity": ".zarr"}
+#: The branches of each sub-command: its arguments before any option.
+BRANCHES = {
+    "simulate": ("simulate", []),
+    "infer simulation": ("infer", ["{tmp}/sim.nc", "--out", "{tmp}/inferred.nc"]),
+    "infer recording": ("infer", ["{tmp}/rec.csv", "--out", "{tmp}/line.zarr"]),
+    "survey": ("survey", ["{tmp}/rec.csv", "--out", "{tmp}/survey"]),
+    "run study": ("run", [str(REPO / "studies" / "quick.toml")]),
+    "run line study": ("run", [str(REPO / "studies" / "line.toml")]),
+    "sensitivity": ("sensitivity", [str(REPO / "studies" / "quick.toml")]),
+    "report study": ("report", ["{tmp}/study.zarr", "--out", "{tmp}/report"]),
+    "report line": ("report", ["{tmp}/line_store.zarr", "--out", "{tmp}/report"]),
+    "reproduce": ("reproduce", [str(REPO / "studies" / "quick.toml")]),
+}
+
+
+def subparsers() -> dict[str, argparse.ArgumentParser]:
+    action = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
+
+
+def options_of(command: str) -> list[argparse.Action]:
+    return [a for a in subparsers()[command]._actions
+            if a.option_strings and not isinstance(a, (argparse._HelpAction, argparse._VersionAction))]
+
+
+def argv_for(branch: str, action: argparse.Action) -> list[str]:
+    """The option with a value other than its default."""
+    flag = action.option_strings[0]
+    if isinstance(action, argparse._StoreTrueAction):
+        return [flag]
+    if action.dest in VALUES:
+        value = VALUES[action.dest]
+        if action.dest == "out" and branch in OUT_SUFFIX:
+            value += OUT_SUFFIX[branch]
+        return [flag, value]
+    if action.choices:
+        return [flag, next(str(c) for c in action.choices if c != action.default)]
+    raise AssertionError(f"{flag}: give it a non-default value in VALUES")
+
+
+CASES = [(branch, action.dest) for branch, (command, _) in BRANCHES.items() for action in options_of(command)]
+
+
+def test_every_sub_command_has_a_branch_and_every_option_a_value():
+    assert set(subparsers()) == {command for command, _ in BRANCHES.values()}
+    for branch, (command, _) in BRANCHES.items():
+        for action in options_of(command):
+            assert argv_for(branch, action)
+
+
+def _normalise(value):
+    if isinstance(value, xr.Dataset):
+        return ("Dataset", dict(value.sizes), sorted((k, repr(v)) for k, v in value.attrs.items()),
+                sorted(value.data_vars))
+    if isinstance(value, dict):
+        return {k: _normalise(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_normalise(v) for v in value]
+    if callable(value) and not isinstance(value, type):
+        return "<callable>"
+    return repr(value)
+
+
+def _sim_dataset() -> xr.Dataset:
+    n = 20
+    attrs = railmc.simulation.params_attrs(VehicleParams(), TrackParams(), ContactParams(), SimulationParams())
+    return xr.Dataset({"bogie_acceleration": ("scan", np.linspace(-1.0, 1.0, n)),
+                       "contact_force": (("scan", "wheel"), np.full((n, 4), 8e4)),
+                       "profile": ("scan", np.zeros(n))},
+                      coords={"scan": np.arange(n), "x": ("scan", np.linspace(0.0, 10.0, n))},
+                      attrs={**attrs, "contact_tension_scans": 0, "min_contact_force": 8e4})
+
+
+def _result() -> xr.Dataset:
+    return xr.Dataset({"inferred_profile_std": ("scan", np.full(10, 1e-4)), "regularisation_weight": 1.0,
+                       "noise_level_estimate": ("channel", [0.03]), "phase_iterations": ("phase", [3, 4]),
+                       "phase_converged": ("phase", [True, False])},
+                      attrs={"first_profile_scan": 0, "last_profile_scan": 9, "channels": "bogie_acceleration",
+                             "ends": "open", "regularisation": "ml", "wall_time": 0.1, "evaluator": "superposition"})
+
+
+def _sensitivity() -> xr.Dataset:
+    return xr.Dataset({"oat_rank": ("property", [1]), "owner": ("property", ["vehicle"]),
+                       "oat_rms_difference": ("property", [0.1]), "oat_elasticity": ("property", [0.2]),
+                       "sobol_S1": ("sobol_property", [0.5]), "sobol_S1_conf": ("sobol_property", [0.1]),
+                       "sobol_ST": ("sobol_property", [0.6]), "sobol_ST_conf": ("sobol_property", [0.1])},
+                      coords={"property": ["kpw"], "sobol_property": ["kpw"]},
+                      attrs={"step": 0.1, "level": 0.1, "n_samples": 8})
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("options")
+    _sim_dataset().to_netcdf(tmp / "sim.nc", engine="netcdf4")
+    (tmp / "rec.csv").write_text("time,acceleration,speed\n0,0,40\n")
+    (tmp / "vehicle.toml").write_text("mw = 1900.0\n")
+    (tmp / "track.toml").write_text("mu_r = 61.0\n")
+    shutil.copy(REPO / "railmc" / "data" / "track_quality_limits.toml", tmp / "limits.toml")
+    xr.Dataset(attrs={"line_store_version": 1}).to_zarr(tmp / "line_store.zarr", consolidated=False)
+    return tmp
+
+
+@pytest.fixture
+def work(monkeypatch, files):
+    """The jobs replaced by fakes; returns the list of recorded calls."""
+    calls = []
+    elsewhere = files / "elsewhere"  # the fakes' outputs, away from the outputs the commands check
+    elsewhere.mkdir(exist_ok=True)
+
+    def fake(name, result=None):
+        def job(*args, **kwargs):
+            calls.append((name, _normalise(list(args)), _normalise(kwargs)))
+            return result(*args, **kwargs) if callable(result) else result
+        return job
+
+    def segments_csv(*args, **kwargs):
+        path = elsewhere / "segments.csv"
+        path.write_text("segment_start,segment_end,limit_class\n0,200,ok\n200,400,alert\n")
+        return {"segments": path}
+
+    line_store = xr.Dataset({"status": ("segment", ["ok"]), "wall_time": ("segment", [1.0])},
+                            coords={"x": ("scan", [0.0, 600.0])},
+                            attrs={"segment_length": 600.0, "overlap": 120.0, "settling_length": 60.0})
+    real_perturb = railmc.inference.perturb
+    patches = {
+        (railmc.simulation, "simulate"): fake("simulate", lambda *a, **k: _sim_dataset()),
+        (railmc.model.irregularity, "fra_profile"): fake("fra_profile", "profile"),
+        (railmc.inference.measurement, "add_noise"): fake("add_noise", lambda ds, **k: ds),
+        (railmc.inference, "add_noise"): fake("add_noise", lambda ds, **k: ds),
+        (railmc.inference, "perturb"): fake("perturb", real_perturb),
+        (railmc.inference, "infer"): fake("infer", lambda *a, **k: _result()),
+        (railmc.io, "read_dataset"): fake("read_dataset", lambda *a, **k: _sim_dataset()),
+        (railmc.io, "write_dataset"): fake("write_dataset"),
+        (railmc.recording, "write_recording"): fake("write_recording"),
+        (railmc.recording, "read_recording"): fake(
+            "read_recording", lambda *a, **k: xr.Dataset(coords={"scan": np.arange(5)}, attrs={"scan_spacing": 0.3})),
+        (railmc.studies.line, "infer_line"): fake("infer_line", lambda recording, out, **k: LineRun(path=out)),
+        (railmc.studies.line, "open_line"): fake("open_line", line_store),
+        (railmc.studies.line, "line_profile"): fake("line_profile", "line"),
+        (railmc.reporting.survey, "write_survey"): fake("write_survey", segments_csv),
+        (railmc.studies.line_study, "run_line_study"): fake("run_line_study",
+                                                            lambda study, **k: LineRun(path=Path(study.output))),
+        (railmc.studies.runner, "run_study"): fake("run_study", lambda study, out=None, **k: StudyRun(path=out)),
+        (railmc.studies.runner, "describe"): fake("describe", "described"),
+        (railmc.studies.sensitivity, "run_sensitivity"): fake("run_sensitivity", "sensitivity.zarr"),
+        (railmc.studies.sensitivity, "open_sensitivity"): fake("open_sensitivity", lambda *a: _sensitivity()),
+        (railmc.reporting.report, "write_report"): fake("write_report",
+                                                        lambda store, out, **k: Path(out) / "report.md"),
+    }
+    for (module, name), replacement in patches.items():
+        monkeypatch.setattr(module, name, replacement)
+    return calls
+
+
+def _run(argv, work, capsys):
+    work.clear()
+    capsys.readouterr()
+    code = main(argv)
+    return code, list(work), capsys.readouterr().err
+
+
+@pytest.mark.parametrize("branch,dest", CASES, ids=[f"{b}:{d}" for b, d in CASES])
+def test_an_option_reaches_the_work_or_is_refused(branch, dest, files, work, capsys):
+    command, base = BRANCHES[branch]
+    base = [command, *(a.format(tmp=files) for a in base)]
+    action = next(a for a in options_of(command) if a.dest == dest)
+    option = [a.format(tmp=files) for a in argv_for(branch, action)]
+    context = CONTEXT.get(dest, [])
+    code, baseline, err = _run(base + context, work, capsys)
+    if code == EXIT_USAGE:  # the context itself is refused here: the option alone
+        context = []
+        code, baseline, err = _run(base, work, capsys)
+    assert code in (0, 1), f"{branch}: the command without {option[0]} fails: {err}"
+    assert baseline, f"{branch}: no job called"
+    code, calls, err = _run(base + context + option, work, capsys)
+    if code == EXIT_USAGE:
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and "Traceback" not in err, err
+        assert re.search(re.escape(option[0]), lines[0]), lines[0]
+        assert calls == [], f"{option[0]} refused after the work started: {calls}"
+    else:
+        assert code in (0, 1), err
+        assert calls != baseline, f"{branch}: {' '.join(option)} is accepted and ignored"
+
+
+def test_a_recording_takes_the_regularisation_and_refuses_a_simulation_s_options(files, work, capsys):
+    rec, line = str(files / "rec.csv"), str(files / "line.zarr")
+    assert main(["infer", rec, "--out", line, "--regularisation", "1e-3"]) == 0
+    settings = railmc.studies.line.LineSettings(regularisation=1e-3)
+    assert [c for c in work if c[0] == "infer_line"][0][2]["settings"] == repr(settings)
+    for argv, pattern in ((["--noise", "0.03"], "--noise.*simulation"), (["--method", "ce"], "least squares"),
+                          (["--ends", "known"], "--ends.*open"), (["--regularisation", "discrepancy"], "noise level"),
+                          (["--channels", "body_acceleration"], "one channel")):
+        capsys.readouterr()
+        assert main(["infer", rec, "--out", line, *argv]) == EXIT_USAGE
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and re.search(pattern, lines[0]), lines
+
+
+def test_reproduce_replaces_its_report(files, work):
+    assert main(["reproduce", str(REPO / "studies" / "quick.toml")]) == 0
+    reports = [c for c in work if c[0] == "write_report"]
+    assert len(reports) == 1 and reports[0][2]["overwrite"] == "True"
+
+
+def test_the_survey_prints_the_limits_segment_length(files, work, capsys):
+    limits = files / "limits_100.toml"
+    limits.write_text((files / "limits.toml").read_text().replace("std_segment_length_m = 200.0",
+                                                                    "std_segment_length_m = 100.0"))
+    capsys.readouterr()
+    assert main(["report", str(files / "line_store.zarr"), "--out", str(files / "r100"), "--limits", str(limits),
+                 "--line-speed-kmh", "140"]) == 0
+    assert "2 of 100 m" in capsys.readouterr().out
+    assert main(["report", str(files / "line_store.zarr"), "--out", str(files / "r200")]) == 0
+    assert "2 of 200 m" in capsys.readouterr().out
+
+
+def test_line_settings_of_another_regularisation_are_another_fingerprint():
+    a, b = railmc.studies.line.LineSettings(), railmc.studies.line.LineSettings(regularisation="gcv")
+    assert a.to_attrs() != b.to_attrs() and dataclasses.replace(b, regularisation="ml") == a
+    with pytest.raises(ValueError, match="regularisation"):
+        railmc.studies.line.LineSettings(regularisation="magic")
