@@ -47,10 +47,11 @@ VALUES = {
     "acceleration_units": "g", "spacing": "0.5", "segment_length": "300", "overlap": "150", "settling": "40",
     "scheduler": ADDRESS, "workers": "2", "connect_timeout": "3", "store": "{tmp}/other.zarr",
     "limits": "{tmp}/limits.toml", "line_speed_kmh": "140", "perturb_measurement": "1e-12",
-    "sensitivity": "{tmp}/sens.zarr", "roundoff": "{tmp}/twin.zarr",
+    "sensitivity": "{tmp}/sens.zarr", "roundoff": "{tmp}/twin.zarr", "noise_level": "0.05", "solver": "dense",
+    "band": "2,40",
 }
 #: Options that act only beside another: given to the command with and without the option.
-CONTEXT = {"evaluator": ["--method", "ce"], "connect_timeout": ["--scheduler", ADDRESS]}
+CONTEXT = {"evaluator": ["--method", "ce"], "band": ["--method", "double_integration"], "connect_timeout": ["--scheduler", ADDRESS]}
 #: An output's suffix by branch, for --out.
 OUT_SUFFIX = {"simulate": ".nc", "infer simulation": ".nc", "infer recording": ".zarr", "run study": ".zarr",
               "run line study": ".zarr", "sensitivity": ".zarr"}

@@ -1,71 +1,59 @@
-"""The inference methods' options of ``railmc infer``: one table, the flags declared and checked from it."""
+"""The inference methods' options of ``railmc infer``, generated from their one declaration.
+
+Each method declares its options once, in its parameter class
+(:func:`railmc.params.option_declarations`); every declared option with a command-line help
+becomes a flag here, read by the option's own parser and checked by its own check, so the
+command line accepts and refuses what :func:`railmc.infer` and study files do.
+"""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+#: What a recording's inference allows of an option (it is least squares from the one leading-bogie
+#: channel with open ends): the one value, and why. Other options a recording takes are in
+#: RECORDING_TAKES; any other given option is refused.
+RECORDING_VALUES = {
+    "channels": (["bogie_acceleration"], "a recording holds the one channel bogie_acceleration"),
+    "ends": ("open", "a recording's ends are open: nothing is known beyond it"),
+}
+#: Options passed to every segment of a recording's inference (railmc.LineSettings takes them).
+RECORDING_TAKES = ("regularisation",)
 
 
-def _channel_list(text: str) -> list[str]:
-    return [c.strip() for c in text.split(",") if c.strip()]
+def flag_options():
+    """The declared options that are flags of ``railmc infer``, in the order of :data:`railmc.params.METHODS`."""
+    from ..params import option_declarations
 
-
-def _regularisation(text: str):
-    try:
-        return float(text)
-    except ValueError:
-        return text
-
-
-@dataclass(frozen=True)
-class MethodOption:
-    """A flag of one or more methods: its ``infer`` keyword, how its text is read, and what a recording allows."""
-
-    name: str  #: the keyword of railmc.infer, and the flag's dest
-    methods: tuple[str, ...]  #: the methods that take it
-    help: str
-    parse: object = str  #: text -> value
-    choices: tuple | None = None
-    #: for a recording: None (any value), or the one value a recording's inference has and why
-    recording: tuple | None = field(default=None)
-
-    @property
-    def flag(self) -> str:
-        return "--" + self.name.replace("_", "-")
-
-
-def method_option_table() -> tuple[MethodOption, ...]:
-    from ..params import ENDS, EVALUATORS
-
-    return (
-        MethodOption("evaluator", ("ce",), "ce: how the CE evaluates its candidates (default superposition)",
-                     choices=EVALUATORS),
-        MethodOption("channels", ("least_squares",),
-                     "least_squares: comma-separated channels to stack (default bogie_acceleration)",
-                     parse=_channel_list,
-                     recording=(["bogie_acceleration"], "a recording holds the one channel bogie_acceleration")),
-        MethodOption("ends", ("least_squares",),
-                     "least_squares: 'open' (default) or 'known' (the flat lead-out as known: optimistic)",
-                     choices=ENDS, recording=("open", "a recording's ends are open: nothing is known beyond it")),
-        MethodOption("regularisation", ("least_squares",),
-                     "least_squares: ml (default), gcv, discrepancy, or a number", parse=_regularisation),
-    )
+    return tuple(o for o in option_declarations() if o.help)
 
 
 def add_method_options(p) -> None:
-    for option in method_option_table():
-        p.add_argument(option.flag, dest=option.name, default=None, choices=option.choices, help=option.help)
+    """Add one flag per declared option (``--regularisation``, ``--evaluator``, ...) to ``p``."""
+    for option in flag_options():
+        p.add_argument(option.flag, dest=option.name, default=None, choices=option.choices if option.parser is None
+                       else None, help=option.help)
 
 
 def method_options(args, method: str, *, recording: bool = False) -> dict:
     """The method options given, as ``infer`` keywords; refuse those ``method`` (or a recording) does not take."""
     from .common import UsageError
 
-    options = {o.name: o.parse(getattr(args, o.name)) for o in method_option_table()
-               if getattr(args, o.name) is not None}
-    wrong = [o.flag for o in method_option_table() if o.name in options and method not in o.methods]
+    given = [o for o in flag_options() if getattr(args, o.name, None) is not None]
+    wrong = [o.flag for o in given if o.method != method]
     if wrong:
         raise UsageError(f"{', '.join(wrong)} not taken by --method {method}")
+    options = {}
+    for o in given:
+        text = getattr(args, o.name)
+        try:
+            options[o.name] = o.parse(text) if o.parser is not None else o.check(text)
+        except (TypeError, ValueError) as exc:
+            raise UsageError(f"{o.flag} {text}: {exc}") from None
     if recording:
-        for o in method_option_table():
-            if o.recording is not None and o.name in options and options[o.name] != o.recording[0]:
-                raise UsageError(f"{o.flag} {getattr(args, o.name)}: {o.recording[1]}")
+        for name, value in options.items():
+            flag = "--" + name.replace("_", "-")
+            if name in RECORDING_VALUES:
+                if value != RECORDING_VALUES[name][0]:
+                    raise UsageError(f"{flag} {getattr(args, name)}: {RECORDING_VALUES[name][1]}")
+            elif name not in RECORDING_TAKES:
+                raise UsageError(f"{flag} is not taken for a recording: its segments are inferred by least squares "
+                                 f"with the options {', '.join('--' + n for n in RECORDING_TAKES)}")
     return options
