@@ -29,14 +29,16 @@ _LAYERS = {
         "simulate": "simulation",
     },
     "recordings": {
-        "read_recording": "recording", "write_recording": "recording",
+        "read_recording": "recording.read", "write_recording": "recording.write",
     },
     "inference": {
         "infer": "inference.entry", "add_noise": "inference.measurement", "perturb": "inference.uncertainty",
         "ssd_error": "inference.metrics", "profile_errors": "inference.metrics",
-        "track_quality": "inference.quality", "quality_limits": "inference.quality",
-        "limit_class": "inference.quality", "QualityLimits": "inference.quality",
         "double_integration": "inference.double_integration",
+    },
+    "quality": {
+        "track_quality": "quality.profile", "quality_limits": "quality.limits",
+        "limit_class": "quality.limits", "QualityLimits": "quality.limits",
     },
     "studies": {
         "load_study": "studies.spec", "run_study": "studies.runner", "open_results": "studies.store",

@@ -1,34 +1,66 @@
-"""Type stubs of railmc's lazily imported public names (see ``__init__.py``)."""
+"""Type stubs of railmc's lazily imported public names (see ``__init__.py``): its ``_LAYERS``, layer by layer."""
 from __future__ import annotations
 
 # parameters
-from .params import VehicleParams, TrackParams, ContactParams, SimulationParams, CEParams, LSParams, SpeedProfile
+from .params import (
+    VehicleParams as VehicleParams,
+    TrackParams as TrackParams,
+    ContactParams as ContactParams,
+    SimulationParams as SimulationParams,
+    CEParams as CEParams,
+    LSParams as LSParams,
+    SpeedProfile as SpeedProfile,
+)
 # errors
-from .errors import RailmcError, StudyError, StoreError, StoreLockedError, DataFileError, ConvergenceWarning
+from .errors import (
+    RailmcError as RailmcError,
+    StudyError as StudyError,
+    StoreError as StoreError,
+    StoreLockedError as StoreLockedError,
+    DataFileError as DataFileError,
+    ConvergenceWarning as ConvergenceWarning,
+)
 # model
-from .model.vehicle import vehicle_matrices
-from .model.track import track_matrices
-from .model.contact import hertz_stiffness
-from .model.irregularity import fra_psd, fra_profile
+from .model.vehicle import vehicle_matrices as vehicle_matrices
+from .model.track import track_matrices as track_matrices
+from .model.contact import hertz_stiffness as hertz_stiffness
+from .model.irregularity import (
+    fra_psd as fra_psd,
+    fra_profile as fra_profile,
+)
 # simulation
-from .simulation import simulate
+from .simulation import simulate as simulate
 # recordings
-from .recording import read_recording, write_recording
+from .recording.read import read_recording as read_recording
+from .recording.write import write_recording as write_recording
 # inference
-from .inference.entry import infer
-from .inference.measurement import add_noise
-from .inference.uncertainty import perturb
-from .inference.metrics import ssd_error, profile_errors
-from .inference.quality import track_quality, quality_limits, limit_class, QualityLimits
-from .inference.double_integration import double_integration
+from .inference.entry import infer as infer
+from .inference.measurement import add_noise as add_noise
+from .inference.uncertainty import perturb as perturb
+from .inference.metrics import (
+    ssd_error as ssd_error,
+    profile_errors as profile_errors,
+)
+from .inference.double_integration import double_integration as double_integration
+# quality
+from .quality.profile import track_quality as track_quality
+from .quality.limits import (
+    quality_limits as quality_limits,
+    limit_class as limit_class,
+    QualityLimits as QualityLimits,
+)
 # studies
-from .studies.spec import load_study
-from .studies.runner import run_study
-from .studies.store import open_results
-from .studies.line import infer_line, line_profile, LineSettings
+from .studies.spec import load_study as load_study
+from .studies.runner import run_study as run_study
+from .studies.store import open_results as open_results
+from .studies.line import (
+    infer_line as infer_line,
+    line_profile as line_profile,
+    LineSettings as LineSettings,
+)
 # reporting
-from .reporting.report import write_report
-from .reporting.survey_report import write_survey
+from .reporting.report import write_report as write_report
+from .reporting.survey_report import write_survey as write_survey
 
 __version__: str
 __all__: list[str]

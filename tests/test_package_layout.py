@@ -113,7 +113,7 @@ def test_the_stub_declares_exactly_the_public_names():
         assert getattr(import_module(module), name) is getattr(railmc, name), f"{name} of {module}"
 
 
-def test_inference_does_not_import_the_simulation():
+def test_inference_does_not_import_the_simulation_nor_the_recordings():
     for path in (PACKAGE / "inference").rglob("*.py"):
         me = module_name(path)
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
@@ -125,3 +125,5 @@ def test_inference_does_not_import_the_simulation():
             else:
                 continue
             assert "railmc.simulation" not in names, f"{path.name} imports railmc.simulation"
+            assert not any(n == "railmc.recording" or n.startswith("railmc.recording.") for n in names), (
+                f"{path.name} imports railmc.recording")
