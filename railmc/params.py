@@ -101,7 +101,7 @@ class SpeedProfile:
             raise ValueError(f"SpeedProfile.speed must be > 0 m/s everywhere, got a minimum of {min(self.speed)!r}")
 
     @classmethod
-    def from_kmh(cls, over: str, at, speed_kmh) -> "SpeedProfile":
+    def from_kmh(cls, over: str, at, speed_kmh) -> SpeedProfile:
         """Build with the speeds given in km/h."""
         return cls(over, tuple(at), tuple(float(v) / 3.6 for v in speed_kmh))
 
@@ -331,7 +331,7 @@ class SimulationParams(_Params):
     ``"full"`` or None meshes the whole track (the model specification's literal layout).
     """
 
-    speed: "float | SpeedProfile" = _param(150.0 / 3.6, "m/s", "vehicle speed: a constant, or a SpeedProfile over time "
+    speed: float | SpeedProfile = _param(150.0 / 3.6, "m/s", "vehicle speed: a constant, or a SpeedProfile over time "
                                            "or position", speed_profile=True, **_NONNEG)
     dt: float = _param(0.002, "s", "time step = scan interval", **_POS)
     theta: float = _param(1.420815, "-", "Wilson-theta factor", low=THETA_STABLE)
@@ -347,7 +347,7 @@ class SimulationParams(_Params):
                                               "track)", optional=True, keywords=("auto", "full"), **_POS)
 
     @classmethod
-    def from_kmh(cls, speed_kmh: float, **kwargs: Any) -> "SimulationParams":
+    def from_kmh(cls, speed_kmh: float, **kwargs: Any) -> SimulationParams:
         """Build with the speed given in km/h."""
         if isinstance(speed_kmh, bool) or not isinstance(speed_kmh, numbers.Real) or not (
                 math.isfinite(speed_kmh) and speed_kmh >= 0):

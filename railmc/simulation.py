@@ -197,8 +197,9 @@ def simulation_dataset(run: PreparedRun, acc, force, method: str) -> xr.Dataset:
             **channels,
             "profile": ("scan", under_lead, {"units": "m", "long_name": "rail elevation under the leading wheel"}),
             "speed": ("scan", speed, {"units": "m s-1", "long_name": "vehicle speed"}),
-            "contact_force": (("scan", "wheel"), force, {"units": "N", "long_name": "wheel-rail contact force (compression positive)",
-                                                          "computed_as": CONTACT_FORCE_READING}),
+            "contact_force": (("scan", "wheel"), force,
+                              {"units": "N", "long_name": "wheel-rail contact force (compression positive)",
+                               "computed_as": CONTACT_FORCE_READING}),
             "contact_loss": ("wheel", out_of_contact, {"units": "1", "long_name": "fraction of scans out of contact"}),
         },
         coords={
@@ -206,7 +207,8 @@ def simulation_dataset(run: PreparedRun, acc, force, method: str) -> xr.Dataset:
             "x": ("scan", run.scan_x, {"units": "m", "long_name": "leading wheel position"}),
             "time": ("scan", times, {"units": "s", "long_name": "time"}),
             "wheel": ("wheel", np.arange(1, 5)),
-            "wheel_offset": ("wheel", np.asarray(lay.wheel_offsets), {"units": "m", "long_name": "distance behind the leading wheel"}),
+            "wheel_offset": ("wheel", np.asarray(lay.wheel_offsets),
+                             {"units": "m", "long_name": "distance behind the leading wheel"}),
         },
         attrs={
             **params_attrs(model.vehicle, model.track, model.contact, model.sim),

@@ -62,7 +62,8 @@ def profile_errors(inferred, actual) -> xr.Dataset:
     the chord lies on the section) and ``sub_metre_error_std`` (mm, standard deviation of
     the error high-passed at 1 m wavelength, down to the Nyquist wavelength; NaN when the
     spacing is 0.5 m or more) and ``long_wave_error_std`` (mm, the error band-passed from
-    25 m to the section's own length: the long waves of a section too short for D2). These are NaN when the section is not uniformly spaced
+    25 m to the section's own length: the long waves of a section too short for D2). These are NaN when the section
+    is not uniformly spaced
     (an inferred profile with NaN inside it) or ``actual`` is not finite on it.
     """
     inf, act, x = _section(inferred, actual)

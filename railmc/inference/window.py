@@ -60,7 +60,7 @@ class WindowSimulator:
         self.history = int(math.ceil(lay.wheel_offsets[-1] / lay.dx)) + 3 if lay.dx > 0 else 0
 
     @classmethod
-    def from_static(cls, model: VTIModel, estimate: np.ndarray, lag: int = 0) -> "WindowSimulator":
+    def from_static(cls, model: VTIModel, estimate: np.ndarray, lag: int = 0) -> WindowSimulator:
         """A simulator whose state is the static equilibrium at scan 0 under ``estimate``."""
         u0 = model.static_state(estimate)
         U = u0[None].copy()

@@ -6,7 +6,7 @@ Every kernel is a pure function of arrays compiled in nopython mode, cached on d
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numba
 

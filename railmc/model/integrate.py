@@ -7,7 +7,7 @@ and applies it; it is slow and obviously right, the oracle of the fast kernel.
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import scipy.sparse as sp

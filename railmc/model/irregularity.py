@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import numbers
 import types
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 import xarray as xr

@@ -103,7 +103,7 @@ class RunLayout:
 
     @classmethod
     def build(cls, profile_length: float, vehicle: VehicleParams, track: TrackParams,
-              sim: SimulationParams, duration: float | None = None) -> "RunLayout":
+              sim: SimulationParams, duration: float | None = None) -> RunLayout:
         if not (profile_length >= 0 and math.isfinite(profile_length)):
             raise ValueError(f"profile length must be finite and >= 0 m, got {profile_length!r}")
         dx = sim.scan_spacing
@@ -161,7 +161,7 @@ class RunLayout:
         return cls(float(profile_length), sim.lead_in, sim.lead_out, dx, first_x, int(n_scans),
                    int(n_window), track.Ls, vehicle.wheel_offsets, int(n_full), ahead, lead_x)
 
-    def with_grid(self, first_x: float, n_scans: int) -> "RunLayout":
+    def with_grid(self, first_x: float, n_scans: int) -> RunLayout:
         """The same track with another scan grid (e.g. a measurement's), checked to fit (constant speed)."""
         if self.varies:
             raise ValueError("a run at a varying speed has no uniform scan grid: give its motion with with_motion")
@@ -169,7 +169,7 @@ class RunLayout:
         lay._check_fits()
         return lay
 
-    def with_motion(self, lead_x, grid=None) -> "RunLayout":
+    def with_motion(self, lead_x, grid=None) -> RunLayout:
         """The same track with another motion: the leading wheel's position at every scan (m, profile frame).
 
         ``grid``: the profile grid's positions (m, increasing; default uniform, ``dx`` apart from ``lead_x[0]``).

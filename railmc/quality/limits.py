@@ -247,7 +247,8 @@ def limit_class(quality_ds: xr.Dataset, limits: QualityLimits) -> xr.DataArray:
     if not isinstance(limits, QualityLimits):
         raise TypeError(f"limits must be a QualityLimits (see railmc.quality_limits), got {type(limits).__name__}")
     segment_length = quality_ds.attrs.get("segment_length")
-    if segment_length is not None and not math.isclose(segment_length, limits.std_segment_length, rel_tol=RELATIVE_TOLERANCE):
+    if segment_length is not None and not math.isclose(segment_length, limits.std_segment_length,
+                                                       rel_tol=RELATIVE_TOLERANCE):
         raise ValueError(f"the standard-deviation limit applies per {limits.std_segment_length:g} m, but the "
                          f"segments are {segment_length:g} m long: run track_quality with "
                          f"segment_length={limits.std_segment_length:g}")

@@ -111,5 +111,6 @@ def fig_sobol(sens) -> Figure:
         extra.append(f"properties uniform within ±{100 * float(level):g} %")
     if n is not None:
         extra.append(f"N = {n}")
-    fig.suptitle("Sobol sensitivity indices with 95 % confidence intervals" + (f"\n{', '.join(extra)}" if extra else ""))
+    fig.suptitle("Sobol sensitivity indices with 95 % confidence intervals"
+                 + (f"\n{', '.join(extra)}" if extra else ""))
     return fig

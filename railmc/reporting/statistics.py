@@ -28,8 +28,7 @@ import xarray as xr
 from scipy import stats
 
 from .bands import DEFAULT_BANDS, band_errors
-from .results import (REQUIRED, as_results, level_index, level_label, levels, ok_mask, ok_values,  # noqa: F401
-                      status, study_info)
+from .results import REQUIRED, as_results, level_index, level_label, levels, ok_mask, ok_values, status, study_info  # noqa: F401
 
 #: Per-case scalars summarised by :func:`error_statistics` and listed by :func:`cases_table`,
 #: with their units. They depend on the study alone, not on the run that computed them.

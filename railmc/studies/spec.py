@@ -15,11 +15,20 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ..errors import StudyError
-from ..io import read_utf8
-from ..seeding import PURPOSES, child_seed
-from ..params import (EVALUATORS, METHODS, CEParams, ContactParams, LSParams, SimulationParams, TrackParams,
-                      VehicleParams, check_fraction)
 from ..inference.uncertainty import DEFAULT_PROPERTIES, PROPERTY_OWNER, check_properties
+from ..io import read_utf8
+from ..params import (
+    EVALUATORS,
+    METHODS,
+    CEParams,
+    ContactParams,
+    LSParams,
+    SimulationParams,
+    TrackParams,
+    VehicleParams,
+    check_fraction,
+)
+from ..seeding import PURPOSES, child_seed
 from .methods import MethodSpec, MethodVariant, check_channels, resolve_variants
 
 if sys.version_info >= (3, 11):
@@ -40,7 +49,8 @@ class ProfileSpec(_Strict):
     length: float = Field(50.0, gt=0, le=10_000, description="profile length (m)")
     band: tuple[float, float] = Field((1.0, 50.0), description="wavelength band (m), min < max")
     seed: int = Field(1, ge=0, description="seed of the random profile")
-    file: str | None = Field(None, description="a user's profile: .csv (x m, elevation m) or .nc/.zarr DataArray 'profile'")
+    file: str | None = Field(None, description="a user's profile: .csv (x m, elevation m) or .nc/.zarr DataArray "
+                                                "'profile'")
 
     @field_validator("band")
     @classmethod
@@ -86,7 +96,8 @@ class SensitivitySpec(_Strict):
 
     step: float = Field(0.10, gt=0, lt=1, description="relative step of the one-at-a-time moves")
     properties: list[str] | Literal["all"] = Field("all", description="properties moved one at a time")
-    level: float | None = Field(None, gt=0, lt=1, description="Sobol bounds: nominal +/- level (default the study's largest)")
+    level: float | None = Field(None, gt=0, lt=1,
+                                description="Sobol bounds: nominal +/- level (default the study's largest)")
     sobol_samples: int = Field(64, ge=4, le=65536, description="Saltelli base samples N (a power of 2)")
     sobol_ssd: bool = Field(False, description="also Sobol indices of the inference's SSD error (slow)")
     seed: int = Field(0, ge=0)
@@ -226,7 +237,7 @@ class Study(_Strict):
                 if extra:
                     raise ValueError(f"method {variant.label!r} estimates {extra}, which the study does not draw "
                                      f"(properties: {self.properties})")
-            for prefix, (vehicle, _, contact, sim) in (("", self.belief_params), ("truth.", self.truth_params)):
+            for prefix, (vehicle, _, _contact, sim) in (("", self.belief_params), ("truth.", self.truth_params)):
                 layout_need = vehicle.length + sim.end_clearance
                 if sim.lead_in <= layout_need:
                     raise ValueError(f"{prefix}simulation.lead_in ({sim.lead_in} m) must exceed the vehicle length "
