@@ -85,8 +85,7 @@ def _solve_ce(problem: InferenceProblem, *, ce: CEParams, evaluator: str, histor
     capped = int(np.count_nonzero(~np.asarray(rec["converged"], dtype=bool)))
     stopped = () if not capped else (
         f"{capped} of {len(rec['converged'])} CE phases stopped at CEParams.max_iterations ({ce.max_iterations}) "
-        f"before their largest sigma fell below CEParams.threshold_mm ({ce.threshold_mm:g} mm): usual at the paper's "
-        "threshold, which lies far below what the elevations' errors can reach",)
+        f"before their largest sigma fell below CEParams.threshold_mm ({ce.threshold_mm:g} mm)",)
     data["converged"] = _converged(stopped)
     return rec["estimate"], data, {"ce": json.dumps(ce.to_dict()), "evaluator": evaluator,
                                    "convergence_note": "; ".join(stopped)}
@@ -206,12 +205,7 @@ def _converged(stopped: tuple[str, ...]) -> tuple:
 
 def _stopped_short(result, settings: LSParams) -> tuple[str, ...]:
     """The stages of a least-squares solve (or property estimate) that ended at their cap, one message each."""
-    if hasattr(result, "stopped_short"):
-        return tuple(result.stopped_short)
-    if getattr(result, "converged", True):
-        return ()
-    return (f"conjugate gradients stopped at LSParams.max_iterations ({settings.max_iterations}) before reaching "
-            "their tolerance",)
+    return tuple(result.stopped_short)
 
 
 def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track=None, contact=None,
@@ -291,8 +285,8 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         ``regularisation_weight``, over ``channel`` ``noise_std`` and
         ``noise_level_estimate``, ``iterations``); ``converged``, True iff no stage of the
         method stopped at its cap, and the attr ``convergence_note`` saying which did (empty
-        when none did; a CE phase capped at ``CEParams.max_iterations`` is usual at the
-        paper's threshold); the errors of :func:`railmc.profile_errors` as scalars when the
+        when none did; at the paper's settings every CE phase converges well within
+        ``CEParams.max_iterations``); the errors of :func:`railmc.profile_errors` as scalars when the
         actual profile is known.
     """
     given = dict(ce=ce, evaluator=evaluator, history=history, channels=channels, regularisation=regularisation,
