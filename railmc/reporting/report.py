@@ -16,6 +16,7 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 from ..io import atomic_output
+from ..studies.store import converged_counts
 from . import figures as F
 from . import sections as S
 from .document import render_html, render_markdown
@@ -190,7 +191,8 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
                     f"differ from run to run, are kept to [{RUN_DEPENDENT_FILE}]({RUN_DEPENDENT_FILE}): every "
                     "other file of the report depends on the results alone.")]
     blocks += [("p", note) for note in notes]
-    blocks += [("h2", "What was run"), *S.run_description(ds, inputs["store_text"])]
+    blocks += [("h2", "What was run"), *S.run_description(ds, inputs["store_text"]),
+               ("p", S.convergence_text(converged_counts(every if every is not None else ds)))]
     blocks += S.failed_section(tables["failed_cases"])
     if every is not None:
         blocks += methods_section(every, tables["methods"], tables["estimation"])

@@ -338,6 +338,29 @@ def reproducibility_section(ds, twin, comparison: pd.DataFrame | None, twin_text
     return blocks
 
 
+def convergence_text(counts: dict[str, dict[str, int]]) -> str:
+    """How many cases of each method stopped short of convergence, or that none did.
+
+    ``counts`` is :func:`railmc.studies.store.converged_counts` of the store: per method,
+    of the cases it has a result on, those ``converged``, ``stopped_short`` and ``unknown``.
+    """
+    short = {label: c for label, c in counts.items() if c["stopped_short"]}
+    if short:
+        text = ("Stopped short of convergence (a solver stage stopped at its iteration cap; the results are "
+                "kept and counted in every table): " + "; ".join(
+                    f"{label} on {c['stopped_short']} of its {sum(c.values())} case(s)" for label, c in short.items())
+                + ". The store's convergence_note says which stage.")
+        rest = [label for label in counts if label not in short]
+        if rest:
+            text += " No other method stopped short" + (f" ({', '.join(rest)})." if len(counts) > 1 else ".")
+    else:
+        text = "Convergence: no solver stage of any method stopped at its iteration cap on any case."
+    unknown = {label: c["unknown"] for label, c in counts.items() if c["unknown"]}
+    if unknown:
+        text += " Not recorded for " + ", ".join(f"{label} on {n} case(s)" for label, n in unknown.items()) + "."
+    return text
+
+
 def failed_section(failed: pd.DataFrame) -> list:
     """The failed cases and their recorded messages (nothing when none failed)."""
     if not len(failed):

@@ -3,7 +3,10 @@
 - :mod:`.spec`: study files, validated with pydantic;
 - :mod:`.methods`: the methods a study runs on each case (``method`` and ``[methods.<label>]``);
 - :mod:`.runner`: :func:`run_study`, the cases of a study as Dask tasks;
+- :mod:`.schema`: the layout of the study store and the line store (names, dims, units, versions) and
+  their one record writer;
 - :mod:`.store`: the study's Zarr store and :func:`open_results`;
+- :mod:`.progress`: :data:`~railmc.studies.progress.Progress`, the progress callback of the long runs;
 - :mod:`.sensitivity`: one-at-a-time and Sobol sensitivity of the bogie signal;
 - :mod:`.cluster`: the Dask client, the worker set-up and the chunked map they share.
 """

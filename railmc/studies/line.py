@@ -25,7 +25,10 @@ Store layout (version :data:`LINE_STORE_VERSION`): dims ``scan`` (the recording'
 a segment): ``segment_first_scan``, ``segment_last_scan``, ``keep_first_scan``,
 ``keep_last_scan``, ``status``, ``error``, ``segment_profile`` and ``segment_profile_std``
 (segment, offset; m), ``regularisation_weight``, ``noise_level_estimate``, ``iterations``,
-``wall_time``; the settings and the believed model in the attrs.
+``converged`` and ``convergence_note`` (whether a solver stage stopped at its cap, and which),
+``wall_time``; the settings and the believed model in the attrs. The layout is declared in
+:data:`railmc.studies.schema.LINE`, and a segment's record written by its
+:class:`~railmc.studies.schema.RecordWriter`.
 """
 from __future__ import annotations
 
@@ -49,15 +52,18 @@ from ..seeding import child_seed
 from ..simulation import params_attrs, resolve_params
 from . import store as _store
 from .cluster import CONNECT_TIMEOUT, check_workers, client_for, map_parts, scatter
+from .progress import Progress
+from .schema import LINE, SEGMENT_STATUS, RecordWriter
 
-__all__ = ["LINE_STORE_VERSION", "SEGMENT_LENGTH", "BLEND_SHARE", "SEGMENT_STATUS", "LineSettings", "SegmentPlan", "plan_segments",
-           "segment_recording", "infer_segment", "infer_line", "open_line", "line_profile", "LineRun", "check_line_target"]
+__all__ = ["LINE_STORE_VERSION", "SEGMENT_LENGTH", "BLEND_SHARE", "SEGMENT_STATUS", "LineSettings", "SegmentPlan",
+           "plan_segments", "segment_recording", "infer_segment", "infer_line", "open_line", "line_profile", "LineRun",
+           "check_line_target"]
 
-LINE_STORE_VERSION = 1
+#: The line store's layout version (see :data:`railmc.studies.schema.LINE`).
+LINE_STORE_VERSION = LINE.version
 #: Default segment length (m): long enough that the settling and the open end are a small share of it,
 #: short enough that a worker holds it in well under a gigabyte.
 SEGMENT_LENGTH = 600.0
-SEGMENT_STATUS = ("pending", "ok", "failed")
 #: Share of the overlap over which the stitched line passes from one segment to the next (see :func:`line_profile`).
 BLEND_SHARE = 1.0 / 3.0
 #: A last segment shorter than this share of the segment length is merged into the one before.
@@ -223,31 +229,17 @@ def _template(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, 
         recorded["actual_profile"] = ("scan", truth, {"units": "m", "long_name": "actual rail elevation"})
     coords = {"scan": recording["scan"].values, "x": recording["x"], "time": recording["time"],
               "segment": np.arange(n), "offset": np.arange(m)}
-    ds = xr.Dataset(
-        {
-            **recorded,
-            "segment_first_scan": ("segment", plan.first, {"long_name": "first scan of the segment"}),
-            "segment_last_scan": ("segment", plan.last, {"long_name": "last scan of the segment"}),
-            "keep_first_scan": ("segment", plan.keep_first, {"long_name": "first scan the stitched line takes"}),
-            "keep_last_scan": ("segment", plan.keep_last, {"long_name": "last scan the stitched line takes"}),
-            "status": ("segment", np.full(n, "pending", dtype="<U8"), {"long_name": "pending, ok or failed"}),
-            "error": ("segment", np.full(n, "", dtype=object), {"long_name": "why the segment failed"}),
-            "segment_profile": (("segment", "offset"), np.full((n, m), np.nan),
-                                {"units": "m", "long_name": "inferred rail elevation of the segment"}),
-            "segment_profile_std": (("segment", "offset"), np.full((n, m), np.nan),
-                                    {"units": "m", "long_name": "posterior standard deviation of the elevation"}),
-            "regularisation_weight": ("segment", np.full(n, np.nan), {"long_name": "weight of the profile's prior"}),
-            "noise_level_estimate": ("segment", np.full(n, np.nan),
-                                     {"units": "1", "long_name": "estimated noise std over the signal's std"}),
-            "iterations": ("segment", np.full(n, np.nan), {"long_name": "conjugate-gradient iterations"}),
-            "wall_time": ("segment", np.full(n, np.nan), {"units": "s", "long_name": "wall time of the segment"}),
-        },
-        coords=coords,
-    )
+    sizes = {"segment": n, "offset": m}
+    plan_values = {"segment_first_scan": plan.first, "segment_last_scan": plan.last,
+                   "keep_first_scan": plan.keep_first, "keep_last_scan": plan.keep_last}
+    data = dict(recorded)  # the recording's variables keep the attributes they were read with
+    data.update({name: ("segment", values, LINE.variables[name].attrs()) for name, values in plan_values.items()})
+    data.update({name: LINE.empty(name, sizes, lazy=False) for name in LINE.record_names()})
+    ds = xr.Dataset(data, coords=coords)
     ds.attrs.update(settings.to_attrs())
     ds.attrs.update({f"recording_{k}" if not k.startswith("recording") else k: v for k, v in recording.attrs.items()
                      if isinstance(v, (str, int, float))})
-    ds.attrs.update(line_store_version=LINE_STORE_VERSION, fingerprint=_fingerprint(recording, settings),
+    ds.attrs.update({LINE.version_attr: LINE.version}, fingerprint=_fingerprint(recording, settings),
                     provenance=json.dumps(provenance()))
     if defects is not None:
         ds.attrs["defects"] = json.dumps(list(defects))
@@ -255,39 +247,11 @@ def _template(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, 
 
 
 def _create(path: Path, template: xr.Dataset, overwrite: bool) -> None:
-    encoding = {"segment_profile": {"chunks": (1, template.sizes["offset"])},
-                "segment_profile_std": {"chunks": (1, template.sizes["offset"])},
-                **{name: {"chunks": (1,)} for name in ("status", "error", "regularisation_weight",
-                                                      "noise_level_estimate", "iterations", "wall_time")}}
+    encoding = LINE.encoding(template.sizes)
     with atomic_output(path, overwrite=overwrite) as target:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", category=UserWarning)
             template.to_zarr(target, encoding=encoding, consolidated=False, zarr_format=ZARR_FORMAT)
-
-
-class _SegmentWriter:
-    """Writes finished segments into their chunks; the status last, so a half-written segment stays pending."""
-
-    def __init__(self, path):
-        import zarr
-
-        group = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
-        self._arrays = {name: group[name] for name in ("segment_profile", "segment_profile_std", "status", "error",
-                                                        "regularisation_weight", "noise_level_estimate", "iterations",
-                                                        "wall_time")}
-
-    def write(self, k: int, record: dict) -> None:
-        a = self._arrays
-        if record["status"] == "ok":
-            width = a["segment_profile"].shape[1]
-            for name, key in (("segment_profile", "profile"), ("segment_profile_std", "profile_std")):
-                row = np.full(width, np.nan)
-                row[:record[key].size] = record[key]
-                a[name][k, :] = row
-            for name in ("regularisation_weight", "noise_level_estimate", "iterations", "wall_time"):
-                a[name][k] = record[name]
-        a["error"][k] = str(record.get("error", ""))
-        a["status"][k] = record["status"]
 
 
 def _texts(values) -> np.ndarray:
@@ -303,12 +267,7 @@ def open_line(path) -> xr.Dataset:
         ds = xr.open_zarr(path, consolidated=False)
     except Exception as exc:
         raise StoreError(f"{path} is not a railmc line store ({type(exc).__name__}: {exc})") from None
-    version = ds.attrs.get("line_store_version")
-    if version is None:
-        raise StoreError(f"{path} is not a railmc line store (no line_store_version)")
-    if int(version) != LINE_STORE_VERSION:
-        raise StoreError(f"{path} is a line store of version {version}; this railmc reads version "
-                         f"{LINE_STORE_VERSION}: infer the line again with --overwrite")
+    LINE.check_version(ds, str(path))
     return ds
 
 
@@ -367,7 +326,24 @@ def line_profile(store) -> xr.Dataset:
         out.attrs["git_commit"] = ""
     out.attrs["segments_ok"] = int((status == "ok").sum())
     out.attrs["segments"] = int(status.size)
+    out.attrs.update(_convergence_attrs(ds, status))
     return out
+
+
+def _convergence_attrs(ds: xr.Dataset, status: np.ndarray) -> dict:
+    """How the ok segments' solves ended: ``segments_converged`` (a count), and ``segments_stopped_short`` and
+    ``segments_convergence_unknown`` naming the others (``"<k> (<from>-<to> m)"``, joined by ``"; "``; "" for none)."""
+    ok = status == "ok"
+    converged = np.asarray(ds["converged"].values, dtype=float) if "converged" in ds else np.full(status.size, np.nan)
+    x = np.asarray(ds["x"].values, dtype=float)
+    first, last = (np.asarray(ds[v].values) for v in ("segment_first_scan", "segment_last_scan"))
+
+    def named(mask):
+        return "; ".join(f"{k} ({x[first[k]]:.0f}-{x[last[k]]:.0f} m)" for k in np.flatnonzero(mask))
+
+    return {"segments_converged": int((ok & (converged == 1)).sum()),
+            "segments_stopped_short": named(ok & (converged == 0)),
+            "segments_convergence_unknown": named(ok & np.isnan(converged))}
 
 
 @dataclass
@@ -390,7 +366,7 @@ class LineRun:
 
 def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = None, client=None,
                scheduler: str | None = None, workers: int | None = None, resume: bool = False,
-               overwrite: bool = False, progress=None, on_start=None,
+               overwrite: bool = False, progress: Progress | None = None, on_start=None,
                connect_timeout: float = CONNECT_TIMEOUT, truth=None, defects=None) -> LineRun:
     """Infer a long recording segment by segment on Dask into a line store (see the module's documentation).
 
@@ -404,7 +380,8 @@ def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = No
     settings : LineSettings, optional
     client, scheduler, workers, connect_timeout
         The cluster, as for :func:`railmc.run_study`.
-    progress : callable(done, failed, total), optional
+    progress : Progress, optional
+        ``progress(done, failed, total)`` after each segment (:data:`railmc.studies.progress.Progress`).
     on_start : callable(dashboard_link), optional
     truth : (n_scans,) array, optional
         The actual elevation (m) at every scan (a simulated line), kept in the store as
@@ -442,7 +419,7 @@ def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = No
             if not todo:
                 run.wall_time = time.perf_counter() - t0
                 return run
-            writer = _SegmentWriter(path)
+            writer = RecordWriter(path, LINE)
             t_submit = time.perf_counter()
             run.startup_time = t_submit - t0
             shared = scatter(c, recording, settings, plan)
@@ -467,4 +444,14 @@ def check_line_target(path: Path, resume: bool, overwrite: bool) -> None:
 
     As :func:`railmc.studies.store.check_target`; ``--overwrite`` replaces only a line store.
     """
-    _store.check_target(path, resume, overwrite, kind="line store", replaceable=open_line)
+    _store.check_target(path, resume, overwrite, kind="line store", replaceable=_check_line_store)
+
+
+def _check_line_store(path) -> None:
+    """Refuse to replace ``path`` unless it is a line store (of any version: an older one is inferred again)."""
+    path = Path(path)
+    try:
+        ds = xr.open_zarr(path, consolidated=False)
+    except Exception as exc:
+        raise StoreError(f"{path} is not a railmc line store ({type(exc).__name__}: {exc})") from None
+    LINE.version_of(ds, str(path))

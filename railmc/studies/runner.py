@@ -21,9 +21,11 @@ import xarray as xr
 from ..errors import StoreError
 from . import store as _store
 from .cluster import CONNECT_TIMEOUT, check_workers, client_for, map_parts, scatter
+from .progress import Progress
 from .spec import Study
 
-__all__ = ["StudyRun", "actual_profile", "clean_simulation", "run_case", "run_study", "run_serial", "describe"]
+__all__ = ["StudyRun", "actual_profile", "clean_simulation", "run_case", "run_study", "run_serial", "describe",
+           "convergence_summary"]
 
 
 @dataclass
@@ -157,7 +159,7 @@ def _cases_to_resume(study: Study, path: Path, perturbation: float) -> list[tupl
 
 
 def run_study(study: Study, client=None, *, scheduler: str | None = None, workers: int | None = None,
-              resume: bool = False, out=None, progress=None, overwrite: bool = False,
+              resume: bool = False, out=None, progress: Progress | None = None, overwrite: bool = False,
               on_start=None, perturbation: float = 0.0, connect_timeout: float = CONNECT_TIMEOUT) -> StudyRun:
     """Run every case of a study (or, with ``resume``, every case not yet ok) into its store.
 
@@ -178,7 +180,8 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
         stale lock left by a killed run).
     out : path, optional
         The store (default the study's ``output``).
-    progress : callable(done, failed, total), optional
+    progress : Progress, optional
+        ``progress(done, failed, total)`` after each case (:data:`railmc.studies.progress.Progress`).
     overwrite : bool
         Replace an existing store (not one that a live process writes).
     on_start : callable(dashboard_link), optional
@@ -239,6 +242,23 @@ def run_serial(study: Study, clean: xr.Dataset | None = None) -> list[dict]:
     return [run_case_guarded(study, clean, 0.0, case) for case in study.cases()]
 
 
+def convergence_summary(counts: dict[str, dict[str, int]]) -> str:
+    """One line: how many cases of each method stopped short of convergence, or that none did.
+
+    ``counts`` is :func:`railmc.studies.store.converged_counts` of a store.
+    """
+    short = {label: c for label, c in counts.items() if c["stopped_short"]}
+    unknown = {label: c["unknown"] for label, c in counts.items() if c["unknown"]}
+    if short:
+        text = "solver stopped short of convergence (a stage at its iteration cap): " + ", ".join(
+            f"{label} on {c['stopped_short']} of {sum(c.values())} case(s)" for label, c in short.items())
+    else:
+        text = "no solver stopped short of convergence"
+    if unknown:
+        text += "; not recorded for " + ", ".join(f"{label} on {n} case(s)" for label, n in unknown.items())
+    return text
+
+
 def describe(run: StudyRun, study: Study) -> str:
     """A short text summary of a finished run, with the SSD per level."""
     ds = _store.open_results(run.path)
@@ -261,6 +281,7 @@ def describe(run: StudyRun, study: Study) -> str:
                 if failed.size:
                     stat += f"; failed on {failed.size} case(s): {failed[0].splitlines()[-1]}"
             lines.append(f"    {label:<20s} {stat}")
+    lines.append("  " + convergence_summary(_store.converged_counts(ds)))
     if run.failed:
         lines.append(f"  {len(run.failed)} case(s) failed:")
         for (i, j), msg in sorted(run.failed.items()):

@@ -5,7 +5,9 @@ uncertainty levels), ``test``, ``scan`` and ``property``. Each case owns the chu
 ``(level, test)`` of every per-case variable (with every method of the case in it), written
 once by the one writer (the process that runs the study), so nothing races and a killed run
 loses only the cases in flight. ``status`` says which cases are ``ok``, ``failed``, ``pending`` or ``unused`` (a level
-with fewer tests than the largest).
+with fewer tests than the largest). The layout is declared in :data:`railmc.studies.schema.STUDY`;
+``converged`` and ``convergence_note`` say, per method and case, whether a solver stage stopped
+at its cap, and which.
 
 While a process writes a store it holds the store's lock, ``<store>.lock`` beside it, a
 small JSON file naming its host, process id and start time: a second writer is refused
@@ -23,58 +25,24 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-import dask.array as da
 import numpy as np
 import xarray as xr
 
 from ..errors import StoreError, StoreLockedError
 from ..io import ZARR_FORMAT, atomic_output
 from ..provenance import provenance
+from .schema import CASE_SCALARS, CASE_SERIES, METHOD_SCALARS, METHOD_SERIES, STATUS, STATUS_DTYPE, STUDY, RecordWriter
 
 __all__ = ["STORE_VERSION", "STATUS", "METHOD_SCALARS", "METHOD_SERIES", "CASE_SCALARS", "CASE_SERIES", "LOCK_SUFFIX",
            "StoreLock", "lock_path", "read_lock", "check_unlocked", "store_lock", "create_store", "CaseWriter",
            "open_results", "check_target", "check_replaceable", "store_version", "check_store_version", "count_status",
-           "method_record", "failed_method_record", "method_error_text", "recorded_channels"]
+           "method_record", "failed_method_record", "method_error_text", "recorded_channels", "solver_converged",
+           "solver_note", "converged_counts"]
 
-STORE_VERSION = 2
-STATUS = ("unused", "pending", "ok", "failed")
-_STATUS_DTYPE = "<U8"
+#: The study store's layout version (see :data:`railmc.studies.schema.STUDY`).
+STORE_VERSION = STUDY.version
 #: Suffix of a store's lock file, ``<store>.lock`` beside the store (zarr reads every file inside it).
 LOCK_SUFFIX = ".lock"
-
-#: Per-method scalars of a case, over (method, level, test): name -> (units, long_name).
-METHOD_SCALARS = {
-    "ssd_error": ("mm2 m-1", "sum of squared differences per unit length (paper Eq. 2)"),
-    "mse": ("mm2", "mean-square error of the inferred profile"),
-    "rms_error": ("mm", "RMS error of the inferred profile"),
-    "drift": ("mm m-1", "linear drift of the error"),
-    "rms_detrended": ("mm", "RMS error about its linear trend"),
-    "correlation": ("1", "correlation of inferred with actual profile"),
-    "D1_error_std": ("mm", "standard deviation of the D1 (3-25 m) error"),
-    "D2_error_std": ("mm", "standard deviation of the D2 (25-70 m) error (NaN on a section under 70 m)"),
-    "long_wave_error_std": ("mm", "standard deviation of the error at waves from 25 m to the section's length"),
-    "chord_error_rms": ("mm", "RMS error of the 62 ft chord mid-ordinate"),
-    "sub_metre_error_std": ("mm", "standard deviation of the error below 1 m wavelength"),
-    "coverage": ("1", "fraction of the section whose actual elevation lies in the +-1.96 std posterior band"),
-    "regularisation_weight": ("m-2", "least squares' weight of the prior (channels divided by their std)"),
-    "inference_wall_time": ("s", "wall time of the method's inference"),
-    "iterations": ("1", "CE iterations over all phases, or conjugate-gradient iterations"),
-    "phases_capped": ("1", "CE phases stopped by the iteration cap"),
-}
-#: Per-method profiles of a case, over (method, level, test, scan): name -> (units, long_name).
-METHOD_SERIES = {
-    "inferred_profile": ("m", "inferred rail elevation"),
-    "inferred_profile_std": ("m", "posterior standard deviation of the inferred elevation (least squares)"),
-}
-#: Per-case scalars, over (level, test): name -> (units, long_name).
-CASE_SCALARS = {
-    "wall_time": ("s", "wall time of the case (noise, draws and every method)"),
-    "finished_at": ("s", "time the case finished (seconds since 1970-01-01 UTC)"),
-}
-#: Per-case profiles over scan: name -> (units, long_name).
-CASE_SERIES = {
-    "measured_acceleration": ("m s-2", "measured (noisy) leading bogie acceleration"),
-}
 #: Band of the posterior that ``coverage`` counts: +- this many standard deviations (95 %).
 COVERAGE_Z = 1.96
 
@@ -86,12 +54,47 @@ def recorded_channels(ds: xr.Dataset) -> list[str]:
     return [name for name in CHANNELS if name in ds.data_vars]
 
 
+def solver_converged(result: xr.Dataset) -> bool:
+    """Whether no solver stage of an inference (:func:`railmc.infer`'s result) stopped at its cap.
+
+    Read from the result's ``converged`` variable when it has one, else from its
+    ``converged`` attribute (least squares: 0 when conjugate gradients stopped at
+    ``max_iterations``), else, for the CE, whether every phase converged
+    (``phase_converged``); a result that records none of them (double integration, no
+    iterations) converged.
+    """
+    if "converged" in result.variables:
+        return bool(np.asarray(result["converged"].values).all())
+    if "converged" in result.attrs:
+        return bool(int(result.attrs["converged"]))
+    if "phase_converged" in result.variables:
+        return bool(np.asarray(result["phase_converged"].values).all())
+    return True
+
+
+def solver_note(result: xr.Dataset) -> str:
+    """Which solver stages of an inference stopped at their cap, in words ("" when none did).
+
+    The result's ``convergence_note`` attribute when it has one; else said from what
+    :func:`solver_converged` read.
+    """
+    if "convergence_note" in result.attrs:
+        return str(result.attrs["convergence_note"])
+    if solver_converged(result):
+        return ""
+    if "phase_converged" in result.variables and "converged" not in result.attrs:
+        capped = np.asarray(result["phase_converged"].values)
+        return f"{int((~capped).sum())} of {capped.size} CE phase(s) stopped at the iteration cap"
+    return "the solve stopped at its iteration cap"
+
+
 def failed_method_record(n_scans: int, properties=()) -> dict:
     """The record of a method that failed on a case whose primary method did not: NaN throughout."""
     out = {name: np.nan for name in METHOD_SCALARS}
     out["estimated_property_value"] = np.full(len(properties), np.nan)
     for name in METHOD_SERIES:
         out[name] = np.full(n_scans, np.nan)
+    out["convergence_note"] = ""
     return out
 
 
@@ -110,6 +113,8 @@ def method_record(result: xr.Dataset, properties=()) -> dict:
     for name in METHOD_SCALARS:
         out[name] = float(result[name]) if name in result and result[name].ndim == 0 else np.nan
     out["inference_wall_time"] = float(result.attrs.get("wall_time", np.nan))
+    out["converged"] = float(solver_converged(result))
+    out["convergence_note"] = solver_note(result)
     if "phase_iterations" in result:
         out["iterations"] = float(result["phase_iterations"].sum())
         out["phases_capped"] = float((~result["phase_converged"]).sum())
@@ -235,44 +240,20 @@ def _template(study, clean: xr.Dataset, perturbation: float = 0.0) -> xr.Dataset
     from ..inference.uncertainty import PROPERTY_OWNER, property_units
 
     nominal = [study.nominal(p) for p in properties]
-    status = np.full((n_level, n_test), "unused", dtype=_STATUS_DTYPE)
+    variants = study.variants
+    sizes = {"method": len(variants), "level": n_level, "test": n_test, "scan": n_scan, "property": len(properties)}
+    fixed = {"actual_profile": clean["profile"].values, "clean_acceleration": clean["bogie_acceleration"].values,
+             "n_tests": np.asarray(study.n_tests)}
+    data = {}
+    for name, v in STUDY.variables.items():
+        if v.kind == "fixed":
+            data[name] = (v.dims, fixed[name], v.attrs())
+        else:
+            data[name] = STUDY.empty(name, sizes)
+    status = np.full((n_level, n_test), "unused", dtype=STATUS_DTYPE)
     for i, n in enumerate(study.n_tests):
         status[i, :n] = "pending"
-
-    def lazy(shape, chunks, fill=np.nan, dtype=float):
-        return da.full(shape, fill, chunks=chunks, dtype=dtype)
-
-    case2 = (n_level, n_test)
-    variants = study.variants
-    n_method = len(variants)
-    case3 = (n_method, n_level, n_test)
-    data = {
-        "actual_profile": ("scan", clean["profile"].values, {"units": "m", "long_name": "actual rail elevation"}),
-        "clean_acceleration": ("scan", clean["bogie_acceleration"].values,
-                               {"units": "m s-2", "long_name": "noise-free leading bogie acceleration"}),
-        "n_tests": ("level", np.asarray(study.n_tests), {"long_name": "tests at the uncertainty level"}),
-        "status": (("level", "test"), status, {"long_name": "case status", "flag_meanings": " ".join(STATUS)}),
-        "error": (("level", "test"), np.full(case2, "", dtype=object), {"long_name": "error message of a failed case"}),
-        "method_error": (("method", "level", "test"), np.full(case3, "", dtype=object),
-                         {"long_name": "error message of a method that failed on an ok case (its values NaN)"}),
-        "property_value": (("level", "test", "property"), lazy(case2 + (len(properties),), (1, 1, -1)),
-                           {"long_name": "property value drawn for the optimiser's model",
-                            "units": "per property: see the units coordinate"}),
-        "estimated_property_value": (("method", "level", "test", "property"),
-                                     lazy(case3 + (len(properties),), (-1, 1, 1, -1)),
-                                     {"long_name": "property value the method estimated with the profile (NaN: not "
-                                                   "estimated)", "units": "per property: see the units coordinate"}),
-    }
-    for name, (units, long_name) in METHOD_SCALARS.items():
-        data[name] = (("method", "level", "test"), lazy(case3, (-1, 1, 1)), {"units": units, "long_name": long_name})
-    for name, (units, long_name) in METHOD_SERIES.items():
-        data[name] = (("method", "level", "test", "scan"), lazy(case3 + (n_scan,), (-1, 1, 1, -1)),
-                      {"units": units, "long_name": long_name})
-    for name, (units, long_name) in CASE_SCALARS.items():
-        data[name] = (("level", "test"), lazy(case2, (1, 1)), {"units": units, "long_name": long_name})
-    for name, (units, long_name) in CASE_SERIES.items():
-        data[name] = (("level", "test", "scan"), lazy(case2 + (n_scan,), (1, 1, -1)),
-                      {"units": units, "long_name": long_name})
+    data["status"] = (data["status"][0], status, data["status"][2])
     coords = {
         "method": ("method", [v.label for v in variants], {"long_name": "method (label of the study's method entry)"}),
         "method_name": ("method", [v.method for v in variants], {"long_name": "railmc.infer method"}),
@@ -323,8 +304,8 @@ def create_store(path, study, clean: xr.Dataset, *, overwrite: bool = False, per
             raise StoreError(f"{path} exists: continue it with --resume, or replace it with --overwrite")
         check_replaceable(path)
     template = _template(study, clean, perturbation)
-    encoding = {"status": {"chunks": (1, 1)}, "error": {"chunks": (1, 1)},
-                "method_error": {"chunks": (template.sizes["method"], 1, 1)}}
+    # the lazy variables carry their chunks; the others are given theirs
+    encoding = STUDY.encoding(template.sizes, [n for n in STUDY.record_names() if STUDY.variables[n].kind != "float"])
     with atomic_output(path, overwrite=overwrite) as target:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", category=UserWarning)
@@ -332,41 +313,19 @@ def create_store(path, study, clean: xr.Dataset, *, overwrite: bool = False, per
     return path
 
 
-class CaseWriter:
-    """Writes cases into a store's chunks through zarr directly (the arrays xarray laid out).
+class CaseWriter(RecordWriter):
+    """Writes cases into a study store's chunks (:class:`railmc.studies.schema.RecordWriter` of :data:`STUDY`).
 
-    A case is a handful of chunk writes, and the one writer must keep up with every worker,
-    so the arrays are opened once. The status is written last: a run killed in the middle
-    of a case's write leaves that case pending, never "ok" with half its data.
+    A case's record (:func:`railmc.studies.runner.run_case`) holds every variable of the
+    store's layout by name; its status is written last, so a run killed in the middle of a
+    case's write leaves that case pending, never "ok" with half its data.
     """
 
     def __init__(self, path):
-        import zarr
-
-        group = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
-        names = (*METHOD_SCALARS, *METHOD_SERIES, *CASE_SCALARS, *CASE_SERIES, "property_value",
-                 "estimated_property_value", "error", "method_error", "status")
-        self._arrays = {name: group[name] for name in names}
-        self._n_method = group["method"].shape[0]
+        super().__init__(path, STUDY)
 
     def write(self, level_index: int, test_index: int, result: dict) -> None:
-        i, j = level_index, test_index
-        arrays = self._arrays
-        for name in CASE_SCALARS:
-            arrays[name][i, j] = float(result.get(name, np.nan))
-        if result["status"] == "ok":
-            for name in METHOD_SCALARS:
-                arrays[name][:, i, j] = np.asarray(result[name], dtype=float).reshape(self._n_method)
-            for name in (*METHOD_SERIES, "estimated_property_value"):
-                arrays[name][:, i, j, :] = np.asarray(result[name], dtype=float)
-            for name in CASE_SERIES:
-                arrays[name][i, j, :] = np.asarray(result[name], dtype=float)
-            errors = result.get("method_error", [""] * self._n_method)
-            arrays["method_error"][:, i, j] = np.asarray([str(e) for e in errors], dtype=object)
-        if "property_value" in result:
-            arrays["property_value"][i, j, :] = np.asarray(result["property_value"], dtype=float)
-        arrays["error"][i, j] = str(result.get("error", ""))
-        arrays["status"][i, j] = result["status"]
+        super().write((level_index, test_index), result)
 
 
 def method_error_text(ds: xr.Dataset) -> np.ndarray | None:
@@ -377,6 +336,29 @@ def method_error_text(ds: xr.Dataset) -> np.ndarray | None:
     return np.array([str(v) for v in values.ravel()], dtype=object).reshape(values.shape)
 
 
+def converged_counts(ds: xr.Dataset) -> dict[str, dict[str, int]]:
+    """Per method (label, the primary first): of the cases it has a result on, how many ``converged``,
+    ``stopped_short`` (a solver stage stopped at its cap) and ``unknown`` (not recorded).
+
+    A method has a result on an ok case it did not fail on. ``ds`` is a study store's
+    Dataset, with dim ``method`` or one method selected.
+    """
+    ok = np.asarray(ds["status"].values).astype(str) == "ok"
+    labels = [str(m) for m in np.atleast_1d(ds["method"].values)]
+    shape = (len(labels),) + ok.shape
+    converged = (np.asarray(ds["converged"].values, dtype=float).reshape(shape) if "converged" in ds
+                 else np.full(shape, np.nan))
+    errors = method_error_text(ds)
+    failed = (errors.reshape(shape) != "") if errors is not None else np.zeros(shape, dtype=bool)
+    out = {}
+    for m, label in enumerate(labels):
+        has = ok & ~failed[m]
+        values = converged[m][has]
+        out[label] = {"converged": int((values == 1).sum()), "stopped_short": int((values == 0).sum()),
+                      "unknown": int(np.isnan(values).sum())}
+    return out
+
+
 def count_status(path) -> dict[str, int]:
     """Cases of a store by status (``ok``, ``failed``, ``pending``; ``unused`` cells left out)."""
     status = np.asarray(open_results(path)["status"].values).astype(str)
@@ -385,17 +367,12 @@ def count_status(path) -> dict[str, int]:
 
 def store_version(ds: xr.Dataset, what: str) -> int:
     """The ``railmc_store_version`` of a Dataset; StoreError, naming it as ``what``, if it has none."""
-    version = ds.attrs.get("railmc_store_version")
-    if version is None:
-        raise StoreError(f"{what} is not a railmc store (no railmc_store_version attribute)")
-    return version
+    return STUDY.version_of(ds, what)
 
 
 def check_store_version(ds: xr.Dataset, what: str) -> None:
     """Refuse, naming the Dataset as ``what``, anything but a railmc store of this version."""
-    version = store_version(ds, what)
-    if version != STORE_VERSION:
-        raise StoreError(f"{what} is a railmc store of version {version}; this railmc reads version {STORE_VERSION}")
+    STUDY.check_version(ds, what)
 
 
 def _open_store(path: Path) -> xr.Dataset:

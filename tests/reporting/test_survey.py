@@ -324,6 +324,22 @@ def test_write_survey_writes_its_three_files_and_refuses_to_overwrite(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["segments.csv", "strip_map.png", "survey.md"]
 
 
+@pytest.mark.parametrize("attrs, says", [
+    ({}, "The line does not record whether its inference converged"),
+    ({"segments_stopped_short": "", "segments_convergence_unknown": ""},
+     "No inference segment's solve stopped short of convergence."),
+    ({"segments_stopped_short": "2 (540-840 m); 5 (1350-1650 m)", "segments_convergence_unknown": ""},
+     "The solve of inference segment(s) 2 (540-840 m); 5 (1350-1650 m) stopped short of convergence"),
+])
+def test_the_survey_says_which_segments_stopped_short(tmp_path, attrs, says):
+    line = synthetic_line()
+    line.attrs.update(attrs)
+    report = S.write_survey(line, tmp_path / "survey")["report"].read_text(encoding="utf-8")
+    assert says in report
+    others = {"The line does not record", "No inference segment's solve", "The solve of inference segment(s)"}
+    assert not any(text in report for text in others if not says.startswith(text))
+
+
 def test_write_survey_refuses_before_writing_anything(tmp_path):
     out = tmp_path / "survey"
     out.mkdir()

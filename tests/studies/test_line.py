@@ -21,9 +21,11 @@ import railmc
 from railmc import StoreError
 from railmc.cli import main
 from railmc.inference.quality import band_pass
+from railmc.params import LSParams
 from railmc.studies.line import (LineSettings, infer_line, infer_segment, line_profile, open_line, plan_segments,
                                  segment_recording)
-from railmc.studies.store import read_lock
+from railmc.studies.schema import LINE, RecordWriter
+from railmc.studies.store import read_lock, solver_converged, solver_note
 
 SEGMENT_LENGTH, SETTLING = 300.0, 30.0
 SETTINGS = LineSettings(segment_length=SEGMENT_LENGTH, settling=SETTLING)  # overlap 60 m
@@ -471,6 +473,88 @@ def check_survey(out):
     assert set(table["limit_class"]) <= {"ok", "alert", "intervention", "immediate_action"}
     assert (out / "strip_map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     return table
+
+
+def test_line_store_holds_the_declared_layout(line_store):
+    ds = open_line(line_store)
+    assert ds.attrs[LINE.version_attr] == LINE.version
+    assert set(ds.data_vars) <= set(LINE.variables)
+    for name in LINE.variables:
+        declared = LINE.variables[name]
+        if name in ("bogie_acceleration", "speed"):  # the recording's, with the attributes it was read with
+            continue
+        assert ds[name].dims == declared.dims, name
+        assert {k: ds[name].attrs[k] for k in declared.attrs()} == declared.attrs(), name
+    assert {k for k in ds.attrs if not k.startswith("recording_")} <= set(LINE.attrs)
+
+
+def test_a_line_store_of_another_version_is_refused_and_replaced_with_overwrite(line_store, recording, tmp_path,
+                                                                              dask_client):
+    import zarr
+
+    old = shutil.copytree(line_store, tmp_path / "old.zarr")
+    zarr.open_group(str(old), mode="r+").attrs[LINE.version_attr] = LINE.version - 1
+    with pytest.raises(StoreError, match=f"line store of version {LINE.version - 1}.*--overwrite"):
+        open_line(old)
+    with pytest.raises(StoreError, match="line store of version"):
+        infer_line(recording, old, settings=SETTINGS, client=dask_client, resume=True)
+    assert infer_line(recording, old, settings=SETTINGS, client=dask_client, overwrite=True).ok
+    assert open_line(old).attrs[LINE.version_attr] == LINE.version
+
+
+def test_a_segment_that_stops_short_is_stored_and_named_by_the_survey(line_store, recording, plan, tmp_path):
+    """Segment 1 inferred again with one conjugate-gradient iteration: one step cannot bring the residual of the
+    normal equations of a few thousand unknowns to the solver's relative tolerance, so it must stop at the cap."""
+    store = shutil.copytree(line_store, tmp_path / "line.zarr")
+    part = segment_recording(recording, plan, 1)
+    result = railmc.infer(part, method="least_squares", ls=LSParams(max_iterations=1), settling=SETTLING, seed=0)
+    assert int(result["iterations"]) == 1
+    record = {"status": "ok", "error": "", "profile": result["inferred_profile"].values,
+              "profile_std": result["inferred_profile_std"].values,
+              "regularisation_weight": float(result["regularisation_weight"]),
+              "noise_level_estimate": float(result["noise_level_estimate"].values[0]),
+              "iterations": float(result["iterations"]), "wall_time": 0.0,
+              "converged": solver_converged(result), "convergence_note": solver_note(result)}
+    assert record["converged"] is False and record["convergence_note"]
+    writer = RecordWriter(store, LINE)
+    writer.write(1, record)
+    ds = open_line(store)
+    assert ds["converged"].values[1] == 0 and str(ds["convergence_note"].values[1]) == record["convergence_note"]
+    n = ds.sizes["segment"]
+    width = int(plan.last[1] - plan.first[1]) + 1
+    np.testing.assert_array_equal(ds["segment_profile"].values[1, :width], record["profile"])
+    assert np.isnan(ds["segment_profile"].values[1, width:]).all()
+    # the other segments, converged (as inferred with the default cap: their iterations short of it)
+    assert (ds["iterations"].values[[0, 2, 3]] < LSParams().max_iterations).all()
+    import zarr
+
+    stored = zarr.open_group(str(store), mode="r+")["converged"]
+    for k in (0, 2, 3):
+        stored[k] = 1.0
+    x = recording["x"].values
+    named = f"1 ({x[plan.first[1]]:.0f}-{x[plan.last[1]]:.0f} m)"
+    line = line_profile(store)
+    assert line.attrs["segments_stopped_short"] == named and line.attrs["segments_converged"] == n - 1
+    assert line.attrs["segments_convergence_unknown"] == ""
+    report = railmc.write_survey(line, tmp_path / "survey")["report"].read_text(encoding="utf-8")
+    assert f"The solve of inference segment(s) {named} stopped short of convergence" in report
+    # and when every segment converged, the survey says so
+    stored[1] = 1.0
+    line = line_profile(store)
+    assert line.attrs["segments_stopped_short"] == "" and line.attrs["segments_converged"] == n
+    report = railmc.write_survey(line, tmp_path / "survey", overwrite=True)["report"].read_text(encoding="utf-8")
+    assert "No inference segment's solve stopped short of convergence." in report
+
+
+@pytest.mark.xfail(strict=True, reason="infer_segment's record does not carry the solve's convergence yet "
+                                       "(converged, convergence_note): the store holds NaN, not known")
+def test_infer_line_stores_each_segments_convergence(recording, tmp_path, dask_client):
+    capped = LineSettings(segment_length=SEGMENT_LENGTH, settling=SETTLING, ls=LSParams(max_iterations=1))
+    assert infer_line(recording, tmp_path / "capped.zarr", settings=capped, client=dask_client).ok
+    ds = open_line(tmp_path / "capped.zarr")
+    np.testing.assert_array_equal(ds["iterations"].values, 1.0)
+    np.testing.assert_array_equal(ds["converged"].values, 0.0)
+    assert line_profile(ds).attrs["segments_converged"] == 0
 
 
 def test_survey_and_report(line_store, rec_file, tmp_path, capsys):
