@@ -20,10 +20,12 @@ import socket
 import sys
 import tempfile
 import threading
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
 
 from distributed.diagnostics.plugin import WorkerPlugin
+
+from .progress import Progress
 
 __all__ = ["CONNECT_TIMEOUT", "check_workers", "client_for", "scatter", "map_parts", "RailmcWorkerPlugin",
            "worker_cache_dir", "warm_up"]
@@ -99,24 +101,27 @@ def scatter(client, *data):
 
 
 def map_parts(client, fn: Callable, shared: Sequence, parts: Sequence, *, key: str | None = None,
-              progress: Callable[[int, int], None] | None = None) -> Iterator[tuple[int, object]]:
+              progress: Progress | None = None) -> Iterator[tuple[int, object]]:
     """Run ``fn(*shared, part)`` for every part on the cluster; yield ``(index, result)`` as they finish.
 
     ``shared`` holds scattered futures (see :func:`scatter`) or small objects; a part that
     raises on its worker yields the exception as its result, so one bad part does not stop
-    the others. ``key`` names the tasks on the dashboard.
+    the others (and counts as failed for ``progress(done, failed, total)``, a
+    :data:`~railmc.studies.progress.Progress`). ``key`` names the tasks on the dashboard.
     """
     from distributed import as_completed
 
     futures = {client.submit(fn, *shared, part, pure=False, retries=0,
                              key=f"{key}-{k}" if key else None): k for k, part in enumerate(parts)}
+    failed = 0
     for done, fut in enumerate(as_completed(futures), 1):
         try:
             result = fut.result()
         except Exception as exc:  # the worker itself failed (e.g. it died): hand the error back
             result = exc
+        failed += isinstance(result, BaseException)
         if progress is not None:
-            progress(done, len(futures))
+            progress(done, failed, len(futures))
         yield futures[fut], result
         fut.release()
 

@@ -20,8 +20,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 import xarray as xr
@@ -29,6 +29,7 @@ import xarray as xr
 from ..inference.uncertainty import PROPERTY_OWNER, property_units
 from ..seeding import PURPOSES, child_seed
 from .cluster import CONNECT_TIMEOUT, client_for, map_parts, scatter
+from .progress import Progress, as_progress
 
 #: Every property that one-at-a-time moves: Table 2 (less side_fraction) and Table 3.
 ALL_PROPERTIES = tuple(PROPERTY_OWNER)
@@ -156,7 +157,7 @@ def ssd_response(study, clean: xr.Dataset, factors_list: list[dict]) -> np.ndarr
     return out
 
 
-def _dask_response(client, fn, shared, chunk: int, progress=None):
+def _dask_response(client, fn, shared, chunk: int, progress: Progress | None = None):
     """A response function that evaluates its list of changes as Dask tasks of ``chunk`` each."""
 
     def response(factors_list):
@@ -171,17 +172,21 @@ def _dask_response(client, fn, shared, chunk: int, progress=None):
     return response
 
 
-def run_sensitivity(study, client=None, *, scheduler=None, workers=None, out=None, progress=None,
+def run_sensitivity(study, client=None, *, scheduler=None, workers=None, out=None, progress: Progress | None = None,
                     overwrite: bool = False, connect_timeout: float = CONNECT_TIMEOUT) -> Path:
     """One-at-a-time and Sobol sensitivity of a study's model, written to a Zarr store.
 
-    The cluster is chosen as by :func:`railmc.run_study`. Returns the store's path.
+    The cluster is chosen as by :func:`railmc.run_study`. ``progress(done, failed, total)``
+    (a :data:`~railmc.studies.progress.Progress`) is called as each chunk of model
+    evaluations finishes, ``total`` the chunks of the response being evaluated. Returns the
+    store's path.
     """
     from ..errors import StoreError
     from ..io import write_dataset
     from ..provenance import provenance
     from .runner import actual_profile, clean_simulation
 
+    progress = as_progress(progress, "run_sensitivity")
     spec = study.sensitivity
     path = Path(out) if out is not None else study.sensitivity_path
     if path.suffix != ".zarr":

@@ -88,3 +88,22 @@ def test_bad_sensitivity_table(capsys, study_toml):
     path = study_toml({"name": "s", "levels": {"0.0": 1}, "sensitivity": {"sobol_samples": 10}})
     assert main(["sensitivity", str(path)]) == 2
     assert "sensitivity.sobol_samples" in capsys.readouterr().err
+
+
+def test_run_sensitivity_reports_progress_as_done_failed_total(tmp_path, dask_client):
+    from railmc.studies.sensitivity import run_sensitivity
+
+    study = study_from_dict({"name": "s", "profile": {"length": 6.0}, "levels": {"0.0": 1, "0.1": 1},
+                             "sensitivity": {"properties": ["kpw", "cs"], "sobol_samples": 4, "chunk": 4}})
+    calls = []
+    run_sensitivity(study, dask_client, out=tmp_path / "s.zarr", progress=lambda *args: calls.append(args))
+    assert calls and all(len(c) == 3 for c in calls)
+    # batches of chunks: each counts 1 .. total, none failed
+    ends = [k for k, (done, failed, total) in enumerate(calls) if done == total]
+    assert ends[-1] == len(calls) - 1 and all(failed == 0 for _, failed, _ in calls)
+    assert all(1 <= done <= total for done, _, total in calls)
+    legacy = []
+    with pytest.warns(DeprecationWarning, match="progress"):
+        run_sensitivity(study, dask_client, out=tmp_path / "t.zarr",
+                        progress=lambda done, total: legacy.append((done, total)))
+    assert legacy == [(done, total) for done, _, total in calls]
