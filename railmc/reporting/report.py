@@ -20,8 +20,8 @@ from ..studies.store import converged_counts
 from . import figures as F
 from . import sections as S
 from .document import render_html, render_markdown
-from .reproducibility import roundoff_comparison, twin_path
 from .methods import estimation_table, fig_method_errors, method_timings, methods_section, methods_table
+from .reproducibility import roundoff_comparison, twin_path
 from .results import as_results, level_label, levels
 from .sensitivity_figures import as_sensitivity, fig_sensitivity, fig_sobol
 from .statistics import kruskal_wallis, run_timings, summary_tables
@@ -95,7 +95,8 @@ def _sensitivity_tables(sens) -> dict:
             oat.insert(0, "owner", [str(o) for o in sens["owner"].values])
         tables["sensitivity_oat"] = (oat.sort_values("rank") if "rank" in oat else oat, True)
     if sens is not None and "sobol_property" in sens.dims:
-        names = sorted(v for v in sens.data_vars if sens[v].dims == ("sobol_property",))  # a store lists them in any order
+        # a store lists them in any order
+        names = sorted(v for v in sens.data_vars if sens[v].dims == ("sobol_property",))
         if names:
             tables["sensitivity_sobol"] = (sens[names].to_dataframe(), True)
     return tables
@@ -133,7 +134,8 @@ def _ssd_section(tables: dict, kw: dict) -> list:
     errors.index = [level_label(v) for v in errors.index]
     errors.index.name = "uncertainty"
     return [("h2", "SSD error by uncertainty level"),
-            ("p", f"SSD error (paper Eq. 2, mm²/m) of the ok cases per level; {100 * stats.attrs.get('confidence', 0.95):g} % "
+            ("p", "SSD error (paper Eq. 2, mm²/m) of the ok cases per level; "
+                  f"{100 * stats.attrs.get('confidence', 0.95):g} % "
                   f"percentile bootstrap interval of the mean ({stats.attrs.get('n_boot', 2000)} resamples, "
                   f"seed {stats.attrs.get('seed', 0)}). Table: [ssd_statistics.csv](ssd_statistics.csv)."),
             ("table", stats, True),
@@ -206,7 +208,8 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
     blocks += [("h2", "Files"),
                ("list", [f"[{f}.png]({f}.png), [{f}.svg]({f}.svg)" for f in figures]
                 + [f"[{t}.csv]({t}.csv)" for t in csv_tables]
-                + [f"[{RUN_DEPENDENT_FILE}]({RUN_DEPENDENT_FILE}) (wall times, the one file that differs from run to run)"])]
+                + [f"[{RUN_DEPENDENT_FILE}]({RUN_DEPENDENT_FILE}) "
+                   "(wall times, the one file that differs from run to run)"])]
     (tmp / "report.md").write_text(render_markdown(blocks), encoding="utf-8")
     (tmp / "report.html").write_text(render_html(blocks, f"railmc report: study {name}"), encoding="utf-8")
 

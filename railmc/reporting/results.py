@@ -119,7 +119,10 @@ def level_label(level: float) -> str:
 
 
 def level_index(ds, level: float) -> int:
-    """Index of an uncertainty level in the store (matched to :data:`railmc.numerics.POSITION_TOLERANCE`); ValueError if absent."""
+    """Index of an uncertainty level in the store (matched to :data:`railmc.numerics.POSITION_TOLERANCE`).
+
+    ValueError if absent.
+    """
     values = levels(ds)
     hit = np.flatnonzero(np.isclose(values, float(level), rtol=0, atol=POSITION_TOLERANCE))
     if hit.size == 0:

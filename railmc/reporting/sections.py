@@ -88,7 +88,8 @@ def provenance_items(ds) -> list[str]:
 
 
 def run_description(ds, store_text: str | None) -> list:
-    """What was run: the study, its store (``store_text``), profile, speed, noise, properties, CE, provenance, counts."""
+    """What was run: the study, its store (``store_text``), profile, speed, noise, properties, CE, provenance and
+    counts."""
     info = study_info(ds)
     st = status(ds)
     items = [f"Study **{ds.attrs.get('study_name', info.get('name', '?'))}**, fingerprint "
@@ -101,12 +102,15 @@ def run_description(ds, store_text: str | None) -> list:
     elif profile:
         band = profile.get("band", ["?", "?"])
         items.append(f"Actual profile: random FRA class {profile.get('track_class', '?')}, "
-                     f"{profile.get('length', '?')} m, wavelengths {band[0]}-{band[1]} m, seed {profile.get('seed', '?')}")
-    items.append(f"Inferred length {ds.attrs.get('profile_length', '?')} m (scans {ds.attrs.get('first_profile_scan', '?')}"
+                     f"{profile.get('length', '?')} m, wavelengths {band[0]}-{band[1]} m, "
+                     f"seed {profile.get('seed', '?')}")
+    items.append(f"Inferred length {ds.attrs.get('profile_length', '?')} m "
+                 f"(scans {ds.attrs.get('first_profile_scan', '?')}"
                  f"-{ds.attrs.get('last_profile_scan', '?')})")
     sim = info.get("simulation", {})
     if "speed_kmh" in info:
-        dx = f", scans {sim['speed'] * sim['dt']:.4g} m apart (dt = {sim['dt']} s)" if {"speed", "dt"} <= set(sim) else ""
+        dx = (f", scans {sim['speed'] * sim['dt']:.4g} m apart (dt = {sim['dt']} s)" if {"speed", "dt"} <= set(sim)
+              else "")
         items.append(f"Speed {info['speed_kmh']:g} km/h{dx}")
     if "noise" in info:
         items.append(f"Measurement noise {100 * info['noise']:g} % of the bogie acceleration's std")
@@ -317,7 +321,8 @@ def reproducibility_section(ds, twin, comparison: pd.DataFrame | None, twin_text
                             f"measurement perturbed by {perturbation:g} times its std. Over the cases ok in both, "
                             "per level: the mean SSD (mm²/m) of each, the median and the largest ratio "
                             "max(a/b, b/a) of the two SSDs a and b of a case, and the median and the largest "
-                            "absolute difference of its two RMS errors. Table: [roundoff_comparison.csv](roundoff_comparison.csv)."))
+                            "absolute difference of its two RMS errors. "
+                            "Table: [roundoff_comparison.csv](roundoff_comparison.csv)."))
         blocks.append(("table", shown, True))
         with_cases = comparison[comparison["n"] > 0]
         if len(with_cases):

@@ -19,8 +19,16 @@ from ..io import atomic_output
 from ..quality.limits import LIMIT_CLASSES
 from .document import render_markdown
 from .figures import PNG_DPI, new_figure
-from .survey import (MM_PER_M, check_line, check_new_files, class_rank, detection_table, segments_frame,
-                     segments_limits, survey_segments)
+from .survey import (
+    MM_PER_M,
+    check_line,
+    check_new_files,
+    class_rank,
+    detection_table,
+    segments_frame,
+    segments_limits,
+    survey_segments,
+)
 from .survey_defects import DEFECT_KINDS, DEFECT_MARGIN, defect_detection, line_defects
 
 __all__ = ["SURVEY_FILES", "CLASS_COLOURS", "PLOT_BINS", "fig_strip_map", "strip_map", "write_survey"]

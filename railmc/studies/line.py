@@ -44,13 +44,13 @@ import numpy as np
 import xarray as xr
 
 from ..errors import StoreError
-from ..inference.estimate import SETTLING_LENGTH, infer, is_recording
+from ..inference.entry import infer
 from ..inference.least_squares import check_regularisation
+from ..inference.recording_problem import SETTLING_LENGTH, is_recording
 from ..io import ZARR_FORMAT, atomic_output
-from ..params import ContactParams, LSParams, SimulationParams, TrackParams, VehicleParams
+from ..params import ContactParams, LSParams, SimulationParams, TrackParams, VehicleParams, params_attrs, resolve_params
 from ..provenance import provenance
 from ..seeding import LINE_SEGMENT_KEY, child_seed
-from ..simulation import params_attrs, resolve_params
 from . import store as _store
 from .cluster import CONNECT_TIMEOUT, check_workers, client_for, map_parts, scatter
 from .progress import Progress
@@ -126,7 +126,8 @@ class LineSettings:
 
 @dataclass(frozen=True)
 class SegmentPlan:
-    """Scans of each segment (``first .. last``) and of the part the stitched line keeps (``keep_first .. keep_last``)."""
+    """Scans of each segment (``first .. last``) and of the part the stitched line keeps (``keep_first ..
+    keep_last``)."""
 
     first: np.ndarray
     last: np.ndarray
@@ -177,7 +178,8 @@ def plan_segments(x, segment_length: float = SEGMENT_LENGTH, overlap: float = 2 
 
 
 def segment_recording(recording: xr.Dataset, plan: SegmentPlan, k: int) -> xr.Dataset:
-    """Segment ``k`` of a recording as a recording of its own (its scans from 0, the logger's samples that span them)."""
+    """Segment ``k`` of a recording as a recording of its own: its scans from 0, the logger's samples that span
+    them."""
     part = recording.isel(scan=slice(int(plan.first[k]), int(plan.last[k]) + 1))
     if "sample_time" in recording:
         t = recording["sample_time"].values
@@ -203,7 +205,8 @@ def infer_segment(recording: xr.Dataset, settings: LineSettings, plan: SegmentPl
             "profile_std": result["inferred_profile_std"].values,
             "regularisation_weight": float(result["regularisation_weight"]),
             "noise_level_estimate": float(result["noise_level_estimate"].values[0]),
-            "iterations": float(result["iterations"]), "wall_time": time.perf_counter() - t0}
+            "iterations": float(result["iterations"]), "converged": float(_store.solver_converged(result)),
+            "convergence_note": _store.solver_note(result), "wall_time": time.perf_counter() - t0}
 
 
 def _infer_segment_guarded(recording, settings, plan, k) -> dict:

@@ -99,9 +99,11 @@ def sobol(names: Sequence[str], response: Callable[[list[dict]], np.ndarray], le
     return xr.Dataset(
         {
             f"{prefix}_S1": ("sobol_property", Si["S1"], {**attrs, "long_name": "Sobol first-order index"}),
-            f"{prefix}_S1_conf": ("sobol_property", Si["S1_conf"], {**attrs, "long_name": "95 % confidence half-width of S1"}),
+            f"{prefix}_S1_conf": ("sobol_property", Si["S1_conf"],
+                                  {**attrs, "long_name": "95 % confidence half-width of S1"}),
             f"{prefix}_ST": ("sobol_property", Si["ST"], {**attrs, "long_name": "Sobol total index"}),
-            f"{prefix}_ST_conf": ("sobol_property", Si["ST_conf"], {**attrs, "long_name": "95 % confidence half-width of ST"}),
+            f"{prefix}_ST_conf": ("sobol_property", Si["ST_conf"],
+                                  {**attrs, "long_name": "95 % confidence half-width of ST"}),
         },
         coords={"sobol_property": names},
         attrs={"level": level, "n_samples": n_samples, "n_evaluations": len(Y)},

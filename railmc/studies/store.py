@@ -141,7 +141,7 @@ class StoreLock:
     taken_at: float  #: when the lock was taken (s since 1970)
 
     @classmethod
-    def mine(cls) -> "StoreLock":
+    def mine(cls) -> StoreLock:
         import psutil
 
         return cls(socket.gethostname(), os.getpid(), psutil.Process().create_time(), time.time())
@@ -257,7 +257,8 @@ def _template(study, clean: xr.Dataset, perturbation: float = 0.0) -> xr.Dataset
     coords = {
         "method": ("method", [v.label for v in variants], {"long_name": "method (label of the study's method entry)"}),
         "method_name": ("method", [v.method for v in variants], {"long_name": "railmc.infer method"}),
-        "level": ("level", np.asarray(levels, dtype=float), {"units": "1", "long_name": "uncertainty level (relative std)"}),
+        "level": ("level", np.asarray(levels, dtype=float),
+                  {"units": "1", "long_name": "uncertainty level (relative std)"}),
         "test": ("test", np.arange(n_test), {"long_name": "test number"}),
         "scan": ("scan", clean["scan"].values),
         "x": ("scan", clean["x"].values, {"units": "m", "long_name": "leading wheel position"}),

@@ -546,8 +546,6 @@ def test_a_segment_that_stops_short_is_stored_and_named_by_the_survey(line_store
     assert "No inference segment's solve stopped short of convergence." in report
 
 
-@pytest.mark.xfail(strict=True, reason="infer_segment's record does not carry the solve's convergence yet "
-                                       "(converged, convergence_note): the store holds NaN, not known")
 def test_infer_line_stores_each_segments_convergence(recording, tmp_path, dask_client):
     capped = LineSettings(segment_length=SEGMENT_LENGTH, settling=SETTLING, ls=LSParams(max_iterations=1))
     assert infer_line(recording, tmp_path / "capped.zarr", settings=capped, client=dask_client).ok
