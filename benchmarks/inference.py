@@ -117,7 +117,8 @@ def least_squares_against_ce(measured, ce_result, t_ce, repeat):
     runs = {}
     for solver in ("cg", "dense"):
         out = []
-        runs[solver] = (timed(lambda: out.append(infer(measured, solver=solver)), repeat), out[-1])
+        elapsed = timed(lambda out=out, solver=solver: out.append(infer(measured, solver=solver)), repeat)
+        runs[solver] = (elapsed, out[-1])
     t_cg, ls = runs["cg"]
     t_dense, dense = runs["dense"]
     first, last = ls.attrs["first_profile_scan"], ls.attrs["last_profile_scan"]

@@ -91,7 +91,7 @@ def main() -> None:
     for length in lengths:
         repeat = args.repeat if length < 5000 else 1
         t_window, n = kernel_time(*prepared(length), repeat)
-        t_sim = timed(lambda: railmc.simulate(railmc.fra_profile(length, track_class=4, seed=1)), 1)
+        t_sim = timed(lambda length=length: railmc.simulate(railmc.fra_profile(length, track_class=4, seed=1)), 1)
         line = (f"    {length:7.0f} m: window {1e6 * t_window / n:6.1f} us/scan ({n / t_window:8.0f} steps/s, "
                 f"{t_window:.2f} s; simulate() with the profile {t_sim:.2f} s)")
         full_length = min(length, 100.0 if args.quick else 800.0)
