@@ -48,6 +48,7 @@ from ..inference.entry import infer
 from ..inference.least_squares import check_regularisation
 from ..inference.recording_problem import SETTLING_LENGTH, is_recording
 from ..io import ZARR_FORMAT, atomic_output
+from ..numerics import POSITION_TOLERANCE, whole_intervals
 from ..params import ContactParams, LSParams, SimulationParams, TrackParams, VehicleParams, params_attrs, resolve_params
 from ..provenance import provenance
 from ..seeding import LINE_SEGMENT_KEY, child_seed
@@ -159,17 +160,18 @@ def plan_segments(x, segment_length: float = SEGMENT_LENGTH, overlap: float = 2 
     stride = segment_length - overlap
     if not stride > 0:
         raise ValueError(f"segment_length ({segment_length:g} m) must exceed the overlap ({overlap:g} m)")
-    n = max(1, int(math.ceil((total - overlap) / stride - 1e-9)))
+    n = max(1, int(whole_intervals(total - overlap, stride)))
     starts = stride * np.arange(n)
     if n > 1 and total - starts[-1] < _SHORTEST_LAST * segment_length:
         n -= 1
         starts = starts[:n]
     ends = np.minimum(starts + segment_length, total)
     ends[-1] = total
-    first = np.searchsorted(along, starts - 1e-9)
-    last = np.searchsorted(along, ends + 1e-9, side="right") - 1
-    cut = np.searchsorted(along, starts[1:] + overlap / 2 - 1e-9)  # the middle of each overlap
-    settled = np.searchsorted(along, along[first[1:]] + settling - 1e-9)  # past each segment's own settling
+    tol = POSITION_TOLERANCE  # a sample on a boundary belongs to both sides' segments
+    first = np.searchsorted(along, starts - tol)
+    last = np.searchsorted(along, ends + tol, side="right") - 1
+    cut = np.searchsorted(along, starts[1:] + overlap / 2 - tol)  # the middle of each overlap
+    settled = np.searchsorted(along, along[first[1:]] + settling - tol)  # past each segment's own settling
     cut = np.maximum(cut, settled)
     keep_first = np.concatenate([[first[0]], cut])
     keep_last = np.concatenate([cut - 1, [last[-1]]])
