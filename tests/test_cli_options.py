@@ -193,7 +193,7 @@ def work(monkeypatch, files):
             "read_recording", lambda *a, **k: xr.Dataset(coords={"scan": np.arange(5)}, attrs={"scan_spacing": 0.3})),
         (railmc.studies.line, "infer_line"): fake("infer_line", lambda recording, out, **k: LineRun(path=out)),
         (railmc.studies.line, "open_line"): fake("open_line", line_store),
-        (railmc.studies.line, "line_profile"): fake("line_profile", "line"),
+        (railmc.studies.line, "line_profile"): fake("line_profile", xr.Dataset({"speed": ("scan", [36.0, 38.0])})),
         (railmc.reporting.survey, "write_survey"): fake("write_survey", segments_csv),
         (railmc.studies.line_study, "run_line_study"): fake("run_line_study",
                                                             lambda study, **k: LineRun(path=Path(study.output))),
@@ -270,6 +270,25 @@ def test_the_survey_prints_the_limits_segment_length(files, work, capsys):
     assert "2 of 100 m" in capsys.readouterr().out
     assert main(["report", str(files / "line_store.zarr"), "--out", str(files / "r200")]) == 0
     assert "2 of 200 m" in capsys.readouterr().out
+    # a limits file alone is looked up for the line's top speed (38 m/s: 136.8 km/h, within 120 < V <= 160)
+    assert main(["report", str(files / "line_store.zarr"), "--out", str(files / "r100b"), "--limits",
+                 str(limits)]) == 0
+    assert "2 of 100 m" in capsys.readouterr().out
+
+
+def test_a_limits_file_alone_is_looked_up_for_the_line_s_top_speed(files, work, capsys):
+    limits = files / "limits_slow.toml"
+    text = (files / "limits.toml").read_text()
+    limits.write_text(text.replace("speed_above_kmh = 120.0", "speed_above_kmh = 130.0"))
+    # 150 km/h is covered, the line's 136.8 km/h too: no refusal, and the limits are the file's
+    assert main(["report", str(files / "line_store.zarr"), "--out", str(files / "slow"), "--limits",
+                 str(limits)]) == 0
+    limits.write_text(text.replace("speed_above_kmh = 120.0", "speed_above_kmh = 140.0"))
+    capsys.readouterr()
+    assert main(["report", str(files / "line_store.zarr"), "--out", str(files / "slow2"), "--limits",
+                 str(limits)]) == EXIT_USAGE
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no en_13848_5 entry covers 140 km/h" in err[0], err
 
 
 def test_line_settings_of_another_regularisation_are_another_fingerprint():

@@ -161,40 +161,56 @@ def infer_recording(args) -> int:
 
 
 def survey_limits(args):
-    """The limits of --limits and --line-speed-kmh, or None (the survey's own: the line's top speed)."""
+    """The limits of --limits and --line-speed-kmh, or None (the survey's own: the line's top speed).
+
+    Before the line is inferred its speed is not known: a limits file without --line-speed-kmh
+    is then checked at 150 km/h only when it has that speed band, and looked up for the line's
+    top speed once the line is there (:func:`line_limits`).
+    """
     from ..errors import DataFileError
-    from ..inference.quality import quality_limits
+    from ..quality.limits import quality_limits
 
     if args.limits is None and args.line_speed_kmh is None:
         return None
     try:
         return quality_limits(args.line_speed_kmh or 150.0, args.limits)
     except (DataFileError, ValueError) as exc:
+        if args.line_speed_kmh is None and "no en_13848_5 entry covers" in str(exc):
+            return None  # the file may hold the line's own speed band: looked up with the line
         raise UsageError(str(exc)) from None
 
 
-def write_line_survey(store, out, args) -> tuple[dict, float | None]:
-    """Write the survey of a line store; returns its paths and the limits' segment length (None: the survey's own)."""
+def line_limits(line, args):
+    """The limits the survey of ``line`` classifies by (--limits and --line-speed-kmh, else the line's speed)."""
+    from ..errors import DataFileError
+    from ..reporting.survey import survey_limits as limits_of_line
+
+    try:
+        return limits_of_line(line, None, args.line_speed_kmh, path=args.limits)[0]
+    except (DataFileError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def write_line_survey(store, out, args) -> tuple[dict, float]:
+    """Write the survey of a line store; returns its paths and the segment length of the limits it took."""
     from ..errors import RailmcError
     from ..reporting.survey import write_survey
     from ..studies.line import line_profile
 
     try:
-        limits = survey_limits(args)
         line = line_profile(store)
-        paths = write_survey(line, out, limits=limits, overwrite=args.overwrite)
+        given = args.limits is not None or args.line_speed_kmh is not None
+        limits = line_limits(line, args)
+        paths = write_survey(line, out, limits=limits if given else None, overwrite=args.overwrite)
     except (RailmcError, ValueError, TypeError, OSError) as exc:
         raise UsageError(str(exc)) from None
-    return paths, None if limits is None else limits.std_segment_length
+    return paths, limits.std_segment_length
 
 
-def print_survey(paths, segment_length: float | None) -> None:
+def print_survey(paths, segment_length: float) -> None:
     import pandas as pd
 
     table = pd.read_csv(paths["segments"])
-    if segment_length is None:
-        # the limits the survey took for the line's speed: every segment has their length but the last
-        segment_length = float((table["segment_end"] - table["segment_start"]).max())
     counts = table["limit_class"].value_counts()
     print(f"  segments         {len(table)} of {segment_length:g} m: " + ", ".join(
         f"{counts.get(c, 0)} {c}" for c in ("ok", "alert", "intervention", "immediate_action")))

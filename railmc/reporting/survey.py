@@ -128,8 +128,22 @@ def _speed_range_kmh(line):
     return (3.6 * float(v.min()), 3.6 * float(v.max())) if v.size else None
 
 
-def _limits_for(line, limits, speed_kmh):
-    """The limits and a sentence saying where they come from."""
+def survey_limits(line, limits=None, speed_kmh=None, *, path=None) -> tuple[QualityLimits, str]:
+    """The limits a survey of ``line`` classifies by, and a sentence saying where they come from.
+
+    Parameters
+    ----------
+    line : xarray.Dataset
+        A stitched line (:func:`railmc.line_profile`), whose ``speed`` sets the default.
+    limits : QualityLimits, optional
+        Taken as they are.
+    speed_kmh : float, optional
+        The line speed to look the limits up for; default the line's top speed rounded up to
+        a whole 10 km/h (or 150 km/h when the line has no speed).
+    path : path, optional
+        A limits file (TOML, as railmc's ``track_quality_limits.toml``) to look them up in
+        instead of railmc's.
+    """
     if limits is not None:
         if speed_kmh is not None:
             raise ValueError("give limits or speed_kmh, not both: limits already name their speed")
@@ -151,8 +165,10 @@ def _limits_for(line, limits, speed_kmh):
             speed = 10.0 * whole_intervals(speeds[1], 10.0)
             origin = (f"for {speed:g} km/h, the line's maximum speed ({speeds[1]:.1f} km/h) rounded up to a whole "
                       "10 km/h")
+    if path is not None:
+        origin += f", from {path}"
     try:
-        return quality_limits(speed), origin
+        return quality_limits(speed, path), origin
     except DataFileError as exc:
         raise DataFileError(f"{exc}; the limits were looked up {origin}: pass speed_kmh or limits") from None
 
@@ -203,7 +219,7 @@ def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None) -
         line's extent. See the module for the segments and the posterior band.
     """
     check_line(line)
-    limits, origin = _limits_for(line, limits, speed_kmh)
+    limits, origin = survey_limits(line, limits, speed_kmh)
     if segment_length is None:
         segment_length = limits.std_segment_length
     if isinstance(segment_length, bool) or not isinstance(segment_length, numbers.Real) or not math.isclose(
