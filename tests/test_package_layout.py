@@ -25,10 +25,13 @@ def resolve(importer: str, is_package: bool, level: int, module: str | None) -> 
     return ".".join(base + ([module] if module else []))
 
 
-def private_imports(path: Path):
-    """(line, text) of every import of another module's private name, and of private attribute use."""
+def private_imports(path: Path, me: str | None = None):
+    """(line, text) of every import of another module's private name, and of private attribute use.
+
+    me is the module's dotted name, by default the one its place in the package gives it.
+    """
     tree = ast.parse(path.read_text(encoding="utf-8"))
-    me = module_name(path)
+    me = me or module_name(path)
     is_package = path.name == "__init__.py"
     aliases = {}  # local name -> railmc module it refers to
     found = []
@@ -53,12 +56,11 @@ def private_imports(path: Path):
 
 
 def test_rule_checker_finds_private_imports(tmp_path):
-    bad = PACKAGE / "studies" / "_probe_module_for_layout_test.py"
-    bad.write_text("from .runner import _client_for\nfrom .. import simulation as s\nx = s._hidden\n")
-    try:
-        assert [t for _, t in private_imports(bad)] == ["from railmc.studies.runner import _client_for", "s._hidden"]
-    finally:
-        bad.unlink()
+    """A module read as if it stood in railmc/studies; it stands in the test's directory, the package is not written."""
+    bad = tmp_path / "probe.py"
+    bad.write_text("from .runner import _client_for\nfrom .. import simulation as s\nx = s._hidden\n", encoding="utf-8")
+    found = [t for _, t in private_imports(bad, "railmc.studies.probe")]
+    assert found == ["from railmc.studies.runner import _client_for", "s._hidden"]
 
 
 @pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(PACKAGE)))
