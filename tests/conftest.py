@@ -1,5 +1,6 @@
 """Fixtures shared by the test files: one Dask cluster, study files from dicts, small real stores."""
 import logging
+import sys
 from pathlib import Path
 
 import pytest
@@ -9,6 +10,11 @@ from railmc import run_study
 from railmc.studies.spec import study_from_dict
 
 ROOT = Path(__file__).resolve().parent.parent
+# the test files import the shared oracles and helpers of this folder by module name, which
+# --import-mode=importlib (pyproject.toml) does not put on sys.path
+TESTS = str(Path(__file__).resolve().parent)
+if TESTS not in sys.path:
+    sys.path.insert(0, TESTS)
 
 SMALL = {"name": "small", "seed": 5, "profile": {"length": 10.0, "seed": 2},
          "levels": {"0.0": 4, "0.05": 4, "0.10": 4}}

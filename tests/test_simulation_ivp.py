@@ -1,7 +1,7 @@
 """railmc's coupled VTI against scipy's solve_ivp on the same ODE (MODEL.md sections 1-4).
 
-The ODE is written here from the model specification, sharing no code with railmc beyond
-the uncoupled matrices (``track_matrices``, ``vehicle_matrices``, validated elsewhere):
+The ODE (tests/oracles.py) is written from the model specification, sharing no code with railmc
+beyond the uncoupled matrices (``track_matrices``, ``vehicle_matrices``, validated elsewhere):
 
     M u'' + C u' + K(t) u = F(t),   K(t) = K0 + kH sum_j g_j g_j^T,
     F(t) = gravity - kH sum_j r(x_j(t)) g_j,
@@ -27,16 +27,11 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
-import scipy.sparse as sp
 import xarray as xr
-from scipy.integrate import solve_ivp
-from scipy.linalg import lapack
+from oracles import CoupledODE, harmonic_samples, tapered_harmonic
 
 import railmc
-from railmc import SimulationParams, TrackParams, VehicleParams
-
-GRAVITY = 9.81  # m/s^2 (MODEL.md: gravity acts on every mass)
+from railmc import SimulationParams, VehicleParams
 
 # -- configuration --------------------------------------------------------------------
 SPEED = 72.0 / 3.6  # m/s; 1 s covers 20 m of track, so the track stays short (n = 298 DOFs)
@@ -92,8 +87,6 @@ SUBSTEP_ORDER = {"newmark": (1.8, 2.3), "wilson": (1.1, 1.7)}
 FORCE_RMS_BOUND = 0.10
 
 X_FIRST = -SCANS_BEFORE * SPEED * DT_COARSE  # m, leading wheel at t = 0 (profile frame)
-BOGIE_BOUNCE = 2  # MODEL.md section 1: z_c, phi_c, z_b1, phi_b1, z_b2, phi_b2, z_w1..z_w4
-FIRST_WHEEL = 6
 
 
 def simulation_params(dt: float) -> SimulationParams:
@@ -113,21 +106,11 @@ def simulation_params(dt: float) -> SimulationParams:
 
 def profile_samples() -> xr.DataArray:
     """The untapered harmonic profile as given to railmc (which tapers it itself)."""
-    x = np.linspace(0.0, PROFILE_LENGTH, int(round(PROFILE_LENGTH / PROFILE_SPACING)) + 1)
-    return xr.DataArray(AMPLITUDE * np.sin(2 * np.pi * x / WAVELENGTH), dims="x", coords={"x": x})
+    return harmonic_samples(AMPLITUDE, WAVELENGTH, PROFILE_LENGTH, PROFILE_SPACING)
 
 
-def elevation(x: float) -> float:
-    """r(x) (m) at profile-frame position x: the harmonic with railmc's raised-cosine taper.
-
-    Weight 0.5 (1 - cos(pi d / TAPER)) at distance d < TAPER from either end of the profiled
-    section (PROFILE_LENGTH >= 2 TAPER, so at most one end tapers), zero off the section.
-    """
-    if x < 0.0 or x > PROFILE_LENGTH:
-        return 0.0
-    d = min(x, PROFILE_LENGTH - x)
-    weight = 0.5 * (1.0 - math.cos(math.pi * d / TAPER)) if d < TAPER else 1.0
-    return AMPLITUDE * math.sin(2.0 * math.pi * x / WAVELENGTH) * weight
+# r(x) at profile-frame position x: the harmonic with railmc's raised-cosine taper over TAPER at both ends
+elevation = tapered_harmonic(AMPLITUDE, WAVELENGTH, PROFILE_LENGTH, TAPER)
 
 
 def scan_knots() -> tuple[float, float, np.ndarray]:
@@ -153,121 +136,11 @@ def elevation_linear(x: float) -> float:
     return (1.0 - w) * KNOTS[i] + w * KNOTS[i + 1]
 
 
-def hermite(s: float, L: float) -> tuple[float, float, float, float]:
-    """Cubic Hermite shape functions of a beam element of length L at s = xi / L."""
-    s2, s3 = s * s, s * s * s
-    return 1 - 3 * s2 + 2 * s3, L * (s - 2 * s2 + s3), 3 * s2 - 2 * s3, L * (s3 - s2)
-
-
-class CoupledODE:
-    """The coupled vehicle-track ODE in first-order form y = (u, u'), u = (track, vehicle).
-
-    Track DOFs node by node (w, theta, z_s, z_ba), then the 10 vehicle DOFs. The right-hand
-    side is one sparse product (K0 | C) y, the four contact forces added onto their element
-    and wheel DOFs, and one banded Cholesky solve with M (bandwidth 5).
-    """
-
-    def __init__(self, sim: SimulationParams, x_first: float,
-                 vehicle: VehicleParams | None = None, track: TrackParams | None = None, profile=elevation):
-        self.profile = profile
-        self.vehicle = vehicle = vehicle or VehicleParams()
-        self.track = track = track or TrackParams()
-        self.speed = sim.speed
-        self.lead_in = sim.lead_in  # the track starts lead_in before the profile
-        Ls = self.Ls = track.Ls
-        # one element per sleeper spacing over lead-in + profile + lead-out (MODEL.md 2)
-        self.n_elements = n_el = math.ceil((sim.lead_in + PROFILE_LENGTH + sim.lead_out) / Ls - 1e-9)
-        Mt, Ct, Kt = railmc.track_matrices(track, n_el)
-        Mv, Cv, Kv = railmc.vehicle_matrices(vehicle)
-        self.nt = nt = Mt.shape[0]
-        self.n = n = nt + Mv.shape[0]
-        M = sp.block_diag([Mt, sp.csr_matrix(Mv)], format="csr")
-        C = sp.block_diag([Ct, sp.csr_matrix(Cv)], format="csr")
-        self.K0 = sp.block_diag([Kt, sp.csr_matrix(Kv)], format="csr")
-        self.KC = sp.hstack([self.K0, C], format="csr")
-        # M in upper banded storage for LAPACK's dpbtrs
-        coo = M.tocoo()
-        bw = int(np.abs(coo.col - coo.row).max())
-        upper = coo.col >= coo.row
-        ab = np.zeros((bw + 1, n))
-        ab[bw + coo.row[upper] - coo.col[upper], coo.col[upper]] = coo.data[upper]
-        self.M_chol = sla.cholesky_banded(ab, lower=False)
-        # gravity: consistent rail self-weight, sleeper and ballast masses, vehicle bounce DOFs
-        q = -track.mu_r * GRAVITY
-        g = np.zeros(n)
-        for e in range(n_el):
-            g[[4 * e, 4 * e + 1, 4 * e + 4, 4 * e + 5]] += q * np.array([Ls / 2, Ls**2 / 12, Ls / 2, -Ls**2 / 12])
-        g[2:nt:4] -= track.ms * GRAVITY
-        g[3:nt:4] -= track.mba * GRAVITY
-        s = vehicle.side_fraction
-        masses = s * np.array([vehicle.mv, vehicle.mb, vehicle.mb, vehicle.mw, vehicle.mw, vehicle.mw, vehicle.mw])
-        g[nt + np.array([0, 2, 4, 6, 7, 8, 9])] -= masses * GRAVITY
-        self.gravity = g
-        # linear Hertz spring about the static wheel load (MODEL.md 3)
-        self.P0 = s * (vehicle.mv + 2 * vehicle.mb + 4 * vehicle.mw) * GRAVITY / 4
-        self.kH = 1.5 * self.P0 ** (1 / 3) / (4.57e-8 * 0.43 ** -0.149)
-        offsets = np.array([0.0, vehicle.Lb, vehicle.Lv, vehicle.Lv + vehicle.Lb])
-        self.xw0 = sim.lead_in + x_first - offsets  # track positions (m from its start) at t = 0
-        self.wheel_dofs = (nt + FIRST_WHEEL + np.arange(4)).tolist()
-        # the wheels stay on the track and clear of its ends over the run
-        x_end = self.xw0 + self.speed * DURATION
-        assert self.xw0.min() >= END_CLEARANCE - 1e-9 and x_end.max() <= n_el * Ls - END_CLEARANCE
-        self.xw0 = self.xw0.tolist()
-
-    def wheels(self, t: float):
-        """Per wheel at time t: first DOF of its element, the 4 shape functions, profile-frame x."""
-        Ls = self.Ls
-        out = []
-        for x0 in self.xw0:
-            x = x0 + self.speed * t
-            e = math.floor(x / Ls)
-            out.append((4 * e, hermite(x / Ls - e, Ls), x - self.lead_in))
-        return out
-
-    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        # scalar Python for the four wheels: 33 us a call against 80 us for small numpy arrays
-        F = self.gravity - self.KC @ y
-        for (i, (N1, N2, N3, N4), x), w in zip(self.wheels(t), self.wheel_dofs):
-            # element DOFs i, i + 1, i + 4, i + 5: w_a, theta_a, w_b, theta_b
-            P = self.kH * (N1 * y.item(i) + N2 * y.item(i + 1) + N3 * y.item(i + 4) + N4 * y.item(i + 5)
-                           - y.item(w) + self.profile(x))
-            F[i] -= P * N1  # the wheel pushes the rail down ...
-            F[i + 1] -= P * N2
-            F[i + 4] -= P * N3
-            F[i + 5] -= P * N4
-            F[w] += P  # ... and the rail pushes the wheel up
-        a, _ = lapack.dpbtrs(self.M_chol, F)
-        return np.concatenate([y[self.n:], a])
-
-    def coupling(self, t: float):
-        """G (n x 4), column j = g_j, and the elevations r_j under the wheels at time t."""
-        G = np.zeros((self.n, 4))
-        r = np.zeros(4)
-        for j, ((i, N, x), w) in enumerate(zip(self.wheels(t), self.wheel_dofs)):
-            G[[i, i + 1, i + 4, i + 5], j] = N
-            G[w, j] = -1.0
-            r[j] = self.profile(x)
-        return G, r
-
-    def contact_forces(self, t: float, u: np.ndarray) -> np.ndarray:
-        """P_j = kH (w_r(x_j) + r(x_j) - z_wj) = kH (g_j^T u + r_j) (N, compression positive)."""
-        G, r = self.coupling(t)
-        return self.kH * (G.T @ u + r)
-
-    def static_state(self) -> np.ndarray:
-        """Static equilibrium of the coupled system at t = 0: K(0) u = F(0)."""
-        G, r = self.coupling(0.0)
-        K = self.K0.toarray() + self.kH * G @ G.T
-        return np.linalg.solve(K, self.gravity - self.kH * G @ r)
-
-    def bogie_acceleration(self, t: np.ndarray, Y: np.ndarray) -> np.ndarray:
-        return np.array([self.rhs(ti, yi)[self.n + self.nt + BOGIE_BOUNCE] for ti, yi in zip(t, Y.T)])
-
-    def solve(self, t_eval: np.ndarray, **oracle):
-        y0 = np.concatenate([self.static_state(), np.zeros(self.n)])
-        sol = solve_ivp(self.rhs, (0.0, float(t_eval[-1])), y0, t_eval=t_eval, **oracle)
-        assert sol.status == 0, sol.message
-        return sol
+def coupled_ode(x_first: float, profile=elevation) -> CoupledODE:
+    """The ODE of the run at SPEED from x_first (profile frame), on the track of simulation_params."""
+    sim = simulation_params(DT_COARSE)
+    return CoupledODE(lead_in=sim.lead_in, lead_out=sim.lead_out, profile_length=PROFILE_LENGTH, x_first=x_first,
+                      travel=lambda t: SPEED * t, duration=DURATION, end_clearance=END_CLEARANCE, profile=profile)
 
 
 def railmc_run(dt: float) -> xr.Dataset:
@@ -282,7 +155,7 @@ def coarse():
 @pytest.fixture(scope="module")
 def ode(coarse):
     x_first = float(coarse["x"][0])
-    return CoupledODE(simulation_params(DT_COARSE), x_first)
+    return coupled_ode(x_first)
 
 
 @pytest.fixture(scope="module")
@@ -361,7 +234,7 @@ def test_bogie_acceleration_converges_to_the_ode(oracle):
 @pytest.fixture(scope="module")
 def linear_profile_oracle(coarse):
     """The ODE with the profile linear between the 2 ms scans, at every 2 ms scan: bogie acceleration and forces."""
-    ode = CoupledODE(simulation_params(DT_COARSE), float(coarse["x"][0]), profile=elevation_linear)
+    ode = coupled_ode(float(coarse["x"][0]), profile=elevation_linear)
     t = DT_COARSE * np.arange(int(round(DURATION / DT_COARSE)) + 1)
     sol = ode.solve(t, **ORACLE)
     forces = np.array([ode.contact_forces(ti, yi[:ode.n]) for ti, yi in zip(sol.t, sol.y.T)])

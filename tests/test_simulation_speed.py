@@ -6,8 +6,8 @@ What is checked, and against what (every oracle is independent of the code it ch
    (and with Newmark sub-steps): both solve the same discrete equations, with their own
    code for the wheels' motion within a step and for reading the profile grid, so they
    must agree to round-off.
-2. railmc against scipy's ``solve_ivp`` on the coupled ODE of tests/test_simulation_ivp.py
-   (copied here, sharing no code with railmc beyond ``track_matrices``/``vehicle_matrices``)
+2. railmc against scipy's ``solve_ivp`` on the coupled ODE of tests/oracles.py (the one of
+   tests/test_simulation_ivp.py, sharing no code with railmc beyond ``track_matrices``/``vehicle_matrices``)
    with the wheels at ``x_j(t) = x_0 + v0 t + a t^2 / 2 - offset_j``: a ramp of 60 -> 90 km/h
    over 1 s. The gap must shrink with dt at an order between 1 and 2, as at a constant speed.
 3. The kinematics: the dataset's ``x`` is the closed-form integral of the speed profile at
@@ -22,14 +22,11 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
-import scipy.sparse as sp
 import xarray as xr
-from scipy.integrate import solve_ivp
-from scipy.linalg import lapack
+from oracles import BOGIE_BOUNCE, TRAILING_BOGIE_BOUNCE, CoupledODE, harmonic_samples, tapered_harmonic
 
 import railmc
-from railmc import SimulationParams, TrackParams, VehicleParams
+from railmc import SimulationParams, VehicleParams
 from railmc.params import SpeedProfile
 from railmc.simulation import params_from_attrs
 
@@ -273,7 +270,6 @@ def test_fast_path_equals_reference_path_at_a_varying_speed(fra30, sim, duration
 # (RK23 at rtol 1e-3 is held by stability to h ~ 2.7e-5 s and 1/4000 of the smallest gap
 # accurate); test_ramp_oracle_accuracy checks it again on the ramp's first 50 ms.
 
-GRAVITY = 9.81
 V0 = 60.0 * KMH  # m/s at t = 0 ...
 V1 = 90.0 * KMH  # ... and at t = RAMP (held beyond, but the run ends there)
 RAMP = 1.0  # s
@@ -293,7 +289,6 @@ TAPER = 3.0
 PROFILE_SPACING = V0 * DT_COARSE / REFINEMENTS[-1]
 ORACLE = {"method": "RK23", "rtol": 1e-3, "atol": 1e-8}
 X_FIRST = -SCANS_BEFORE * V0 * DT_COARSE
-BOGIE_BOUNCE, TRAILING_BOGIE_BOUNCE, FIRST_WHEEL = 2, 4, 6
 
 # What the gaps must show (bogie accelerations over the whole second, relative to the
 # largest). Two error terms as at a constant speed: the coupling evaluated at t + dt (not
@@ -336,119 +331,18 @@ def ramp_params(dt: float) -> SimulationParams:
 
 
 def profile_samples() -> xr.DataArray:
-    n = round(PROFILE_LENGTH / PROFILE_SPACING)
-    x = np.linspace(0.0, PROFILE_LENGTH, n + 1)
-    return xr.DataArray(AMPLITUDE * np.sin(2 * np.pi * x / WAVELENGTH), dims="x", coords={"x": x})
+    return harmonic_samples(AMPLITUDE, WAVELENGTH, PROFILE_LENGTH, PROFILE_SPACING)
 
 
-def elevation(x: float) -> float:
-    """r(x): the harmonic with railmc's raised-cosine taper over TAPER m at both ends, zero off the section."""
-    if x < 0.0 or x > PROFILE_LENGTH:
-        return 0.0
-    d = min(x, PROFILE_LENGTH - x)
-    weight = 0.5 * (1.0 - math.cos(math.pi * d / TAPER)) if d < TAPER else 1.0
-    return AMPLITUDE * math.sin(2.0 * math.pi * x / WAVELENGTH) * weight
+# r(x): the harmonic with railmc's raised-cosine taper over TAPER m at both ends, zero off the section
+elevation = tapered_harmonic(AMPLITUDE, WAVELENGTH, PROFILE_LENGTH, TAPER)
 
 
-def hermite(s: float, L: float) -> tuple[float, float, float, float]:
-    s2, s3 = s * s, s * s * s
-    return 1 - 3 * s2 + 2 * s3, L * (s - 2 * s2 + s3), 3 * s2 - 2 * s3, L * (s3 - s2)
-
-
-class RampODE:
-    """The coupled vehicle-track ODE in first-order form y = (u, u'), the car accelerating uniformly."""
-
-    def __init__(self, sim: SimulationParams, x_first: float):
-        self.vehicle = vehicle = VehicleParams()
-        self.track = track = TrackParams()
-        self.lead_in = sim.lead_in
-        Ls = self.Ls = track.Ls
-        self.n_elements = n_el = math.ceil((sim.lead_in + PROFILE_LENGTH + sim.lead_out) / Ls - 1e-9)
-        Mt, Ct, Kt = railmc.track_matrices(track, n_el)
-        Mv, Cv, Kv = railmc.vehicle_matrices(vehicle)
-        self.nt = nt = Mt.shape[0]
-        self.n = n = nt + Mv.shape[0]
-        M = sp.block_diag([Mt, sp.csr_matrix(Mv)], format="csr")
-        C = sp.block_diag([Ct, sp.csr_matrix(Cv)], format="csr")
-        self.K0 = sp.block_diag([Kt, sp.csr_matrix(Kv)], format="csr")
-        self.KC = sp.hstack([self.K0, C], format="csr")
-        coo = M.tocoo()
-        bw = int(np.abs(coo.col - coo.row).max())
-        upper = coo.col >= coo.row
-        ab = np.zeros((bw + 1, n))
-        ab[bw + coo.row[upper] - coo.col[upper], coo.col[upper]] = coo.data[upper]
-        self.M_chol = sla.cholesky_banded(ab, lower=False)
-        q = -track.mu_r * GRAVITY
-        g = np.zeros(n)
-        for e in range(n_el):
-            g[[4 * e, 4 * e + 1, 4 * e + 4, 4 * e + 5]] += q * np.array([Ls / 2, Ls**2 / 12, Ls / 2, -Ls**2 / 12])
-        g[2:nt:4] -= track.ms * GRAVITY
-        g[3:nt:4] -= track.mba * GRAVITY
-        s = vehicle.side_fraction
-        masses = s * np.array([vehicle.mv, vehicle.mb, vehicle.mb, vehicle.mw, vehicle.mw, vehicle.mw, vehicle.mw])
-        g[nt + np.array([0, 2, 4, 6, 7, 8, 9])] -= masses * GRAVITY
-        self.gravity = g
-        self.P0 = s * (vehicle.mv + 2 * vehicle.mb + 4 * vehicle.mw) * GRAVITY / 4
-        self.kH = 1.5 * self.P0 ** (1 / 3) / (4.57e-8 * 0.43 ** -0.149)
-        offsets = np.array([0.0, vehicle.Lb, vehicle.Lv, vehicle.Lv + vehicle.Lb])
-        self.x_first = x_first
-        self.xw0 = sim.lead_in + x_first - offsets  # track positions at t = 0
-        self.wheel_dofs = (nt + FIRST_WHEEL + np.arange(4)).tolist()
-        travel = V0 * DURATION + 0.5 * ACCEL * DURATION**2
-        assert self.xw0.min() >= END_CLEARANCE - 1e-9 and self.xw0.max() + travel <= n_el * Ls - END_CLEARANCE
-        self.xw0 = self.xw0.tolist()
-
-    def wheels(self, t: float):
-        Ls = self.Ls
-        travel = V0 * t + 0.5 * ACCEL * t * t  # t <= RAMP throughout
-        out = []
-        for x0 in self.xw0:
-            x = x0 + travel
-            e = math.floor(x / Ls)
-            out.append((4 * e, hermite(x / Ls - e, Ls), x - self.lead_in))
-        return out
-
-    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        F = self.gravity - self.KC @ y
-        for (i, (N1, N2, N3, N4), x), w in zip(self.wheels(t), self.wheel_dofs):
-            P = self.kH * (N1 * y.item(i) + N2 * y.item(i + 1) + N3 * y.item(i + 4) + N4 * y.item(i + 5)
-                           - y.item(w) + elevation(x))
-            F[i] -= P * N1
-            F[i + 1] -= P * N2
-            F[i + 4] -= P * N3
-            F[i + 5] -= P * N4
-            F[w] += P
-        a, _ = lapack.dpbtrs(self.M_chol, F)
-        return np.concatenate([y[self.n:], a])
-
-    def coupling(self, t: float):
-        G = np.zeros((self.n, 4))
-        r = np.zeros(4)
-        for j, ((i, N, x), w) in enumerate(zip(self.wheels(t), self.wheel_dofs)):
-            G[[i, i + 1, i + 4, i + 5], j] = N
-            G[w, j] = -1.0
-            r[j] = elevation(x)
-        return G, r
-
-    def contact_forces(self, t: float, u: np.ndarray) -> np.ndarray:
-        G, r = self.coupling(t)
-        return self.kH * (G.T @ u + r)
-
-    def static_state(self) -> np.ndarray:
-        G, r = self.coupling(0.0)
-        K = self.K0.toarray() + self.kH * G @ G.T
-        return np.linalg.solve(K, self.gravity - self.kH * G @ r)
-
-    def accelerations(self, t: np.ndarray, Y: np.ndarray, dofs) -> np.ndarray:
-        """Accelerations (len(t), len(dofs)) of vehicle DOFs along a solution."""
-        idx = [self.n + self.nt + d for d in dofs]
-        return np.array([self.rhs(ti, yi)[idx] for ti, yi in zip(t, Y.T)])
-
-    def solve(self, t_eval: np.ndarray, **oracle):
-        y0 = np.concatenate([self.static_state(), np.zeros(self.n)])
-        sol = solve_ivp(self.rhs, (0.0, float(t_eval[-1])), y0, t_eval=t_eval, **oracle)
-        assert sol.status == 0, sol.message
-        return sol
+def ramp_ode_for(sim: SimulationParams, x_first: float) -> CoupledODE:
+    """The coupled ODE of tests/oracles.py with the car accelerating uniformly from x_first (profile frame)."""
+    return CoupledODE(lead_in=sim.lead_in, lead_out=sim.lead_out, profile_length=PROFILE_LENGTH, x_first=x_first,
+                      travel=lambda t: V0 * t + 0.5 * ACCEL * t * t,  # t <= RAMP throughout
+                      duration=DURATION, end_clearance=END_CLEARANCE, profile=elevation)
 
 
 def ramp_run(dt: float) -> xr.Dataset:
@@ -462,7 +356,7 @@ def ramp_coarse():
 
 @pytest.fixture(scope="module")
 def ramp_ode(ramp_coarse):
-    return RampODE(ramp_params(DT_COARSE), float(ramp_coarse["x"][0]))
+    return ramp_ode_for(ramp_params(DT_COARSE), float(ramp_coarse["x"][0]))
 
 
 @pytest.fixture(scope="module")
