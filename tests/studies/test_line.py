@@ -5,17 +5,14 @@ One small recording (a 900 m FRA class 4 profile at 150 km/h, 3 % noise, written
 back) is cut into four segments of 300 m (settling 30 m, overlap 60 m); its line store is inferred once on
 the session's two-worker cluster and reused.
 """
-import os
 import re
 import shutil
-import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pandas as pd
 import pytest
+from interrupted_runs import cli_in_subprocess, kill_once_ok
 
 import railmc
 from railmc import StoreError
@@ -250,34 +247,10 @@ def test_one_and_two_workers_agree(line_store, recording, tmp_path):
 
 # -- 4. kill and resume ----------------------------------------------------------------------------------------
 
-def wait_for_ok_segments(proc, path, n_ok, deadline=120.0):
-    deadline = time.time() + deadline
-    while time.time() < deadline and proc.poll() is None:
-        try:
-            status = open_line(path)["status"].values.astype(str)
-        except Exception:  # not created yet, or a chunk being written
-            time.sleep(0.02)
-            continue
-        if (status == "ok").sum() >= n_ok:
-            return status == "ok"
-        time.sleep(0.02)
-    return None
-
-
 def test_kill_and_resume(line_store, rec_file, recording, tmp_path, dask_client):
     path = tmp_path / "killed.zarr"
-    proc = subprocess.Popen([sys.executable, "-m", "railmc.cli", "infer", str(rec_file), "--out", str(path),
-                             *LINE_ARGS, "--workers", "2"], start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        ok = wait_for_ok_segments(proc, path, 1)
-        if ok is not None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    with cli_in_subprocess("infer", rec_file, "--out", path, *LINE_ARGS, "--workers", "2") as proc:
+        ok = kill_once_ok(proc, open_line, path, 1)
     if ok is None:
         err = proc.stderr.read() if proc.stderr else ""
         pytest.fail(f"the run ended (exit {proc.returncode}) before it could be killed: {err.strip()[-500:]}")

@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 import xarray as xr
+from interrupted_runs import cli_in_subprocess, kill_once_ok, wait_for_ok
 
 from railmc import StoreError, StoreLockedError, open_results, run_study
 from railmc.cli import main
@@ -157,36 +158,13 @@ def test_a_run_that_cannot_start_writes_nothing(tiny_study, tmp_path, capsys, st
 
 
 def run_in_subprocess(study_file, out, *extra):
-    return subprocess.Popen([sys.executable, "-m", "railmc.cli", "run", str(study_file), "--workers", "1",
-                             "--out", str(out), *extra], start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-
-
-def wait_for_ok_cases(proc, out, n_ok, deadline=120):
-    deadline = time.time() + deadline
-    while time.time() < deadline and proc.poll() is None:
-        try:
-            status = open_results(out)["status"].values.astype(str)
-        except Exception:  # not created yet, or a chunk being written
-            time.sleep(0.02)
-            continue
-        if (status == "ok").sum() >= n_ok:
-            return status == "ok"
-        time.sleep(0.02)
-    return None
+    return cli_in_subprocess("run", study_file, "--workers", "1", "--out", out, *extra)
 
 
 def test_kill_and_resume(tiny_study, tiny_store, tmp_path, study_toml, tiny_spec, dask_client):
     out = tmp_path / "killed.zarr"
-    proc = run_in_subprocess(study_toml(tiny_spec), out)
-    try:
-        ok_before = wait_for_ok_cases(proc, out, 2)
-        if ok_before is not None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+    with run_in_subprocess(study_toml(tiny_spec), out) as proc:
+        ok_before = kill_once_ok(proc, open_results, out, 2)
     assert ok_before is not None, "the run ended before it could be killed"
     ok_before = open_results(out)["status"].values.astype(str) == "ok"  # a case may land before the kill
     assert ok_before.sum() < 8, "every case finished before the kill"
@@ -202,14 +180,10 @@ def test_kill_and_resume(tiny_study, tiny_store, tmp_path, study_toml, tiny_spec
 
 def test_ctrl_c_stops_with_one_line_and_keeps_the_stored_cases(tmp_path, study_toml, tiny_spec):
     out = tmp_path / "interrupted.zarr"
-    proc = run_in_subprocess(study_toml(tiny_spec), out)
-    try:
-        assert wait_for_ok_cases(proc, out, 2) is not None, "the run ended before it could be interrupted"
+    with run_in_subprocess(study_toml(tiny_spec), out) as proc:
+        assert wait_for_ok(proc, open_results, out, 2) is not None, "the run ended before it could be interrupted"
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C sends to the terminal's process group
         _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130
     lines = [line for line in err.strip().splitlines() if line.strip()]
     assert len(lines) == 1, err
