@@ -13,10 +13,15 @@ SIM = SimulationParams.from_kmh(150.0)
 TRUE = VehicleParams()
 
 
+def measurement(length):
+    clean = railmc.simulate(fra_profile(length, track_class=4, seed=1), sim=SIM)
+    return railmc.add_noise(clean, 0.03, seed=4)
+
+
 @pytest.fixture(scope="module")
 def measured():
-    clean = railmc.simulate(fra_profile(20.0, track_class=4, seed=1), sim=SIM)
-    return railmc.add_noise(clean, 0.03, seed=4)
+    """10 m: what these tests claim holds at any length, and each inference costs half a 20 m one's."""
+    return measurement(10.0)
 
 
 def test_is_off_unless_asked(measured):
@@ -24,8 +29,14 @@ def test_is_off_unless_asked(measured):
     assert "estimated_property" not in result and "property" not in result.dims
 
 
-def test_with_all_channels_a_wrong_bogie_mass_is_found_and_the_profile_improves(measured):
-    """The bogie believed 20 % heavy: the marginal likelihood of six channels moves it back."""
+@pytest.mark.parametrize("length", [10.0, pytest.param(20.0, marks=pytest.mark.slow)])
+def test_with_all_channels_a_wrong_bogie_mass_is_found_and_the_profile_improves(length):
+    """The bogie believed 20 % heavy: the marginal likelihood of six channels moves it back.
+
+    Found within 10 % from 10 m (measured 5.0 %; 4.7 % from 20 m); believed all but certain
+    (estimate_uncertainty 0.001) it stays 20 % off and the test fails.
+    """
+    measured = measurement(length)
     believed = dataclasses.replace(TRUE, mb=1.2 * TRUE.mb)
     plain = railmc.infer(measured, vehicle=believed, channels=list(CHANNELS))
     joint = railmc.infer(measured, vehicle=believed, channels=list(CHANNELS), estimate=["mb"],
