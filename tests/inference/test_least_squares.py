@@ -122,11 +122,17 @@ def test_no_drift_over_a_kilometre():
     assert result.attrs["converged"] == 1
 
 
-def test_posterior_band_holds_the_truth_at_about_its_nominal_rate():
-    """0 %, 24 noise seeds: the +-1.96 std band holds 85-99 % of the elevations (nominal 95 %)."""
+@pytest.mark.parametrize("draws", [12, pytest.param(24, marks=pytest.mark.slow)])
+def test_posterior_band_holds_the_truth_at_about_its_nominal_rate(draws):
+    """0 %, 12 or 24 noise seeds: the +-1.96 std band holds 85-99 % of the elevations (nominal 95 %).
+
+    One draw's share ranges from 7 % to 100 %, so fewer than 12 draws leave the mean outside
+    the bounds (6 or 8: 99.5 %); 12 give 94.6 % and 66 % within one std (24: 90.8 %, 63 %),
+    and with the std 30 % too small (0.79) or 40 % too large (0.999) the 12-draw test fails.
+    """
     clean = measurement(20.0, seed=3)
     inside, inside_1 = [], []
-    for s in range(24):
+    for s in range(draws):
         result = railmc.infer(railmc.add_noise(clean, 0.03, seed=100 + s), method="least_squares")
         error, std, _ = section(result)
         inside.append(np.mean(np.abs(error) <= 1.96 * std))
@@ -135,7 +141,7 @@ def test_posterior_band_holds_the_truth_at_about_its_nominal_rate():
     assert 0.55 <= np.mean(inside_1) <= 0.85, np.mean(inside_1)
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed", [1, pytest.param(2, marks=pytest.mark.slow), pytest.param(3, marks=pytest.mark.slow)])
 def test_ml_and_gcv_land_within_a_decade_of_the_best_weight(seed):
     """The oracle knows the truth: the weights minimising the error about its linear trend.
 
@@ -144,7 +150,8 @@ def test_ml_and_gcv_land_within_a_decade_of_the_best_weight(seed):
     minimum that error is flat over decades of weight, so the argmin alone is decided by
     differences far below the error's own spread from one noise draw to the next: the
     oracle is every weight whose error is within 2 % of the least, and the chosen weight
-    must lie within a decade of that set.
+    must lie within a decade of that set. One record in CI (seed 1: ML 30 times too large
+    fails it), the other two marked slow.
     """
     measured = measurement(30.0, seed=seed, noise=0.03, noise_seed=20 + seed)
     problem = InferenceProblem.from_measurement(measured)
