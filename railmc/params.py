@@ -14,7 +14,7 @@ import math
 import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypedDict
 
 __all__ = [
     "GRAVITY", "THETA_STABLE", "METHODS", "REGULARISATIONS", "ENDS", "LS_SOLVERS", "EVALUATORS", "SIMULATION_METHODS",
@@ -148,6 +148,8 @@ class _Params:
 
     METHOD: ClassVar[str | None] = None
     OPTIONS: ClassVar[tuple] = ()
+    # every subclass is a @dataclass, so fields() and asdict() take it (what @dataclass sets)
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -208,8 +210,15 @@ class _Params:
         return tuple(f.name for f in fields(cls))
 
 
-_POS = dict(low=0.0, low_open=True)
-_NONNEG = dict(low=0.0)
+class _Bounds(TypedDict, total=False):
+    """The range keywords of :func:`_param` that several fields share (typed so that ``**`` unpacking checks)."""
+
+    low: float
+    low_open: bool
+
+
+_POS = _Bounds(low=0.0, low_open=True)
+_NONNEG = _Bounds(low=0.0)
 
 
 @dataclass(frozen=True)
@@ -362,7 +371,7 @@ class SimulationParams(_Params):
     @property
     def reference_speed(self) -> float:
         """The constant speed (m/s), or a speed profile's lowest: the one that sets the profile grid."""
-        return self.speed.minimum if self.varies else self.speed
+        return self.speed.minimum if isinstance(self.speed, SpeedProfile) else self.speed
 
     @property
     def speed_kmh(self) -> float:
@@ -377,9 +386,13 @@ class SimulationParams(_Params):
     @property
     def window_length(self) -> float | None:
         """The track window (m) to mesh, ``track_window`` resolved (None: the whole track)."""
-        if self.track_window == "auto":
+        window = self.track_window
+        if window == "auto":
             return AUTO_TRACK_WINDOW[self.integrator]
-        return None if self.track_window == "full" else self.track_window
+        if window == "full":
+            return None
+        assert not isinstance(window, str), "__post_init__ admits the keywords 'auto' and 'full' only"
+        return window
 
 
 @dataclass(frozen=True)
@@ -556,15 +569,22 @@ def is_unset(value, unset) -> bool:
     return bool(same) if isinstance(same, bool) or type(same).__name__ == "bool_" else False
 
 
-def _one_of(option: MethodOption, value):
+def _choices_of(option: MethodOption) -> tuple:
+    """The option's allowed values; the checkers that call this are declared only with ``allowed=``."""
     choices = option.choices
+    assert choices is not None, f"{option.name} is declared without allowed values"
+    return choices
+
+
+def _one_of(option: MethodOption, value):
+    choices = _choices_of(option)
     if not isinstance(value, str) or value not in choices:
         raise ValueError(f"{option.name} must be one of {list(choices)}, got {value!r}")
     return value
 
 
 def _names_of(option: MethodOption, value):
-    choices = option.choices
+    choices = _choices_of(option)
     if isinstance(value, str) or not hasattr(value, "__iter__"):
         raise ValueError(f"{option.name} must be a list of names among {list(choices)}, got {value!r}")
     value = list(value)
@@ -605,12 +625,14 @@ def _properties(option: MethodOption, value):
 
 
 def _regularisation(option: MethodOption, value):
+    choices = _choices_of(option)
     if isinstance(value, str):
-        if value in option.choices:
+        if value in choices:
             return value
-    elif not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(value) and value > 0:
+    # float(value) > 0 is value > 0 for a finite Real (typeshed's numbers.Real has no comparison)
+    elif not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(value) and float(value) > 0:
         return float(value)
-    raise ValueError(f"{option.name} must be one of {list(option.choices)} or a number > 0, got {value!r}")
+    raise ValueError(f"{option.name} must be one of {list(choices)} or a number > 0, got {value!r}")
 
 
 def _number_or_name(text: str):
@@ -651,8 +673,10 @@ def _band(option: MethodOption, value):
 
 def _settings(option: MethodOption, value):
     # a study file gives a table of the fields (railmc.studies.methods), infer() the object
-    if not isinstance(value, option.settings):
-        raise TypeError(f"{option.name} must be a {option.settings.__name__} or None, got {type(value).__name__}")
+    settings = option.settings
+    assert settings is not None, f"{option.name} is declared without its settings class"
+    if not isinstance(value, settings):
+        raise TypeError(f"{option.name} must be a {settings.__name__} or None, got {type(value).__name__}")
     return value
 
 
