@@ -15,6 +15,7 @@ from .params import (
     SIMULATION_METHODS,
     ContactParams,
     SimulationParams,
+    SpeedProfile,
     TrackParams,
     VehicleParams,
     params_attrs,
@@ -187,7 +188,9 @@ def simulation_dataset(run: PreparedRun, acc, force, method: str) -> xr.Dataset:
     times = sim.dt * np.arange(n)
     if lay.varies:
         under_lead = np.interp(lay.scan_x, lay.grid_x, run.elevations, left=0.0, right=0.0)
-        speed = sim.speed.speed_at(times if sim.speed.over == "time" else lay.scan_x)
+        speed_profile = sim.speed
+        assert isinstance(speed_profile, SpeedProfile), "prepare_run's layout varies only at a SpeedProfile"
+        speed = speed_profile.speed_at(times if speed_profile.over == "time" else lay.scan_x)
     else:
         under_lead = run.elevations
         speed = np.full(n, sim.speed)

@@ -113,6 +113,22 @@ class DenseFactor:
 class _Criteria:
     """The weight's criteria at one weight, given a factorisation and a fit of the problem searched."""
 
+    # set by a subclass's __init__
+    n: int
+    n_data: int
+    rank_Q: int
+    Q: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+    def factor(self, lam: float) -> BandedFactor | DenseFactor:
+        """The factorisation of the normal matrix at weight ``lam``."""
+        raise NotImplementedError
+
+    def fitted(self, x: np.ndarray) -> np.ndarray:
+        """The weighted fit ``W G x``, flattened."""
+        raise NotImplementedError
+
     def evaluate(self, lam: float, trace: bool = True) -> dict:
         f = self.factor(lam)
         x = f.solve(self.c)
@@ -237,7 +253,7 @@ class StationaryModel:
         column = Q[:, Q.shape[1] // 2]  # an inside column of the banded prior: its symbol
         omega = 2.0 * math.pi * np.arange(self.size // 2 + 1) / self.size
         self.prior_symbol = column[2] + 2.0 * column[1] * np.cos(omega) + 2.0 * column[0] * np.cos(2.0 * omega)
-        self.lam = None
+        self.lam: float | None = None  # set_weight() sets it
         self.U = sla.cholesky_banded(Q, lower=False, check_finite=False)  # Q = U^T U, for the samples
 
     def set_weight(self, lam: float) -> None:
@@ -284,7 +300,11 @@ class StationaryModel:
         return fft.irfft(np.sum(np.conj(self.spectra) * Y, axis=-2), self.size, axis=-1)[..., :self.n]
 
     def normal(self, x: np.ndarray) -> np.ndarray:
-        return self.adjoint(self.forward(x)) + self.lam * band_matvec(self.Q, x)
+        return self.adjoint(self.forward(x)) + self._weight() * band_matvec(self.Q, x)
+
+    def _weight(self) -> float:
+        assert self.lam is not None, "set_weight() comes before the solves"
+        return self.lam
 
     def _circulant_solve(self, r: np.ndarray) -> np.ndarray:
         return fft.irfft(fft.rfft(r, self.size, axis=-1) / self.symbol, self.size, axis=-1)[..., :self.n]
@@ -336,7 +356,7 @@ class StationaryModel:
         n_ch = self.spectra.shape[0]
         e1 = rng.standard_normal((n_samples, n_ch, self.n_data))
         e2 = rng.standard_normal((n_samples, self.n))
-        rhs = self.adjoint(e1) + math.sqrt(self.lam) * _upper_banded_t_matvec(self.U, e2)
+        rhs = self.adjoint(e1) + math.sqrt(self._weight()) * _upper_banded_t_matvec(self.U, e2)
         return self.solve(rhs, tolerance=tolerance, full_output=full_output)
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -76,7 +77,7 @@ def cross_entropy(model: VTIModel, acceleration: np.ndarray, first: int, last: i
 
     phases = phase_windows(first, last, ce)
     n_ph = len(phases)
-    rec = {k: np.zeros(n_ph, dtype=t) for k, t in (("first", np.int64), ("length", np.int64),
+    rec: dict[str, Any] = {k: np.zeros(n_ph, dtype=t) for k, t in (("first", np.int64), ("length", np.int64),
                                                     ("iterations", np.int64), ("sigma", float),
                                                     ("converged", bool), ("wall", float))}
     if history:

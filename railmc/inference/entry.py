@@ -25,6 +25,7 @@ from ..params import (
     CEParams,
     LSParams,
     SimulationParams,
+    SpeedProfile,
     check_method_options,
     method_options,
     params_attrs,
@@ -69,7 +70,7 @@ def _solve_ce(problem: InferenceProblem, *, ce: CEParams, evaluator: str, histor
         raise ValueError(f"CEParams.lag ({ce.lag}) reaches past the end of the signal")
     rec = cross_entropy(problem.model, problem.acceleration, first, last, ce, evaluator, as_generator(seed),
                         history=history, progress=progress)
-    data = {
+    data: dict[str, tuple] = {
         "phase_first_scan": ("phase", rec["first"], {"long_name": "first scan of the phase window"}),
         "phase_length": ("phase", rec["length"], {"long_name": "elevations in the phase window"}),
         "phase_iterations": ("phase", rec["iterations"], {"long_name": "CE iterations of the phase"}),
@@ -97,7 +98,9 @@ def _solve_double_integration(problem: InferenceProblem, *, band) -> tuple[np.nd
     from .double_integration import double_integration
 
     sim = problem.model.sim
-    profile = double_integration(problem.acceleration, sim.dt, sim.speed, band=band)
+    speed = sim.speed
+    assert not isinstance(speed, SpeedProfile), "check_measurement refuses a simulation at a varying speed"
+    profile = double_integration(problem.acceleration, sim.dt, speed, band=band)
     estimate = np.zeros(problem.acceleration.size)
     estimate[problem.first:problem.last + 1] = profile[problem.first:problem.last + 1]
     return estimate, {"converged": _converged(())}, {"band": json.dumps(list(band)), "convergence_note": ""}
@@ -133,7 +136,9 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
 
     skip = 0
     if recording:
-        skip = int(np.searchsorted(problem.model.layout.lead_x, settling)) - problem.first
+        lead_x = problem.model.layout.lead_x
+        assert lead_x is not None, "a recording's layout carries its motion (RunLayout.with_motion)"
+        skip = int(np.searchsorted(lead_x, settling)) - problem.first
 
     if estimate and estimate_uncertainty is None:  # refused before any solve
         raise ValueError("estimate needs estimate_uncertainty: the relative std of the properties' prior")
@@ -159,7 +164,7 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
     std = np.full(n_scans, np.nan)
     std[problem.first:problem.last + 1] = result.std[section]
     units = [measured[c].attrs.get("units", "") for c in channels]
-    out = {
+    out: dict[str, tuple] = {
         "inferred_profile_std": ("scan", std, {"units": "m", "long_name": "posterior standard deviation of the "
                                               "inferred elevation"}),
         "regularisation_weight": ((), result.weight, {"units": "m-2 (channels divided by their std)",
@@ -318,7 +323,9 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     settling = float(settling)
     problem = _problem(measured, vehicle, track, contact, sim)
     if recording:
-        length = float(problem.model.layout.lead_x[-1])
+        lead_x = problem.model.layout.lead_x
+        assert lead_x is not None, "a recording's layout carries its motion (RunLayout.with_motion)"
+        length = float(lead_x[-1])
         if length < settling + MIN_INFERRED_LENGTH:
             raise ValueError(f"the recording covers {length:.4g} m: less than its settling ({settling:g} m) plus the "
                              f"{MIN_INFERRED_LENGTH:g} m an inference needs past it; give a shorter settling or a "
@@ -345,6 +352,7 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         x0 = measured["sample_position"].values[0] if "sample_position" in measured else measured["x"].values[0]
         along = measured["x"].values - x0
         lead = problem.model.layout.lead_x
+        assert lead is not None, "a recording's layout carries its motion (RunLayout.with_motion)"
         inside = (along >= lead[first]) & (along <= lead[last])
         settled = along < settling
 

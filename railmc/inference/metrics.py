@@ -87,12 +87,13 @@ def _band_errors(error, x) -> dict:
     """The error (m) on the section in the terms of track quality: name -> (mm, units, long name)."""
     spacing = uniform_spacing(x)
     usable = spacing is not None and bool(np.all(np.isfinite(error)))
+    step = spacing if spacing is not None else float("nan")  # read only where usable
     terms = {}
     for name, band in LEVEL_BANDS.items():
-        std = 1e3 * float(np.std(band_pass(error, spacing, band))) if usable else float("nan")
+        std = 1e3 * float(np.std(band_pass(error, step, band))) if usable else float("nan")
         terms[f"{name}_error_std"] = (std, "mm", f"standard deviation of the {name} ({band[0]:g}-{band[1]:g} m) error")
-    length = (error.size - 1) * spacing if usable else 0.0
-    long_wave = (1e3 * float(np.std(band_pass(error, spacing, (LONG_WAVE, length))))
+    length = (error.size - 1) * step if usable else 0.0
+    long_wave = (1e3 * float(np.std(band_pass(error, step, (LONG_WAVE, length))))
                  if usable and length > LONG_WAVE else float("nan"))
     terms["long_wave_error_std"] = (long_wave, "mm", f"standard deviation of the error at waves from {LONG_WAVE:g} m "
                                     "to the section's length")
@@ -100,6 +101,6 @@ def _band_errors(error, x) -> dict:
     chord = chord[np.isfinite(chord)]
     terms["chord_error_rms"] = (1e3 * float(np.sqrt(np.mean(chord**2))) if chord.size else float("nan"), "mm",
                                 "RMS error of the 62 ft chord mid-ordinate")
-    sub_metre = 1e3 * float(np.std(band_pass(error, spacing, (0.0, SUB_METRE_WAVELENGTH)))) if usable else float("nan")
+    sub_metre = 1e3 * float(np.std(band_pass(error, step, (0.0, SUB_METRE_WAVELENGTH)))) if usable else float("nan")
     terms["sub_metre_error_std"] = (sub_metre, "mm", "standard deviation of the error below 1 m wavelength")
     return terms

@@ -39,7 +39,7 @@ def check_properties(properties) -> tuple[str, ...]:
 
 def with_properties(vehicle: VehicleParams, track: TrackParams, names, values):
     """Copies of ``vehicle`` and ``track`` with the named properties set to ``values``."""
-    changes = {"vehicle": {}, "track": {}}
+    changes: dict[str, dict[str, float]] = {"vehicle": {}, "track": {}}
     for name, value in zip(check_properties(names), values):
         changes[PROPERTY_OWNER[name]][name] = float(value)
     return dataclasses.replace(vehicle, **changes["vehicle"]), dataclasses.replace(track, **changes["track"])
@@ -71,7 +71,7 @@ def perturb(vehicle: VehicleParams | None = None, track: TrackParams | None = No
     properties = check_properties(properties)
     rng = as_generator(seed)
     sets = {"vehicle": vehicle, "track": track}
-    changes = {"vehicle": {}, "track": {}}
+    changes: dict[str, dict[str, float]] = {"vehicle": {}, "track": {}}
     nominal, drawn = [], []
     for name in properties:
         owner = PROPERTY_OWNER[name]

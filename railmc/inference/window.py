@@ -50,7 +50,8 @@ class WindowSimulator:
         Scans between an elevation and the acceleration that judges it.
     """
 
-    def __init__(self, model: VTIModel, estimate: np.ndarray, state, lag: int = 0):
+    def __init__(self, model: VTIModel, estimate: np.ndarray,
+                 state: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], lag: int = 0):
         self.model = model
         self.estimate = estimate
         self.state = state

@@ -124,7 +124,7 @@ class RunLayout:
             n_before = math.floor((sim.lead_in - need) / dx)
             first_x = -n_before * dx
             last_x = profile_length + sim.lead_out - sim.end_clearance
-            if sim.varies:
+            if isinstance(sim.speed, SpeedProfile):  # sim.varies
                 lead_x = lead_positions(sim.speed, first_x, sim.dt, last_x)
                 n_scans = lead_x.size
             else:
@@ -200,6 +200,11 @@ class RunLayout:
         """Whether the speed varies (the wheels' motion is given scan by scan)."""
         return self.lead_x is not None
 
+    def _motion(self) -> np.ndarray:
+        """``lead_x``, which a layout that :attr:`varies` has."""
+        assert self.lead_x is not None, "a layout at a constant speed has no motion"
+        return self.lead_x
+
     @property
     def scan_x(self) -> np.ndarray:
         """Leading wheel position (m, profile frame) at every scan."""
@@ -214,7 +219,7 @@ class RunLayout:
             return self.n_scans
         if self.grid is not None:
             return int(self.grid.size) + 1
-        return int(whole_steps(self.lead_x[-1] - self.first_x, self.dx)) + 2
+        return int(whole_steps(self._motion()[-1] - self.first_x, self.dx)) + 2
 
     @property
     def grid_x(self) -> np.ndarray:
@@ -259,7 +264,7 @@ class RunLayout:
         """The leading wheel's track position (m) at every scan for the kernel (empty at a constant speed)."""
         if not self.varies:
             return np.zeros(0)
-        return np.ascontiguousarray(self.lead_x + self.lead_in, dtype=np.float64)
+        return np.ascontiguousarray(self._motion() + self.lead_in, dtype=np.float64)
 
     def lead_track(self, scan: float) -> float:
         """Leading wheel position on the track (m from its start) at a (fractional) scan, as the kernel moves it."""
@@ -267,10 +272,11 @@ class RunLayout:
             return self.x0_track + scan * self.dx
         s = int(math.floor(scan + FRACTION_TOLERANCE))
         t = scan - s
-        lead = self.lead_x[s] + self.lead_in
+        motion = self._motion()
+        lead = motion[s] + self.lead_in
         if t <= FRACTION_TOLERANCE:
             return float(lead)
-        return float(lead + t * (self.lead_x[s + 1] + self.lead_in - lead))
+        return float(lead + t * (motion[s + 1] + self.lead_in - lead))
 
     def grid_position(self, scan: float, offset: float = 0.0) -> float:
         """Fractional grid point under a point ``offset`` m behind the leading wheel at a (fractional) scan."""

@@ -39,8 +39,8 @@ BOUNDS = ("lower", "upper")
 LIMITS_FILE = importlib.resources.files("railmc") / "data" / "track_quality_limits.toml"
 
 
-def _length_field(doc: str):
-    return field(metadata={"unit": "m", "doc": doc})
+def _length_meta(doc: str) -> dict[str, str]:
+    return {"unit": "m", "doc": doc}
 
 
 @dataclass(frozen=True)
@@ -51,13 +51,15 @@ class QualityLimits:
     lengths finite and > 0, ``d1_alert <= d1_intervention <= d1_immediate_action``.
     """
 
-    d1_alert: float = _length_field("EN 13848-5 D1 isolated defect, mean to peak: alert limit")
-    d1_intervention: float = _length_field("EN 13848-5 D1 isolated defect, mean to peak: intervention limit")
-    d1_immediate_action: float = _length_field("EN 13848-5 D1 isolated defect, mean to peak: immediate action limit")
-    d1_std_alert: float = _length_field("EN 13848-5 D1 standard deviation: alert limit")
-    std_segment_length: float = _length_field("segment the standard-deviation limit applies to")
-    chord_class_4: float = _length_field("49 CFR 213.63 62 ft chord mid-ordinate limit, FRA class 4")
-    chord_class_5: float = _length_field("49 CFR 213.63 62 ft chord mid-ordinate limit, FRA class 5")
+    d1_alert: float = field(metadata=_length_meta("EN 13848-5 D1 isolated defect, mean to peak: alert limit"))
+    d1_intervention: float = field(metadata=_length_meta(
+        "EN 13848-5 D1 isolated defect, mean to peak: intervention limit"))
+    d1_immediate_action: float = field(metadata=_length_meta(
+        "EN 13848-5 D1 isolated defect, mean to peak: immediate action limit"))
+    d1_std_alert: float = field(metadata=_length_meta("EN 13848-5 D1 standard deviation: alert limit"))
+    std_segment_length: float = field(metadata=_length_meta("segment the standard-deviation limit applies to"))
+    chord_class_4: float = field(metadata=_length_meta("49 CFR 213.63 62 ft chord mid-ordinate limit, FRA class 4"))
+    chord_class_5: float = field(metadata=_length_meta("49 CFR 213.63 62 ft chord mid-ordinate limit, FRA class 5"))
     speed_kmh: float = field(metadata={"unit": "km/h", "doc": "running speed the EN 13848-5 limits were taken for"})
     bound: str = field(metadata={"unit": "", "doc": "end of each EN 13848-5 range used: 'lower' or 'upper'"})
     source: str = field(metadata={"unit": "", "doc": "where the numbers come from"})
@@ -68,7 +70,7 @@ class QualityLimits:
             if f.name in ("bound", "source"):
                 continue
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
-                    math.isfinite(value) and value > 0):
+                    math.isfinite(value) and float(value) > 0):
                 raise ValueError(f"QualityLimits.{f.name} must be a finite number > 0 ({f.metadata['unit']}), "
                                  f"got {value!r}")
             object.__setattr__(self, f.name, float(value))
@@ -109,7 +111,7 @@ def _check_keys(where: str, table, allowed: dict, name: str) -> None:
 def _positive(where: str, key: str, value, *, zero: bool = False) -> float:
     """A finite number > 0 (>= 0 with ``zero``) read from a limits file."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
-            math.isfinite(value) and (value >= 0 if zero else value > 0)):
+            math.isfinite(value) and (float(value) >= 0 if zero else float(value) > 0)):
         raise DataFileError(f"{where}: {key} must be a finite number {'>=' if zero else '>'} 0, got {value!r}")
     return float(value)
 
