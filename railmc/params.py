@@ -14,10 +14,11 @@ import math
 import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, ClassVar, TypedDict
+from typing import Any, ClassVar, Literal, TypedDict, get_args
 
 __all__ = [
-    "GRAVITY", "THETA_STABLE", "METHODS", "REGULARISATIONS", "ENDS", "LS_SOLVERS", "EVALUATORS", "SIMULATION_METHODS",
+    "GRAVITY", "THETA_STABLE", "METHODS", "MethodName", "REGULARISATIONS", "ENDS", "LS_SOLVERS", "EVALUATORS",
+    "EvaluatorName", "SIMULATION_METHODS",
     "INTEGRATORS", "CONTACT_LAWS", "AUTO_TRACK_WINDOW", "VehicleParams", "TrackParams", "ContactParams",
     "SimulationParams", "CEParams", "LSParams", "DoubleIntegrationParams", "SpeedProfile", "SPEED_AXES",
     "parameter_info", "check_fraction", "MethodOption", "METHOD_PARAMS", "METHOD_OPTIONS", "method_options",
@@ -28,8 +29,11 @@ __all__ = [
 GRAVITY = 9.81
 #: Smallest Wilson-theta factor for unconditional stability.
 THETA_STABLE = 1.37
+#: The names of :data:`METHODS` as a type, which pydantic checks and mypy reads (mypy reads no ``Literal``
+#: built from a tuple).
+MethodName = Literal["least_squares", "ce", "double_integration"]
 #: Inference methods of :func:`railmc.infer`, the default first.
-METHODS = ("least_squares", "ce", "double_integration")
+METHODS: tuple[MethodName, ...] = get_args(MethodName)
 #: How least squares chooses its weight: type-II maximum likelihood, generalised cross-validation,
 #: the discrepancy principle (a known noise level); or a number.
 REGULARISATIONS = ("ml", "gcv", "discrepancy")
@@ -39,8 +43,10 @@ ENDS = ("open", "known")
 LS_SOLVERS = ("cg", "dense")
 #: The priors of least squares, the default first.
 LS_PRIORS = ("fra", "second_difference")
+#: The names of :data:`EVALUATORS` as a type (see :data:`MethodName`).
+EvaluatorName = Literal["superposition", "brute"]
 #: How the CE evaluates its candidates, the default first.
-EVALUATORS = ("superposition", "brute")
+EVALUATORS: tuple[EvaluatorName, ...] = get_args(EvaluatorName)
 #: Paths of :func:`railmc.simulate`: the Numba kernel, or the per-step sparse assembly (the oracle).
 SIMULATION_METHODS = ("fast", "reference")
 #: Time integrators, the default (the paper's) first.

@@ -42,6 +42,7 @@ def sim_params(args, length: float | None = None):
     if len(speed_kmh) == 1:
         return SimulationParams.from_kmh(speed_kmh[0])
     # several speeds: knots spread evenly over the profiled section, linear between them
+    assert length is not None, "cmd_simulate passes --length, which several speeds are spread over"
     knots = np.linspace(0.0, float(length), len(speed_kmh))
     return SimulationParams(speed=SpeedProfile.from_kmh("position", knots, speed_kmh))
 

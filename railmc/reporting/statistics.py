@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import warnings
 from datetime import datetime, timezone
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -112,7 +113,7 @@ def error_statistics(ds) -> pd.DataFrame:
     by ``level``.
     """
     ds = as_results(ds)
-    table = {"n_ok": [int(m.sum()) for m in ok_mask(ds)]}
+    table: dict[str, list[float]] = {"n_ok": [int(m.sum()) for m in ok_mask(ds)]}
     for name in ERROR_VARIABLES:
         if name not in ds:
             continue
@@ -218,7 +219,7 @@ def property_correlations(ds, variable: str = "ssd_error", per_level: bool = Tru
     scopes = [("pooled", np.nan, lv > 0)]
     if per_level:
         scopes += [("level", float(lv[i]), np.arange(lv.size) == i) for i in range(lv.size) if lv[i] > 0]
-    rows = []
+    rows: list[dict[str, Any]] = []
     for scope, level, pick in scopes:
         cases = ok & pick[:, None]
         first = len(rows)
@@ -250,7 +251,7 @@ def error_by_level(ds, bands=DEFAULT_BANDS, band_table: pd.DataFrame | None = No
     ``level``. The medians resist the heavy tails of the errors that move the means.
     """
     ds = as_results(ds)
-    table = {"n_ok": [int(m.sum()) for m in ok_mask(ds)]}
+    table: dict[str, list[float]] = {"n_ok": [int(m.sum()) for m in ok_mask(ds)]}
     for name in ("rms_error", "rms_detrended"):
         per_level = ok_values(ds, name) if name in ds else [np.array([])] * len(table["n_ok"])
         quartiles = [np.percentile(v, [25, 50, 75]) if v.size else np.full(3, np.nan) for v in per_level]

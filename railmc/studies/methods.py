@@ -18,12 +18,12 @@ relative std the case's uncertainty level (nothing is estimated at 0 %).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
 
 from ..inference.problem import LS_CHANNEL
-from ..params import METHODS, CEParams, LSParams, check_method_options, method_options, option_declarations
+from ..params import METHODS, CEParams, LSParams, MethodName, check_method_options, method_options, option_declarations
 
 __all__ = ["MethodSpec", "MethodVariant", "check_channels", "resolve_variants"]
 
@@ -44,7 +44,7 @@ class _MethodTable(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    method: Literal[METHODS]
+    method: MethodName
 
     @model_validator(mode="after")
     def _options_of_the_method(self):

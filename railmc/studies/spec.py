@@ -22,6 +22,7 @@ from ..params import (
     METHODS,
     CEParams,
     ContactParams,
+    EvaluatorName,
     LSParams,
     SimulationParams,
     TrackParams,
@@ -165,7 +166,7 @@ class Study(_Strict):
     method: str | list[str] = Field(METHODS[0], description="a method, a [methods.<label>] label, or a list of them")
     methods: dict[str, MethodSpec] = Field(default_factory=dict, description="labelled method variants")
     channels: list[str] | None = Field(None, description="channels least squares stacks (default the leading bogie)")
-    evaluator: Literal[EVALUATORS] = EVALUATORS[0]
+    evaluator: EvaluatorName = EVALUATORS[0]
     ce: dict[str, Any] = Field(default_factory=dict)
     ls: dict[str, Any] = Field(default_factory=dict)
     vehicle: dict[str, Any] = Field(default_factory=dict)
@@ -367,7 +368,7 @@ def _format_errors(exc: ValidationError, source: str) -> str:
 
 
 def _allowed_keys(loc) -> list[str]:
-    model = Study
+    model: type[BaseModel] = Study
     for part in loc:
         field = model.model_fields.get(part) if isinstance(part, str) else None
         annotation = getattr(field, "annotation", None)

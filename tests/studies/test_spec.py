@@ -1,10 +1,13 @@
 """Study files: the shipped ones load; each kind of bad file is refused, naming the field."""
 from pathlib import Path
+from typing import get_args
 
 import pytest
 
 from railmc.cli import main
-from railmc.studies.spec import load_study, study_from_dict
+from railmc.params import EVALUATORS, METHODS
+from railmc.studies.methods import MethodSpec
+from railmc.studies.spec import Study, load_study, study_from_dict
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
@@ -23,6 +26,12 @@ def test_shipped_studies_load():
     assert paper.properties == ["kpw", "cpw", "ks", "cs", "kp", "kba", "ksb", "mba"]
     quick = load_study(STUDIES / "quick.toml")
     assert len(quick.cases()) <= 20
+
+
+def test_study_files_name_the_declared_methods_and_evaluators():
+    # the schema's Literal types (what mypy reads) are the declared tuples, value for value
+    assert get_args(MethodSpec.model_fields["method"].annotation) == METHODS
+    assert get_args(Study.model_fields["evaluator"].annotation) == EVALUATORS
 
 
 def test_methods_as_names_and_labelled_tables():
