@@ -42,9 +42,8 @@ def cmd_infer(args) -> int:
         refuse_given(args, ("overwrite",), "replaces an existing --out, and none is given")
     from ..inference import DEFAULT_PROPERTIES, add_noise, infer, perturb
     from ..io import read_dataset
-    from ..params import check_fraction
+    from ..params import check_fraction, params_from_attrs
     from ..seeding import PURPOSES, child_seed
-    from ..simulation import params_from_attrs
     from .common import progress_bar
 
     try:

@@ -19,7 +19,7 @@ Method
       ``f`` is ``(pi f dt / tan(pi f dt))^2``: 1 - 4e-4 for a 10 m wave at 40 m/s sampled
       every 2 ms, 0.955 for a 1 m wave at 150 km/h.
     - Band-passed zero-phase to the wavelengths ``band`` at the running speed (frequencies
-      ``speed / longest`` to ``speed / shortest``) by :func:`railmc.inference.quality.band_pass`
+      ``speed / longest`` to ``speed / shortest``) by :func:`railmc.quality.filters.band_pass`
       in time: the Butterworth of the level bands (order 4, forward and backward, 1 in
       mid-band and 1/2 at the edges; a high-pass when the upper edge reaches the Nyquist
       frequency), on the elevation rather than on the acceleration. That is what makes it
@@ -29,7 +29,7 @@ Method
       acceleration before integrating would leave its filter's end transients to be
       integrated into a drift.
     - Within about one longest wavelength of either end the result carries the filter's
-      end error (see :mod:`railmc.inference.quality`): a record should run well beyond the
+      end error (see :mod:`railmc.quality.filters`): a record should run well beyond the
       stretch of interest.
 """
 from __future__ import annotations
