@@ -12,6 +12,7 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
+from typing import Final, Literal
 
 import numpy as np
 import xarray as xr
@@ -23,7 +24,7 @@ __all__ = ["SUFFIXES", "ZARR_FORMAT", "check_output_path", "atomic_output", "wri
 
 SUFFIXES = (".nc", ".zarr")
 #: Zarr format written: version 2 has a stable specification for fixed-width strings.
-ZARR_FORMAT = 2
+ZARR_FORMAT: Final[Literal[2, 3]] = 2
 
 
 def check_output_path(path, *, overwrite: bool = False, protect=(), flag: str = "--overwrite") -> str:

@@ -10,8 +10,9 @@ import platform
 import subprocess
 from importlib import metadata
 from pathlib import Path
+from typing import TypedDict
 
-__all__ = ["PACKAGES", "package_versions", "git_commit", "machine_info", "provenance"]
+__all__ = ["PACKAGES", "package_versions", "git_commit", "machine_info", "Provenance", "provenance"]
 
 #: Packages whose versions results depend on.
 PACKAGES = ("numpy", "scipy", "numba", "llvmlite", "xarray", "dask", "distributed", "zarr", "pandas", "SALib")
@@ -82,6 +83,14 @@ def machine_info() -> dict[str, str]:
     }
 
 
-def provenance() -> dict[str, object]:
+class Provenance(TypedDict):
+    """What :func:`provenance` returns."""
+
+    versions: dict[str, str]
+    git_commit: str | None
+    machine: dict[str, str]
+
+
+def provenance() -> Provenance:
     """Everything above in one dictionary: ``versions``, ``git_commit`` and ``machine``."""
     return {"versions": package_versions(), "git_commit": git_commit(), "machine": machine_info()}

@@ -10,6 +10,8 @@ A block is a tuple whose first item names its kind:
 - ``("figure", stem, caption)``: the figure ``<stem>.png`` with a link to ``<stem>.svg``;
 - ``("pre", text)``: preformatted text.
 
+:data:`Block` is the type of a block, for the functions that build them.
+
 Texts may use a little Markdown, which the HTML rendering translates: ```code```,
 ``**bold**`` and ``[label](target)`` links. The output depends on the blocks alone (no
 date, no path), so the same blocks always render to the same bytes.
@@ -18,9 +20,14 @@ from __future__ import annotations
 
 import html
 import re
+from collections.abc import Iterable
+from typing import Any, TypeAlias
 
 import numpy as np
 import pandas as pd
+
+#: A block (see the module): its kind, then the kind's items, which differ in number and type from kind to kind.
+Block: TypeAlias = tuple[Any, ...]
 
 #: Style sheet of the HTML page.
 HTML_STYLE = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;line-height:1.4}"
@@ -115,7 +122,7 @@ def inline_html(text: str) -> str:
     return re.sub(r"\[([^\]]+)\]\(([^)\s]+)\)", r'<a href="\2">\1</a>', text)
 
 
-def render_markdown(blocks) -> str:
+def render_markdown(blocks: Iterable[Block]) -> str:
     """A list of blocks (see the module) as a Markdown document.
 
     Parameters
@@ -147,7 +154,7 @@ def render_markdown(blocks) -> str:
     return "\n\n".join(out) + "\n"
 
 
-def render_html(blocks, title: str) -> str:
+def render_html(blocks: Iterable[Block], title: str) -> str:
     """A list of blocks (see the module) as a standalone HTML page.
 
     Parameters

@@ -19,7 +19,7 @@ from ..io import atomic_output
 from ..studies.store import converged_counts
 from . import figures as F
 from . import sections as S
-from .document import render_html, render_markdown
+from .document import Block, render_html, render_markdown
 from .methods import estimation_table, fig_method_errors, method_timings, methods_section, methods_table
 from .reproducibility import roundoff_comparison, twin_path
 from .results import as_results, level_label, levels
@@ -102,8 +102,8 @@ def _sensitivity_tables(sens) -> dict:
     return tables
 
 
-def _sensitivity_section(ds, sens, figures) -> list:
-    blocks = [("h2", "Sensitivity of the bogie acceleration")]
+def _sensitivity_section(ds, sens, figures) -> list[Block]:
+    blocks: list[Block] = [("h2", "Sensitivity of the bogie acceleration")]
     text = []
     if sens.attrs.get("fingerprint") and sens.attrs.get("fingerprint") != ds.attrs.get("fingerprint"):
         text.append("Note: the sensitivity analysis was made for another study (fingerprint "
@@ -188,7 +188,7 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
 
     name = ds.attrs.get("study_name", "study")
     kw = kruskal_wallis(ds)
-    blocks = [("h1", f"railmc report: study {name}"),
+    blocks: list[Block] = [("h1", f"railmc report: study {name}"),
               ("p", "Every figure and table uses the cases whose status is ok. The wall times of the cases, which "
                     f"differ from run to run, are kept to [{RUN_DEPENDENT_FILE}]({RUN_DEPENDENT_FILE}): every "
                     "other file of the report depends on the results alone.")]
@@ -257,8 +257,8 @@ def write_report(store, out_dir, sensitivity=None, roundoff=None, *, overwrite: 
         raise FileExistsError(f"{out_dir} exists and is not a directory")
     if not overwrite:
         _refuse_existing(out_dir, REPORT_FILES)
-    every = as_results(store, all_methods=True)
-    every = every.compute() if every.sizes.get("method", 1) > 1 else None
+    with_methods = as_results(store, all_methods=True)
+    every = with_methods.compute() if with_methods.sizes.get("method", 1) > 1 else None
     ds = as_results(store)
     notes: list[str] = []
     sibling_sensitivity = store_path.with_name(f"{store_path.stem}_sensitivity.zarr") if store_path else None

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from ..provenance import provenance
+from .document import Block
 from .figures import level_stem
 from .results import MACHINE_KEYS, level_label, levels, scan_spacing, status, store_provenance, study_info
 from .statistics import trend
@@ -292,7 +293,7 @@ def band_section(ds, band_table: pd.DataFrame) -> list:
 
 
 def reproducibility_section(ds, twin, comparison: pd.DataFrame | None, twin_text: str | None,
-                            store_stem: str, notes=()) -> list:
+                            store_stem: str, notes=()) -> list[Block]:
     """Reproducibility across machines: the finding, the round-off twin's spread (or how to make one), the machine.
 
     ``comparison`` is :func:`railmc.reporting.reproducibility.roundoff_comparison` of the
@@ -300,7 +301,7 @@ def reproducibility_section(ds, twin, comparison: pd.DataFrame | None, twin_text
     ``store_stem`` the store's name without ``.zarr`` and ``notes`` why a twin was not used.
     """
     method = str(ds["method_name"].values) if "method_name" in ds.coords or "method_name" in ds else "ce"
-    blocks = [("h2", "Reproducibility across machines"), ("p", roundoff_finding(method))]
+    blocks: list[Block] = [("h2", "Reproducibility across machines"), ("p", roundoff_finding(method))]
     blocks += [("p", note) for note in notes]
     made = store_provenance(ds)
     if comparison is None:

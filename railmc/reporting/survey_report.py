@@ -17,7 +17,7 @@ from matplotlib.patches import Patch
 
 from ..io import atomic_output
 from ..quality.limits import LIMIT_CLASSES
-from .document import render_markdown
+from .document import Block, render_markdown
 from .figures import PNG_DPI, new_figure
 from .survey import (
     MM_PER_M,
@@ -268,7 +268,7 @@ def _convergence_text(line) -> str:
     return text
 
 
-def _report_blocks(line, segments, limits, detection, defects, notes) -> list:
+def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Block]:
     x = _array(line, "x")
     attrs = segments.attrs
     length = x[-1] - x[0]
@@ -288,7 +288,8 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list:
             text.append(f"Recording time {t.max() - t.min():.1f} s.")
     if line.attrs.get("git_commit"):
         text.append(f"Inferred by railmc at commit `{line.attrs['git_commit']}`.")
-    blocks = [("h1", "railmc survey: track quality of the line"), ("p", " ".join(text)), ("p", _convergence_text(line))]
+    blocks: list[Block] = [("h1", "railmc survey: track quality of the line"), ("p", " ".join(text)),
+                           ("p", _convergence_text(line))]
     blocks += [("p", n) for n in notes]
     blocks += [("h2", "Limits"),
                ("p", f"EN 13848-5 and 49 CFR 213.63 limits {attrs['limits_origin']}; the {limits.bound} end of each "

@@ -22,6 +22,7 @@ import tempfile
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import TypeVar
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
@@ -32,6 +33,8 @@ __all__ = ["CONNECT_TIMEOUT", "check_workers", "client_for", "scatter", "map_par
 
 #: Seconds to wait for an existing scheduler before giving up.
 CONNECT_TIMEOUT = 10.0
+
+T = TypeVar("T")
 
 
 def check_workers(workers) -> int | None:
@@ -100,8 +103,8 @@ def scatter(client, *data):
     return client.scatter(list(data), broadcast=True)
 
 
-def map_parts(client, fn: Callable, shared: Sequence, parts: Sequence, *, key: str | None = None,
-              progress: Progress | None = None) -> Iterator[tuple[int, object]]:
+def map_parts(client, fn: Callable[..., T], shared: Sequence, parts: Sequence, *, key: str | None = None,
+              progress: Progress | None = None) -> Iterator[tuple[int, T | BaseException]]:
     """Run ``fn(*shared, part)`` for every part on the cluster; yield ``(index, result)`` as they finish.
 
     ``shared`` holds scattered futures (see :func:`scatter`) or small objects; a part that

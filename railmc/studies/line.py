@@ -39,6 +39,7 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -119,6 +120,7 @@ class LineSettings:
                              "give: choose 'ml', 'gcv' or a number")
 
     def to_attrs(self) -> dict:
+        assert self.overlap is not None  # __post_init__ resolved None to twice the settling
         return {**params_attrs(self.vehicle, self.track, self.contact, self.sim), "ls": json.dumps(self.ls.to_dict()),
                 "segment_length": float(self.segment_length), "overlap": float(self.overlap),
                 "settling_length": float(self.settling), "seed": int(self.seed),
@@ -234,7 +236,8 @@ def _check_recording(recording) -> None:
 def _template(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, truth=None,
               defects=None) -> xr.Dataset:
     n, m = plan.n_segments, plan.max_scans
-    recorded = {name: recording[name].drop_vars([c for c in recording[name].coords if c != "scan"])
+    # the recording's DataArrays, and (dims, values, attrs) tuples of the variables made here
+    recorded: dict[str, Any] = {name: recording[name].drop_vars([c for c in recording[name].coords if c != "scan"])
                 for name in ("bogie_acceleration", "speed") if name in recording}
     if truth is not None:
         truth = np.asarray(truth, dtype=float)
@@ -410,6 +413,7 @@ def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = No
     path = Path(out)
     check_workers(workers)
     check_line_target(path, resume, overwrite)
+    assert settings.overlap is not None  # LineSettings.__post_init__ resolved None to twice the settling
     plan = plan_segments(recording["x"].values, settings.segment_length, settings.overlap, settings.settling)
     template = _template(recording, settings, plan, truth, defects)
     todo = list(range(plan.n_segments))

@@ -14,6 +14,7 @@ import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -121,7 +122,7 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
         per_method.append(_store.method_record(result, study.properties))
         method_errors.append("")
     names = {name for m in per_method for name in m}
-    out = {name: np.array([m.get(name, np.nan) for m in per_method]) for name in sorted(names)}
+    out: dict[str, Any] = {name: np.array([m.get(name, np.nan) for m in per_method]) for name in sorted(names)}
     out.update(
         status="ok", error="", method_error=method_errors,
         measured_acceleration=measured["bogie_acceleration"].values,

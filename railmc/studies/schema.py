@@ -28,6 +28,7 @@ older one may still be replaced by a new run with ``--overwrite``.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -99,11 +100,11 @@ class StoreSchema:
         """The variables a record writes, ``status`` last."""
         return self.names()
 
-    def chunks(self, name: str, sizes: dict) -> tuple[int, ...]:
+    def chunks(self, name: str, sizes: Mapping) -> tuple[int, ...]:
         """The chunks of a record variable: one record along the record dims, whole along the others."""
         return tuple(1 if d in self.record_dims else int(sizes[d]) for d in self.variables[name].dims)
 
-    def empty(self, name: str, sizes: dict, *, lazy: bool = True):
+    def empty(self, name: str, sizes: Mapping, *, lazy: bool = True):
         """A record variable as ``(dims, values, attrs)`` before any record: NaN, "" or ``pending``.
 
         ``lazy``: float values as a Dask array of the variable's chunks (nothing computed
@@ -126,7 +127,7 @@ class StoreSchema:
             raise ValueError(f"{name} is written when the store is made, not by a record")
         return v.dims, values, v.attrs()
 
-    def encoding(self, sizes: dict, names=None) -> dict:
+    def encoding(self, sizes: Mapping, names=None) -> dict:
         """The Zarr chunks of the record variables (``names``, default all): one record per chunk."""
         names = self.record_names() if names is None else names
         return {name: {"chunks": self.chunks(name, sizes)} for name in names}
@@ -293,7 +294,12 @@ class RecordWriter:
 
         self.schema = schema
         group = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
-        self._arrays = {name: group[name] for name in schema.record_names()}
+        self._arrays: dict[str, zarr.Array] = {}
+        for name in schema.record_names():
+            array = group[name]
+            if not isinstance(array, zarr.Array):
+                raise StoreError(f"{path} is not a railmc {schema.kind}: {name} is a group, not an array")
+            self._arrays[name] = array
 
     def _target(self, name: str, index: tuple):
         dims = self.schema.variables[name].dims

@@ -24,6 +24,7 @@ import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -90,7 +91,7 @@ def solver_note(result: xr.Dataset) -> str:
 
 def failed_method_record(n_scans: int, properties=()) -> dict:
     """The record of a method that failed on a case whose primary method did not: NaN throughout."""
-    out = {name: np.nan for name in METHOD_SCALARS}
+    out: dict[str, Any] = {name: np.nan for name in METHOD_SCALARS}
     out["estimated_property_value"] = np.full(len(properties), np.nan)
     for name in METHOD_SERIES:
         out[name] = np.full(n_scans, np.nan)
@@ -104,7 +105,7 @@ def method_record(result: xr.Dataset, properties=()) -> dict:
     ``properties``: the study's drawn properties, the order of ``estimated_property_value``
     (NaN for those the method did not estimate).
     """
-    out = {}
+    out: dict[str, Any] = {}
     estimated = np.full(len(properties), np.nan)
     if "estimated_property" in result:
         found = dict(zip([str(p) for p in result["property"].values], result["estimated_property"].values))
@@ -314,8 +315,8 @@ def create_store(path, study, clean: xr.Dataset, *, overwrite: bool = False, per
     return path
 
 
-class CaseWriter(RecordWriter):
-    """Writes cases into a study store's chunks (:class:`railmc.studies.schema.RecordWriter` of :data:`STUDY`).
+class CaseWriter:
+    """Writes cases into a study store's chunks, through a :class:`railmc.studies.schema.RecordWriter` of :data:`STUDY`.
 
     A case's record (:func:`railmc.studies.runner.run_case`) holds every variable of the
     store's layout by name; its status is written last, so a run killed in the middle of a
@@ -323,10 +324,12 @@ class CaseWriter(RecordWriter):
     """
 
     def __init__(self, path):
-        super().__init__(path, STUDY)
+        # a case is indexed by (level, test), not by RecordWriter's one index: it wraps a writer rather than being one
+        self.records = RecordWriter(path, STUDY)
+        self.schema = STUDY
 
     def write(self, level_index: int, test_index: int, result: dict) -> None:
-        super().write((level_index, test_index), result)
+        self.records.write((level_index, test_index), result)
 
 
 def method_error_text(ds: xr.Dataset) -> np.ndarray | None:
