@@ -51,7 +51,8 @@ VALUES = {
     "band": "2,40",
 }
 #: Options that act only beside another: given to the command with and without the option.
-CONTEXT = {"evaluator": ["--method", "ce"], "band": ["--method", "double_integration"], "connect_timeout": ["--scheduler", ADDRESS]}
+CONTEXT = {"evaluator": ["--method", "ce"], "band": ["--method", "double_integration"],
+           "connect_timeout": ["--scheduler", ADDRESS]}
 #: An output's suffix by branch, for --out.
 OUT_SUFFIX = {"simulate": ".nc", "infer simulation": ".nc", "infer recording": ".zarr", "run study": ".zarr",
               "run line study": ".zarr", "sensitivity": ".zarr"}

@@ -515,7 +515,7 @@ def test_split_at_gaps_cuts_the_record_into_its_moving_pieces(tmp_path, motion):
         pieces = read_recording(path, split_at_gaps=True, spacing=0.15)
     assert warned[0].filename == __file__  # the warning points at the caller of read_recording
     rows = [(1, 300), (301, 600), (701, 1000)]
-    assert [p.attrs["source_rows"] for p in pieces] == [f"{f}-{l}" for f, l in rows]
+    assert [p.attrs["source_rows"] for p in pieces] == [f"{first}-{last}" for first, last in rows]
     assert [p.attrs["piece"] for p in pieces] == [0, 1, 2]
     for piece, (first, last) in zip(pieces, rows):
         length = 20.0 * (t[last - 1] - t[first - 1])  # 59.8 m

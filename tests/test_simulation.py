@@ -11,7 +11,8 @@ from railmc.simulation import as_profile, prepare_run, resolve_params
 G = 9.81
 
 
-def car_weight_on_rail(v=VehicleParams()):
+def car_weight_on_rail(v=None):
+    v = VehicleParams() if v is None else v
     return v.side_fraction * (v.mv + 2 * v.mb + 4 * v.mw) * G
 
 

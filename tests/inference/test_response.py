@@ -91,8 +91,8 @@ def test_fra_prior_open_end_is_the_marginal_of_a_long_track():
     dx, corner, length = 0.25, 0.8245, 20.0
     n, extra = 30, 1000  # extra: 250 m beyond, over 12 prior lengths
     long = dense_band(fra_prior_band(n + extra, True, dx, corner, length, end="known"))
-    S, O = slice(0, n), slice(n, n + extra)
-    marginal = long[S, S] - long[S, O] @ np.linalg.solve(long[O, O], long[O, S])
+    S, B = slice(0, n), slice(n, n + extra)  # the section and what lies beyond it
+    marginal = long[S, S] - long[S, B] @ np.linalg.solve(long[B, B], long[B, S])
     open_end = dense_band(fra_prior_band(n, True, dx, corner, length, end="open"))
     np.testing.assert_allclose(open_end, marginal, rtol=1e-8, atol=1e-12 * np.abs(marginal).max())
 

@@ -6,8 +6,14 @@ import pytest
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from railmc.kernels import (band_cholesky_solve, band_cholesky_solve_vector, diagonal_matvec_add, hermite_shape,
-                            spectral_sum, window_origin)
+from railmc.kernels import (
+    band_cholesky_solve,
+    band_cholesky_solve_vector,
+    diagonal_matvec_add,
+    hermite_shape,
+    spectral_sum,
+    window_origin,
+)
 
 
 def spd_banded(n, bw, seed):

@@ -8,12 +8,12 @@ import pytest
 import xarray as xr
 from matplotlib.figure import Figure
 
-from railmc.reporting.results import as_results  # a store, its primary method selected
+from railmc import StoreError
+from railmc.inference import PROPERTY_OWNER
 from railmc.reporting import figures as F
 from railmc.reporting import report as R
 from railmc.reporting import sensitivity_figures as SF
-from railmc import StoreError
-from railmc.inference import PROPERTY_OWNER
+from railmc.reporting.results import as_results  # a store, its primary method selected
 
 TABLES = ("ssd_statistics", "error_statistics", "error_by_level", "kruskal_wallis", "property_correlations",
           "band_errors", "failed_cases", "cases")

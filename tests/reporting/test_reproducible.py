@@ -7,11 +7,11 @@ import pandas as pd
 import pytest
 
 from railmc import run_study
-from railmc.reporting.results import as_results  # a store, its primary method selected
 from railmc.reporting import report as R
 from railmc.reporting.reproducibility import roundoff_comparison
-from railmc.studies.spec import study_from_dict
+from railmc.reporting.results import as_results  # a store, its primary method selected
 from railmc.reporting.sections import roundoff_finding
+from railmc.studies.spec import study_from_dict
 
 SPEC = {"name": "repro", "seed": 7, "profile": {"length": 6.0, "seed": 2}, "levels": {"0.0": 2, "0.1": 2}}
 

@@ -7,10 +7,11 @@ import pytest
 import xarray as xr
 from scipy import stats
 
+from railmc import StoreError
 from railmc.reporting import bands as B
 from railmc.reporting import statistics as A
 from railmc.reporting.results import as_results  # a store, its primary method selected
-from railmc import StoreError
+
 
 @pytest.fixture(scope="module")
 def small(small_store):

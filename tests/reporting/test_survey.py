@@ -361,7 +361,7 @@ def test_strip_map_of_a_long_line_is_small_fast_and_keeps_the_extremes(tmp_path)
         S.strip_map(line, segments, path)
     fig = S.fig_strip_map(line, segments)
     profile_axes = fig.axes[0]
-    inferred = next(l for l in profile_axes.get_lines() if l.get_label() == "inferred")
+    inferred = next(line for line in profile_axes.get_lines() if line.get_label() == "inferred")
     y = inferred.get_ydata()
     assert y.size <= 2 * SR.PLOT_BINS
     # min/max decimation keeps the profile's extremes (a stride would miss the 2 m joint)

@@ -19,8 +19,15 @@ from railmc import StoreError
 from railmc.cli import main
 from railmc.inference.quality import band_pass
 from railmc.params import LSParams
-from railmc.studies.line import (LineSettings, infer_line, infer_segment, line_profile, open_line, plan_segments,
-                                 segment_recording)
+from railmc.studies.line import (
+    LineSettings,
+    infer_line,
+    infer_segment,
+    line_profile,
+    open_line,
+    plan_segments,
+    segment_recording,
+)
 from railmc.studies.schema import LINE, RecordWriter
 from railmc.studies.store import read_lock, solver_converged, solver_note
 

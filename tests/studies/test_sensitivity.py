@@ -4,7 +4,7 @@ import pytest
 
 from railmc.cli import main
 from railmc.studies.runner import actual_profile, clean_simulation
-from railmc.studies.sensitivity import oat, profile_section, open_sensitivity, signal_response, sobol
+from railmc.studies.sensitivity import oat, open_sensitivity, profile_section, signal_response, sobol
 from railmc.studies.spec import study_from_dict
 
 NAMES = ["kpw", "cs", "kp", "mba"]

@@ -66,7 +66,8 @@ def test_fingerprint_follows_what_results_depend_on():
     base = study_from_dict({"name": "t", "levels": {"0.0": 2}})
     assert base.fingerprint() == study_from_dict({"name": "t", "levels": {"0.0": 2}, "output": "x.zarr"}).fingerprint()
     assert base.fingerprint() != study_from_dict({"name": "t", "levels": {"0.0": 2}, "seed": 1}).fingerprint()
-    assert base.fingerprint() != study_from_dict({"name": "t", "levels": {"0.0": 2}, "vehicle": {"kpw": 5e6}}).fingerprint()
+    other_vehicle = {"name": "t", "levels": {"0.0": 2}, "vehicle": {"kpw": 5e6}}
+    assert base.fingerprint() != study_from_dict(other_vehicle).fingerprint()
 
 
 def test_case_seeds_are_independent_of_order():
