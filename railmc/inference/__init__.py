@@ -14,12 +14,12 @@
   passed on from their home :mod:`railmc.quality`;
 - :mod:`.double_integration`: :func:`double_integration`, the naive baseline.
 """
-from ..quality import QualityLimits, limit_class, quality_limits, track_quality
 from .ce import EVALUATORS, cross_entropy, phase_windows
 from .double_integration import double_integration
 from .entry import METHODS, InferenceProblem, infer
 from .measurement import add_noise
 from .metrics import profile_errors, ssd_error
+from .quality import QualityLimits, limit_class, quality_limits, track_quality
 from .uncertainty import DEFAULT_PROPERTIES, PROPERTY_OWNER, check_properties, perturb, property_units
 from .window import AffineWindowResponse, Window, WindowSimulator
 

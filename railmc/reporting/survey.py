@@ -51,7 +51,7 @@ from ..quality.statistics import segment_statistics
 
 __all__ = ["CSV_COLUMNS", "DETECTION_CLASSES", "DEFAULT_SPEED_KMH", "MM_PER_M", "NOT_INFERRED", "check_line",
            "line_quality", "segments_limits", "class_rank", "check_new_files", "survey_segments", "segments_frame",
-           "write_segments_csv", "detection_table"]
+           "write_segments_csv", "detection_table", "survey_limits", "convergence_text"]
 
 #: First columns of ``segments.csv``, in this order (positions in m, lengths in mm).
 CSV_COLUMNS = ("segment_start", "segment_end", "D1_std", "D2_std", "D1_max", "D2_max", "limit_class")
@@ -378,3 +378,21 @@ def detection_table(segments) -> pd.DataFrame:
         rows.append({"limit_class": name, "segments": int(a.size), "actual": int(a.sum()), "inferred": int(i.sum()),
                      "hits": int((a & i).sum()), "misses": int((a & ~i).sum()), "false_alarms": int((~a & i).sum())})
     return pd.DataFrame(rows)
+
+
+def convergence_text(line) -> str:
+    """Which inference segments' solves stopped short of convergence, from the line's attrs (see
+    :func:`railmc.line_profile`), or that none did."""
+    attrs = line.attrs
+    if "segments_stopped_short" not in attrs:
+        return "The line does not record whether its inference converged (it was not read from a line store)."
+    short = str(attrs["segments_stopped_short"])
+    unknown = str(attrs.get("segments_convergence_unknown", ""))
+    if short:
+        text = (f"The solve of inference segment(s) {short} stopped short of convergence (a solver stage at its "
+                "iteration cap): the line there may be less accurate than elsewhere.")
+    else:
+        text = "No inference segment's solve stopped short of convergence."
+    if unknown:
+        text += f" Not recorded for segment(s) {unknown}."
+    return text

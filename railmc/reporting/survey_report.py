@@ -24,6 +24,7 @@ from .survey import (
     check_line,
     check_new_files,
     class_rank,
+    convergence_text,
     detection_table,
     segments_frame,
     segments_limits,
@@ -250,24 +251,6 @@ def _mm_table(df: pd.DataFrame, rename: dict) -> pd.DataFrame:
     return df[[c for c in rename if c in df]].rename(columns=rename)
 
 
-def _convergence_text(line) -> str:
-    """Which inference segments' solves stopped short of convergence, from the line's attrs (see
-    :func:`railmc.line_profile`), or that none did."""
-    attrs = line.attrs
-    if "segments_stopped_short" not in attrs:
-        return "The line does not record whether its inference converged (it was not read from a line store)."
-    short = str(attrs["segments_stopped_short"])
-    unknown = str(attrs.get("segments_convergence_unknown", ""))
-    if short:
-        text = (f"The solve of inference segment(s) {short} stopped short of convergence (a solver stage at its "
-                "iteration cap): the line there may be less accurate than elsewhere.")
-    else:
-        text = "No inference segment's solve stopped short of convergence."
-    if unknown:
-        text += f" Not recorded for segment(s) {unknown}."
-    return text
-
-
 def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Block]:
     x = _array(line, "x")
     attrs = segments.attrs
@@ -289,7 +272,7 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
     if line.attrs.get("git_commit"):
         text.append(f"Inferred by railmc at commit `{line.attrs['git_commit']}`.")
     blocks: list[Block] = [("h1", "railmc survey: track quality of the line"), ("p", " ".join(text)),
-                           ("p", _convergence_text(line))]
+                           ("p", convergence_text(line))]
     blocks += [("p", n) for n in notes]
     blocks += [("h2", "Limits"),
                ("p", f"EN 13848-5 and 49 CFR 213.63 limits {attrs['limits_origin']}; the {limits.bound} end of each "
