@@ -178,7 +178,7 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
     attrs = {"regularisation": regularisation if isinstance(regularisation, str) else float(regularisation),
              "ends": ends, "solver": solver, "channels": " ".join(channels), "ls": json.dumps(settings.to_dict()),
              "converged": int(result.converged)}
-    stopped = _stopped_short(result, settings) + (_stopped_short(found, settings) if found is not None else ())
+    stopped = tuple(result.stopped_short) + (tuple(found.stopped_short) if found is not None else ())
     out["converged"] = _converged(stopped)
     attrs["convergence_note"] = "; ".join(stopped)
     if ends == "known":
@@ -206,11 +206,6 @@ def _converged(stopped: tuple[str, ...]) -> tuple:
     """The ``converged`` variable of every method's result: True iff no stage stopped short."""
     return ((), not stopped, {"long_name": "whether every stage of the method met its convergence criterion "
                                            "(else see the convergence_note attribute)"})
-
-
-def _stopped_short(result, settings: LSParams) -> tuple[str, ...]:
-    """The stages of a least-squares solve (or property estimate) that ended at their cap, one message each."""
-    return tuple(result.stopped_short)
 
 
 def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track=None, contact=None,
