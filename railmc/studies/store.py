@@ -56,37 +56,14 @@ def recorded_channels(ds: xr.Dataset) -> list[str]:
 
 
 def solver_converged(result: xr.Dataset) -> bool:
-    """Whether no solver stage of an inference (:func:`railmc.infer`'s result) stopped at its cap.
-
-    Read from the result's ``converged`` variable when it has one, else from its
-    ``converged`` attribute (least squares: 0 when conjugate gradients stopped at
-    ``max_iterations``), else, for the CE, whether every phase converged
-    (``phase_converged``); a result that records none of them (double integration, no
-    iterations) converged.
-    """
-    if "converged" in result.variables:
-        return bool(np.asarray(result["converged"].values).all())
-    if "converged" in result.attrs:
-        return bool(int(result.attrs["converged"]))
-    if "phase_converged" in result.variables:
-        return bool(np.asarray(result["phase_converged"].values).all())
-    return True
+    """Whether no solver stage of an inference stopped at its cap: :func:`railmc.infer`'s ``converged``."""
+    return bool(np.asarray(result["converged"].values).all())
 
 
 def solver_note(result: xr.Dataset) -> str:
-    """Which solver stages of an inference stopped at their cap, in words ("" when none did).
-
-    The result's ``convergence_note`` attribute when it has one; else said from what
-    :func:`solver_converged` read.
-    """
-    if "convergence_note" in result.attrs:
-        return str(result.attrs["convergence_note"])
-    if solver_converged(result):
-        return ""
-    if "phase_converged" in result.variables and "converged" not in result.attrs:
-        capped = np.asarray(result["phase_converged"].values)
-        return f"{int((~capped).sum())} of {capped.size} CE phase(s) stopped at the iteration cap"
-    return "the solve stopped at its iteration cap"
+    """Which solver stages of an inference stopped at their cap, in words ("" when none did): the result's
+    ``convergence_note``."""
+    return str(result.attrs["convergence_note"])
 
 
 def failed_method_record(n_scans: int, properties=()) -> dict:
