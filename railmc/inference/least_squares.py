@@ -53,7 +53,6 @@ with its cap and how far it got, and warned of as :class:`~railmc.errors.Converg
 from __future__ import annotations
 
 import math
-import numbers
 import warnings
 from dataclasses import dataclass, field
 
@@ -61,7 +60,7 @@ import numpy as np
 
 from ..errors import ConvergenceWarning
 from ..model.irregularity import FRA_CLASSES
-from ..params import LS_SOLVERS, REGULARISATIONS, LSParams
+from ..params import LS_SOLVERS, LSParams
 from .approximations import DenseProblem, SearchProblem, StationaryModel, band_matvec
 from .response import RecordResponse, fra_prior_band, second_difference_band
 
@@ -85,15 +84,8 @@ class LeastSquaresResult:
 
 
 def check_regularisation(regularisation):
-    """``"ml"``, ``"gcv"``, ``"discrepancy"`` or a positive finite number."""
-    if isinstance(regularisation, str):
-        if regularisation not in REGULARISATIONS:
-            raise ValueError(f"regularisation must be one of {REGULARISATIONS} or a number > 0, got {regularisation!r}")
-        return regularisation
-    if isinstance(regularisation, bool) or not isinstance(regularisation, numbers.Real) or not (
-            math.isfinite(regularisation) and regularisation > 0):
-        raise ValueError(f"regularisation must be one of {REGULARISATIONS} or a number > 0, got {regularisation!r}")
-    return float(regularisation)
+    """``"ml"``, ``"gcv"``, ``"discrepancy"`` or a positive finite number (the declared option's check)."""
+    return next(o for o in LSParams.OPTIONS if o.name == "regularisation").check(regularisation)
 
 
 def prior_precision(settings: LSParams, n: int, dx: float, anchored: bool, end: str) -> tuple[np.ndarray, int]:
