@@ -10,6 +10,7 @@ or beside what it ran. The process that runs the study is the store's only write
 """
 from __future__ import annotations
 
+import json
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ import xarray as xr
 from ..errors import StoreError
 from . import store as _store
 from .cluster import CONNECT_TIMEOUT, check_workers, client_for, map_parts, scatter
+from .factors import coordinate_value
 from .progress import Progress
 from .spec import Study
 
@@ -92,6 +94,11 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
 
     t0 = time.perf_counter()
     level = study.levels[level_index].uncertainty
+    own: dict[str, Any] = {}
+    if study.profile.vary:  # the case measures a profile of its own
+        profile = case_profile(study, level_index, test_index)
+        clean = clean_simulation(study, profile)
+        own = {"profile": clean["profile"].values, "clean_acceleration": clean["bogie_acceleration"].values}
     measured = add_noise(clean, study.noise, seed=study.case_seed(level_index, test_index, "noise"))
     if perturbation:
         rng = np.random.default_rng(study.case_seed(level_index, test_index, "roundoff"))
@@ -123,6 +130,7 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
         method_errors.append("")
     names = {name for m in per_method for name in m}
     out: dict[str, Any] = {name: np.array([m.get(name, np.nan) for m in per_method]) for name in sorted(names)}
+    out.update(own)
     out.update(
         status="ok", error="", method_error=method_errors,
         measured_acceleration=measured["bogie_acceleration"].values,
@@ -141,6 +149,35 @@ def run_case_guarded(study: Study, clean: xr.Dataset, perturbation: float, case:
         return _failure(exc)
 
 
+def run_cell_case(study: Study, cleans: dict, perturbation: float, case: tuple[int, ...]) -> dict:
+    """:func:`run_case_guarded` of one case of any study: ``case`` is the cell's index along each factor dim,
+    then (level index, test index); ``cleans`` maps a cell's index to its clean simulation."""
+    cell = study.cell(case[:-2])
+    return run_case_guarded(cell, cleans[case[:-2]], perturbation, case[-2:])
+
+
+def case_profile(study: Study, level_index: int, test_index: int) -> xr.DataArray:
+    """The actual profile of one case of a study whose profile varies (``[profile] vary = true``)."""
+    from ..model.irregularity import fra_profile
+
+    spec = study.profile
+    return fra_profile(spec.length, track_class=spec.track_class, band=spec.band,
+                       seed=study.case_seed(level_index, test_index, "profile"))
+
+
+def cell_simulations(study: Study) -> dict:
+    """Each cell's clean simulation (its index -> the simulation), made once for the cells that share one."""
+    made: dict[str, xr.Dataset] = {}
+    out = {}
+    for index, _, cell in study.cells():
+        key = json.dumps([[p.to_dict() for p in cell.truth_params], cell.profile.model_dump(mode="json")],
+                         sort_keys=True)
+        if key not in made:
+            made[key] = clean_simulation(cell)
+        out[index] = made[key]
+    return out
+
+
 def _failure(exc: BaseException) -> dict:
     text = "".join(traceback.format_exception_only(type(exc), exc)).strip()
     return {"status": "failed", "error": text[:2000], "finished_at": time.time()}
@@ -156,7 +193,7 @@ def _cases_to_resume(study: Study, path: Path, perturbation: float) -> list[tupl
         raise StoreError(f"{path} was run with measurement perturbation "
                          f"{ds.attrs.get('measurement_perturbation', 0.0)}, not {perturbation}")
     status = ds["status"].values.astype(str)
-    return [(i, j) for i, j in study.cases() if status[i, j] != "ok"]
+    return [case for case in study.cases() if status[case] != "ok"]
 
 
 def run_study(study: Study, client=None, *, scheduler: str | None = None, workers: int | None = None,
@@ -200,7 +237,7 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
     _store.check_target(path, resume, overwrite)
     t0 = time.perf_counter()
     cases = _cases_to_resume(study, path, perturbation) if resume else study.cases()
-    clean = clean_simulation(study)
+    cleans = cell_simulations(study)
     run = StudyRun(path)
     if resume and not cases:
         with _store.store_lock(path, take_over_stale=True) as stale:
@@ -212,27 +249,28 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
         run.dashboard = getattr(c, "dashboard_link", None)
         if on_start is not None:
             on_start(run.dashboard)
-        study_f, clean_f = scatter(c, study, clean)
+        study_f, clean_f = scatter(c, study, cleans)
         with _store.store_lock(path, take_over_stale=resume or overwrite) as stale:
             if stale is not None:
                 run.notes.append(f"took over the stale lock of {stale.describe()}")
             if not resume:
-                _store.create_store(path, study, clean, overwrite=overwrite, perturbation=perturbation)
+                _store.create_store(path, study, list(cleans.values()), overwrite=overwrite,
+                                    perturbation=perturbation)
             t_submit = time.perf_counter()
             run.startup_time = t_submit - t_cluster
             writer = _store.CaseWriter(path)
             if progress is not None:
                 progress(0, 0, len(cases))
-            parts = map_parts(c, run_case_guarded, (study_f, clean_f, perturbation), cases,
+            parts = map_parts(c, run_cell_case, (study_f, clean_f, perturbation), cases,
                               key=f"railmc-case-{study.fingerprint()}")
             for done, (k, result) in enumerate(parts, 1):
-                i, j = cases[k]
+                case = cases[k]
                 if isinstance(result, BaseException):  # the worker itself failed (e.g. it died)
                     result = _failure(result)
                 if result["status"] != "ok":
-                    run.failed[(i, j)] = result["error"]
-                writer.write(i, j, result)
-                run.ran.append((i, j))
+                    run.failed[case] = result["error"]
+                writer.write_case(case, result)
+                run.ran.append(case)
                 if progress is not None:
                     progress(done, len(run.failed), len(cases))
             run.compute_time = time.perf_counter() - t_submit
@@ -242,6 +280,9 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
 
 def run_serial(study: Study, clean: xr.Dataset | None = None) -> list[dict]:
     """Every case in this process, one after the other (the baseline of the scaling benchmark)."""
+    if study.factored:
+        cleans = cell_simulations(study)
+        return [run_cell_case(study, cleans, 0.0, case) for case in study.cases()]
     clean = clean if clean is not None else clean_simulation(study)
     return [run_case_guarded(study, clean, 0.0, case) for case in study.cases()]
 
@@ -264,15 +305,35 @@ def convergence_summary(counts: dict[str, dict[str, int]]) -> str:
 
 
 def describe(run: StudyRun, study: Study) -> str:
-    """A short text summary of a finished run, with the SSD per level."""
+    """A short text summary of a finished run, with the SSD per level (per cell of a factored study)."""
     ds = _store.open_results(run.path)
     lines = [f"railmc run {study.name}: {len(run.ran)} case(s) in {run.wall_time:.1f} s -> {run.path}"]
+    for index, values, _ in study.cells():
+        cell = _store.cell_view(ds, index)
+        indent = "  "
+        if values:
+            lines.append("  cell " + ", ".join(f"{k} = {coordinate_value(k, v)}" for k, v in values.items()))
+            indent = "    "
+        lines.extend(indent + line for line in _describe_levels(cell))
+    lines.append("  " + convergence_summary(_store.converged_counts(ds)))
+    if run.failed:
+        lines.append(f"  {len(run.failed)} case(s) failed:")
+        for case, msg in sorted(run.failed.items()):
+            last = msg.splitlines()[-1] if msg else ""
+            where = ", ".join(f"{d.name} {ds[d.name].values[k]}" for d, k in zip(study.factor_dims, case[:-2]))
+            lines.append(f"    {where + ', ' if where else ''}uncertainty {ds['uncertainty'].values[case[-2]]:g} "
+                         f"test {case[-1]}: {last}")
+    return "\n".join(lines)
+
+
+def _describe_levels(ds: xr.Dataset) -> list[str]:
+    lines = []
     ok = (ds["status"] == "ok").values
     labels = [str(m) for m in ds["method"].values]
     method_errors = _store.method_error_text(ds)
     for i, level in enumerate(ds["uncertainty"].values):
         n = int(ds["n_tests"].values[i])
-        lines.append(f"  uncertainty {100 * level:5.1f} %: {int(ok[i].sum())}/{n} ok")
+        lines.append(f"uncertainty {100 * level:5.1f} %: {int(ok[i].sum())}/{n} ok")
         for m, label in enumerate(labels):
             ssd = ds["ssd_error"].values[m, i][ok[i]]
             rms = ds["rms_error"].values[m, i][ok[i]]
@@ -284,11 +345,5 @@ def describe(run: StudyRun, study: Study) -> str:
                 failed = errors[errors != ""]
                 if failed.size:
                     stat += f"; failed on {failed.size} case(s): {failed[0].splitlines()[-1]}"
-            lines.append(f"    {label:<20s} {stat}")
-    lines.append("  " + convergence_summary(_store.converged_counts(ds)))
-    if run.failed:
-        lines.append(f"  {len(run.failed)} case(s) failed:")
-        for (i, j), msg in sorted(run.failed.items()):
-            last = msg.splitlines()[-1] if msg else ""
-            lines.append(f"    uncertainty {ds['uncertainty'].values[i]:g} test {j}: {last}")
-    return "\n".join(lines)
+            lines.append(f"  {label:<20s} {stat}")
+    return lines

@@ -36,7 +36,8 @@ import numpy as np
 from ..errors import StoreError
 from ..io import ZARR_FORMAT
 
-__all__ = ["Variable", "StoreSchema", "STUDY", "LINE", "STATUS", "SEGMENT_STATUS", "RecordWriter"]
+__all__ = ["Variable", "StoreSchema", "STUDY", "LINE", "STATUS", "SEGMENT_STATUS", "RecordWriter", "study_schema",
+           "CELL_FIXED"]
 
 #: Status of a study's case: ``unused`` cells of a level with fewer tests than the largest.
 STATUS = ("unused", "pending", "ok", "failed")
@@ -238,6 +239,51 @@ STUDY = StoreSchema(
     redo="railmc.open_results and railmc report read version 3 still; to continue or replace the store, "
          "re-run the study with --overwrite",
 )
+
+#: A study's per-cell values, variables over the factor dims in a factored store (attributes in a plain one).
+CELL_FIXED = {
+    "first_profile_scan": ("1", "first scan of the inferred section"),
+    "last_profile_scan": ("1", "last scan of the inferred section"),
+    "profile_length": ("m", "length of the inferred section"),
+    "cell_scans": ("1", "scans of the cell's simulation (the rest of dim scan is NaN padding)"),
+}
+
+
+def study_schema(factor_dims: tuple[str, ...] = (), vary_profile: bool = False) -> StoreSchema:
+    """The layout of a study's store: :data:`STUDY`, with factor dims and a profile per case where a study has them.
+
+    A factored store puts ``factor_dims`` before every per-case dim (the record dims become
+    ``(*factor_dims, uncertainty, test)``); its actual profile, clean acceleration and the
+    :data:`CELL_FIXED` values are per cell. With ``vary_profile`` each case holds its own
+    ``profile`` (the actual profile it measured) and ``clean_acceleration``, over the case's
+    dims and ``scan``, in place of the store's one ``actual_profile``.
+    """
+    factor_dims = tuple(factor_dims)
+    if not factor_dims and not vary_profile:
+        return STUDY
+    variables: dict[str, Variable] = {}
+    for name, v in STUDY.variables.items():
+        if name in ("actual_profile", "clean_acceleration"):
+            if vary_profile:
+                dims = factor_dims + _CASE + ("scan",)
+                label = "profile" if name == "actual_profile" else name
+                long_name = "actual rail elevation of the case" if name == "actual_profile" else v.long_name
+                variables[label] = Variable(dims, long_name, v.units, written="present")
+            else:
+                variables[name] = Variable(factor_dims + v.dims, v.long_name, v.units, kind="fixed", written="never")
+            continue
+        if "uncertainty" in v.dims and name != "n_tests":
+            v = Variable(factor_dims + v.dims, v.long_name, v.units, v.kind, v.written, v.key, v.extra)
+        variables[name] = v
+    for name, (units, long_name) in CELL_FIXED.items():
+        variables[name] = Variable(factor_dims, long_name, units, kind="fixed", written="never")
+    # status stays the last a record writes
+    variables = {**{k: v for k, v in variables.items() if k != "status"}, "status": variables["status"]}
+    attrs = {**STUDY.attrs, "factor_dims": "the factor dims, each with its factors (JSON)",
+             "profile_vary": "1 when every case measured a profile of its own"}
+    return StoreSchema(kind=STUDY.kind, version_attr=STUDY.version_attr, version=STUDY.version,
+                       record_dims=factor_dims + _CASE, variables=variables, attrs=attrs, redo=STUDY.redo)
+
 
 _SEGMENT = ("segment",)
 #: The line store (version 2 added ``converged`` and ``convergence_note``).

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 from ..deprecation import renamed_keys
 from ..errors import StudyError
@@ -31,6 +31,15 @@ from ..params import (
     check_fraction,
 )
 from ..seeding import PURPOSES, child_seed
+from .factors import (
+    FactorDim,
+    cell_coordinates,
+    cell_overrides,
+    cell_seed_key,
+    coordinate_value,
+    factor_dims,
+    parse_factors,
+)
 from .methods import MethodSpec, MethodVariant, check_channels, resolve_variants
 
 if sys.version_info >= (3, 11):
@@ -53,6 +62,7 @@ class ProfileSpec(_Strict):
     seed: int = Field(1, ge=0, description="seed of the random profile")
     file: str | None = Field(None, description="a user's profile: .csv (x m, elevation m) or .nc/.zarr DataArray "
                                                 "'profile'")
+    vary: bool = Field(False, description="a new random profile for every case, seeded by the case (stored with it)")
 
     @field_validator("band")
     @classmethod
@@ -60,6 +70,12 @@ class ProfileSpec(_Strict):
         if not (0 < v[0] < v[1]):
             raise ValueError(f"band must be two wavelengths 0 < min < max (m), got {list(v)}")
         return v
+
+    @model_validator(mode="after")
+    def _vary_random(self):
+        if self.vary and self.file is not None:
+            raise ValueError("vary = true draws a random profile per case; it cannot vary a user's profile.file")
+        return self
 
 
 class LevelSpec(_Strict):
@@ -182,6 +198,10 @@ class Study(_Strict):
     truth: TruthSpec = TruthSpec()
     output: str | None = Field(None, description="output store (.zarr); default results/<name>.zarr")
     sensitivity: SensitivitySpec = SensitivitySpec()
+    factors: dict[str, Any] = Field(default_factory=dict, description="study fields swept over lists of values "
+                                    "(see railmc.studies.factors)")
+    _seed_key: tuple[int, ...] = PrivateAttr(default=())
+    _cells: list = PrivateAttr(default_factory=list)
 
     @field_validator("levels", mode="before")
     @classmethod
@@ -252,6 +272,75 @@ class Study(_Strict):
         except (TypeError, ValueError) as exc:
             raise ValueError(str(exc)) from None
         return self
+
+    @model_validator(mode="before")
+    @classmethod
+    def _method_factor(cls, data):
+        # a method factor is the study's list of methods (the store's dim method), as ``method = [...]`` writes it
+        factors = data.get("factors") if isinstance(data, dict) else None
+        if isinstance(factors, dict) and "method" in factors:
+            if "method" in data and data["method"] != factors["method"]:
+                raise ValueError("give the methods once: as method = [...] or as factors.method, not both")
+            data = {**data, "method": factors["method"]}
+        return data
+
+    @field_validator("factors")
+    @classmethod
+    def _factors(cls, v):
+        parse_factors(v)
+        return v
+
+    @model_validator(mode="after")
+    def _cells_valid(self):
+        if self.factors:
+            self._cells = self._make_cells()
+        return self
+
+    def _make_cells(self) -> list[tuple[tuple[int, ...], dict[str, Any], Study]]:
+        factors, zips, common = parse_factors(self.factors)
+        data = self.model_dump(mode="python", exclude_unset=True)
+        cells = []
+        for index, values in cell_coordinates(factor_dims(factors, zips)):
+            where = ", ".join(f"{k}={coordinate_value(k, v)}" for k, v in values.items())
+            try:
+                cell = Study.model_validate(cell_overrides(data, values))
+            except ValidationError as exc:
+                first = exc.errors()[0]
+                loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
+                raise ValueError(f"the cell {where}: {loc}: {first['msg'].removeprefix('Value error, ')}") from None
+            cell._seed_key = () if common else cell_seed_key(values)
+            cells.append((index, values, cell))
+        return cells
+
+    # -- factors --
+    @property
+    def factored(self) -> bool:
+        """Whether the study has factors (a ``[factors]`` table): its store has a dim per factor."""
+        return bool(self.factors)
+
+    @property
+    def factor_dims(self) -> list[FactorDim]:
+        """The store's factor dims (none for a study without factors)."""
+        if not self.factors:
+            return []
+        factors, zips, _ = parse_factors(self.factors)
+        return factor_dims(factors, zips)
+
+    def cells(self) -> list[tuple[tuple[int, ...], dict[str, Any], Study]]:
+        """Every cell: its index along the factor dims, its factors' values, and the study it runs.
+
+        A study without factors is its own one cell, ``((), {}, self)``.
+        """
+        if not self.factors:
+            return [((), {}, self)]
+        return list(self._cells)
+
+    def cell(self, index: tuple[int, ...]) -> Study:
+        """The study one cell runs, by its index along the factor dims (``()``: a study without factors)."""
+        for at, _, cell in self.cells():
+            if at == tuple(index):
+                return cell
+        raise ValueError(f"no cell {tuple(index)!r}; the factor dims have sizes {[d.size for d in self.factor_dims]}")
 
     # -- resolved parameter sets --
     @property
@@ -330,9 +419,10 @@ class Study(_Strict):
         out = self.output_path
         return out.with_name(f"{out.stem}_sensitivity.zarr")
 
-    def cases(self) -> list[tuple[int, int]]:
-        """Every (level index, test index) of the study."""
-        return [(i, j) for i, lv in enumerate(self.levels) for j in range(lv.tests)]
+    def cases(self) -> list[tuple[int, ...]]:
+        """Every case's index in the store: (level index, test index), after the cell's index along each factor dim."""
+        return [index + (i, j) for index, _, cell in self.cells()
+                for i, lv in enumerate(cell.levels) for j in range(lv.tests)]
 
     def resolved(self) -> dict[str, Any]:
         """The study with every default filled in: what the results depend on."""
@@ -342,6 +432,12 @@ class Study(_Strict):
                     contact=self.contact_params.to_dict(), simulation=self.simulation_params.to_dict(),
                     methods={v.label: v.describe() for v in self.variants},
                     method=self.method_labels)
+        if not self.profile.vary:  # the key came later: a study without it keeps its fingerprint
+            data["profile"].pop("vary")
+        if not self.factors:
+            data.pop("factors")
+        else:
+            data["cells"] = [cell.fingerprint() for _, _, cell in self.cells()]
         if self.truth_differs:
             data["truth"] = {name: p.to_dict() for name, p in zip(("vehicle", "track", "contact", "simulation"),
                                                                    self.truth_params)}
@@ -354,7 +450,7 @@ class Study(_Strict):
 
     def case_seed(self, level_index: int, test_index: int, purpose: str) -> np.random.SeedSequence:
         """The seed of one random draw of one case, independent of where and when it runs."""
-        return child_seed(self.seed, level_index, test_index, PURPOSES[purpose])
+        return child_seed(self.seed, level_index, test_index, PURPOSES[purpose], *self._seed_key)
 
 
 

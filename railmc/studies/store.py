@@ -32,13 +32,27 @@ import xarray as xr
 from ..errors import StoreError, StoreLockedError
 from ..io import ZARR_FORMAT, atomic_output
 from ..provenance import provenance
-from .schema import CASE_SCALARS, CASE_SERIES, METHOD_SCALARS, METHOD_SERIES, STATUS, STATUS_DTYPE, STUDY, RecordWriter
+from .factors import coordinate_value
+from .schema import (
+    CASE_SCALARS,
+    CASE_SERIES,
+    CELL_FIXED,
+    METHOD_SCALARS,
+    METHOD_SERIES,
+    STATUS,
+    STATUS_DTYPE,
+    STUDY,
+    RecordWriter,
+    StoreSchema,
+    study_schema,
+)
 
 __all__ = ["STORE_VERSION", "STATUS", "METHOD_SCALARS", "METHOD_SERIES", "CASE_SCALARS", "CASE_SERIES", "LOCK_SUFFIX",
            "StoreLock", "lock_path", "read_lock", "check_unlocked", "store_lock", "create_store", "CaseWriter",
            "open_results", "check_target", "check_replaceable", "store_version", "check_store_version", "count_status",
            "method_record", "failed_method_record", "method_error_text", "recorded_channels", "solver_converged",
-           "solver_note", "converged_counts", "READABLE_VERSIONS"]
+           "solver_note", "converged_counts", "READABLE_VERSIONS", "store_schema", "schema_of",
+           "cell_view"]
 
 #: The study store's layout version (see :data:`railmc.studies.schema.STUDY`).
 STORE_VERSION = STUDY.version
@@ -211,43 +225,91 @@ def store_lock(path, *, take_over_stale: bool = False):
                 lock_path(path).unlink()
 
 
-def _template(study, clean: xr.Dataset, perturbation: float = 0.0) -> xr.Dataset:
+def store_schema(study) -> StoreSchema:
+    """The layout of a study's store (:func:`railmc.studies.schema.study_schema` of its factors and profile)."""
+    return study_schema(tuple(d.name for d in study.factor_dims), study.profile.vary)
+
+
+def schema_of(ds: xr.Dataset) -> StoreSchema:
+    """The layout of an opened store, read from its attributes."""
+    dims = tuple(name for name, _ in json.loads(ds.attrs.get("factor_dims", "[]")))
+    return study_schema(dims, bool(int(ds.attrs.get("profile_vary", 0))))
+
+
+def _template(study, cleans, perturbation: float = 0.0) -> xr.Dataset:
+    """The empty store of a study; ``cleans`` holds each cell's clean simulation, in :meth:`Study.cells`'s order."""
+    schema = store_schema(study)
+    cells = study.cells()
+    clean = cleans[0]
+    factor_dims = study.factor_dims
+    fshape = tuple(d.size for d in factor_dims)
+    fnames = tuple(d.name for d in factor_dims)
     levels = study.uncertainty_levels
-    n_level, n_test, n_scan = len(levels), max(study.n_tests), clean.sizes["scan"]
+    n_level, n_test = len(levels), max(study.n_tests)
+    n_scan = max(c.sizes["scan"] for c in cleans)
     properties = list(study.properties)
     from ..inference.uncertainty import PROPERTY_OWNER, property_units
 
     nominal = [study.nominal(p) for p in properties]
     variants = study.variants
     sizes = {"method": len(variants), "uncertainty": n_level, "test": n_test, "scan": n_scan,
-             "property": len(properties)}
-    fixed = {"actual_profile": clean["profile"].values, "clean_acceleration": clean["bogie_acceleration"].values,
-             "n_tests": np.asarray(study.n_tests)}
+             "property": len(properties), **dict(zip(fnames, fshape))}
+
+    def per_cell(get, fill=np.nan) -> np.ndarray:
+        """A value of each cell's clean simulation over (*factor dims, ...), shorter rows padded."""
+        first = np.asarray(get(clean))
+        out = np.full(fshape + ((n_scan,) if first.ndim else ()), fill)
+        for (index, _, _), c in zip(cells, cleans):
+            value = np.asarray(get(c), dtype=float)
+            if value.ndim:
+                out[index + (slice(0, value.size),)] = value
+            else:
+                out[index] = value
+        return out
+
+    fixed = {"actual_profile": per_cell(lambda c: c["profile"].values),
+             "clean_acceleration": per_cell(lambda c: c["bogie_acceleration"].values),
+             "n_tests": np.asarray(study.n_tests),
+             "first_profile_scan": per_cell(lambda c: c.attrs["first_profile_scan"]),
+             "last_profile_scan": per_cell(lambda c: c.attrs["last_profile_scan"]),
+             "profile_length": per_cell(lambda c: c.attrs["profile_length"]),
+             "cell_scans": per_cell(lambda c: c.sizes["scan"])}
     data = {}
-    for name, v in STUDY.variables.items():
+    for name, v in schema.variables.items():
         if v.kind == "fixed":
             data[name] = (v.dims, fixed[name], v.attrs())
         else:
-            data[name] = STUDY.empty(name, sizes)
-    status = np.full((n_level, n_test), "unused", dtype=STATUS_DTYPE)
+            data[name] = schema.empty(name, sizes)
+    status = np.full(fshape + (n_level, n_test), "unused", dtype=STATUS_DTYPE)
     for i, n in enumerate(study.n_tests):
-        status[i, :n] = "pending"
+        status[..., i, :n] = "pending"
     data["status"] = (data["status"][0], status, data["status"][2])
+    scan_coords: dict[str, Any]
+    if factor_dims:  # each cell its own grid (a speed factor changes it): coordinates over the factor dims too
+        scan_coords = {
+            "x": (fnames + ("scan",), per_cell(lambda c: c["x"].values),
+                  {"units": "m", "long_name": "leading wheel position"}),
+            "time": (fnames + ("scan",), per_cell(lambda c: c["time"].values), {"units": "s", "long_name": "time"})}
+    else:
+        scan_coords = {"x": ("scan", clean["x"].values, {"units": "m", "long_name": "leading wheel position"}),
+                       "time": ("scan", clean["time"].values, {"units": "s", "long_name": "time"})}
     coords = {
         "method": ("method", [v.label for v in variants], {"long_name": "method (label of the study's method entry)"}),
         "method_name": ("method", [v.method for v in variants], {"long_name": "railmc.infer method"}),
         "uncertainty": ("uncertainty", np.asarray(levels, dtype=float),
                         {"units": "1", "long_name": "uncertainty level (relative std)"}),
         "test": ("test", np.arange(n_test), {"long_name": "test number"}),
-        "scan": ("scan", clean["scan"].values),
-        "x": ("scan", clean["x"].values, {"units": "m", "long_name": "leading wheel position"}),
-        "time": ("scan", clean["time"].values, {"units": "s", "long_name": "time"}),
+        "scan": ("scan", np.arange(n_scan) if factor_dims else clean["scan"].values),
+        **scan_coords,
         "property": ("property", properties),
         "nominal": ("property", np.asarray(nominal, dtype=float),
                     {"long_name": "nominal property value", "units": "per property: see the units coordinate"}),
         "owner": ("property", [PROPERTY_OWNER[p] for p in properties]),
         "units": ("property", property_units(properties), {"long_name": "unit of the property"}),
     }
+    for d in factor_dims:
+        for name, values in d.factors:
+            coords[name] = (d.name, [coordinate_value(name, v) for v in values], {"long_name": f"factor {name}"})
     attrs = {
         "title": f"railmc study {study.name}",
         "railmc_store_version": STORE_VERSION,
@@ -262,17 +324,27 @@ def _template(study, clean: xr.Dataset, perturbation: float = 0.0) -> xr.Dataset
         "methods": json.dumps({v.label: v.describe() for v in variants}, sort_keys=True),
         "Conventions": "CF-1.10",
     }
-    # the model that made the measurement (as a simulation's attrs), and both models by name
+    if factor_dims or study.profile.vary:
+        attrs["factor_dims"] = json.dumps([[d.name, [name for name, _ in d.factors]] for d in factor_dims])
+        attrs["profile_vary"] = int(study.profile.vary)
+    # the model that made the measurement (as a simulation's attrs), and both models by name (the first cell's)
     for key in ("vehicle", "track", "contact", "sim"):
         attrs[key] = clean.attrs[key]
     names = ("vehicle", "track", "contact", "sim")
-    attrs["truth_model"] = json.dumps({k: p.to_dict() for k, p in zip(names, study.truth_params)}, sort_keys=True)
-    attrs["belief_model"] = json.dumps({k: p.to_dict() for k, p in zip(names, study.belief_params)}, sort_keys=True)
-    return xr.Dataset(data, coords=coords, attrs=attrs)
+    first = cells[0][2]
+    attrs["truth_model"] = json.dumps({k: p.to_dict() for k, p in zip(names, first.truth_params)}, sort_keys=True)
+    attrs["belief_model"] = json.dumps({k: p.to_dict() for k, p in zip(names, first.belief_params)}, sort_keys=True)
+    ds = xr.Dataset(data, coords=coords, attrs=attrs)
+    if not factor_dims:  # a plain store keeps the per-cell values as attributes only
+        ds = ds.drop_vars([n for n in CELL_FIXED if n in ds])
+    return ds
 
 
-def create_store(path, study, clean: xr.Dataset, *, overwrite: bool = False, perturbation: float = 0.0) -> Path:
+def create_store(path, study, clean, *, overwrite: bool = False, perturbation: float = 0.0) -> Path:
     """Create the store of a study, every case pending.
+
+    ``clean``: the study's clean simulation, or, for a factored study, a list of each cell's
+    (in :meth:`~railmc.studies.spec.Study.cells`'s order).
 
     The store is written beside ``path`` and moved into place whole, so a failure leaves
     nothing; an existing store is replaced only with ``overwrite``. The caller holds the
@@ -283,9 +355,12 @@ def create_store(path, study, clean: xr.Dataset, *, overwrite: bool = False, per
         if not overwrite:
             raise StoreError(f"{path} exists: continue it with --resume, or replace it with --overwrite")
         check_replaceable(path)
-    template = _template(study, clean, perturbation)
+    cleans = list(clean) if isinstance(clean, (list, tuple)) else [clean]
+    template = _template(study, cleans, perturbation)
+    schema = store_schema(study)
     # the lazy variables carry their chunks; the others are given theirs
-    encoding = STUDY.encoding(template.sizes, [n for n in STUDY.record_names() if STUDY.variables[n].kind != "float"])
+    encoding = schema.encoding(template.sizes,
+                               [n for n in schema.record_names() if schema.variables[n].kind != "float"])
     with atomic_output(path, overwrite=overwrite) as target:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", category=UserWarning)
@@ -303,11 +378,15 @@ class CaseWriter:
 
     def __init__(self, path):
         # a case is indexed by (level, test), not by RecordWriter's one index: it wraps a writer rather than being one
-        self.records = RecordWriter(path, STUDY)
-        self.schema = STUDY
+        self.schema = schema_of(_open_store(Path(path)))
+        self.records = RecordWriter(path, self.schema)
 
     def write(self, level_index: int, test_index: int, result: dict) -> None:
         self.records.write((level_index, test_index), result)
+
+    def write_case(self, index: tuple[int, ...], result: dict) -> None:
+        """Write the case at ``index``: (level index, test index) after the cell's index along each factor dim."""
+        self.records.write(tuple(index), result)
 
 
 def method_error_text(ds: xr.Dataset) -> np.ndarray | None:
@@ -419,4 +498,35 @@ def open_results(path) -> xr.Dataset:
         ds = ds.rename(READABLE_VERSIONS[version])
         ds.attrs.update(railmc_store_version=STORE_VERSION, read_from_store_version=version)
     check_store_version(ds, str(path))
+    for _, factors in json.loads(ds.attrs.get("factor_dims", "[]")):
+        for other in factors[1:]:  # a zip group's other factors: selectable by their own values too
+            ds = ds.set_xindex(other)
     return ds
+
+
+def cell_view(ds: xr.Dataset, index: tuple[int, ...] = ()) -> xr.Dataset:
+    """One cell of a factored store as a store of a study without factors (its per-cell values as attributes).
+
+    ``index``: the cell's position along each factor dim. A plain store is returned as it is.
+    The scans past the cell's own (NaN padding of a shorter simulation) are dropped, so the
+    reports of a plain study read a cell unchanged.
+    """
+    dims = [name for name, _ in json.loads(ds.attrs.get("factor_dims", "[]"))]
+    if not dims:
+        return ds
+    if len(index) != len(dims):
+        raise ValueError(f"a cell of this store has {len(dims)} indices (along {dims}), got {index!r}")
+    cell = ds.isel(dict(zip(dims, index)))
+    n_scan = int(cell["cell_scans"].values)
+    cell = cell.isel(scan=slice(0, n_scan))
+    attrs = dict(ds.attrs)
+    for name in CELL_FIXED:
+        value = float(cell[name].values)
+        attrs[name] = value if name == "profile_length" else int(value)
+    cell = cell.drop_vars([n for n in CELL_FIXED if n in cell])
+    drop = [c for c in cell.coords if cell[c].ndim == 0 and c not in ("uncertainty", "test")]
+    attrs["cell"] = json.dumps({c: cell[c].values.item() for c in drop})
+    cell = cell.drop_vars(drop)
+    attrs.pop("factor_dims", None)
+    cell.attrs = attrs
+    return cell
