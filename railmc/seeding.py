@@ -13,8 +13,9 @@ import numpy as np
 __all__ = ["PURPOSES", "CHANNEL_NOISE_KEY", "LINE_SEGMENT_KEY", "SENSITIVITY_KEY", "check_seed", "as_generator",
            "child_seed", "describe_seed"]
 
-#: Each random draw of an inference has its own stream.
-PURPOSES = {"noise": 0, "properties": 1, "ce": 2, "roundoff": 3, "posterior": 4}
+#: Each random draw of an inference has its own stream; ``"design"`` is a level's (the points of its property
+#: draws under a ``"lhs"`` or ``"sobol"`` study design), keyed with test index 0.
+PURPOSES = {"noise": 0, "properties": 1, "ce": 2, "roundoff": 3, "posterior": 4, "design": 5}
 # The first spawn keys of draws that are not one case's: each a block clear of the others and of every study
 # case's (level, test, purpose) keys. Their values are what past results were drawn with: never change them.
 #: First key of the noise of each channel other than the paper's sensor (:func:`railmc.add_noise`): 1000 + i.

@@ -8,7 +8,9 @@
 - :mod:`.window`: runs of the believed model over a window, and its affine response (the
   design matrix ``a = a0 + G x``);
 - :mod:`.measurement`: :func:`add_noise`, the measured signal;
-- :mod:`.uncertainty`: :func:`perturb`, property draws for the believed model;
+- :mod:`.uncertainty`: :func:`perturb`, property draws for the believed model, and a study's
+  own: :class:`PropertyDistribution`, :func:`correlation_matrix`, :func:`design_points`,
+  :func:`design_row`, :func:`draw_properties`, :func:`apply_properties`;
 - :mod:`.metrics`: :func:`ssd_error` (paper Eq. 2) and :func:`profile_errors`;
 - :mod:`.quality`: :func:`track_quality`, :func:`quality_limits` and :func:`limit_class`,
   passed on from their home :mod:`railmc.quality`;
@@ -20,10 +22,25 @@ from .entry import METHODS, InferenceProblem, infer
 from .measurement import add_noise
 from .metrics import profile_errors, ssd_error
 from .quality import QualityLimits, limit_class, quality_limits, track_quality
-from .uncertainty import DEFAULT_PROPERTIES, PROPERTY_OWNER, check_properties, perturb, property_units
+from .uncertainty import (
+    DEFAULT_PROPERTIES,
+    DESIGNS,
+    DISTRIBUTIONS,
+    PROPERTY_OWNER,
+    PropertyDistribution,
+    apply_properties,
+    check_properties,
+    correlation_matrix,
+    design_points,
+    design_row,
+    draw_properties,
+    perturb,
+    property_units,
+)
 from .window import AffineWindowResponse, Window, WindowSimulator
 
 __all__ = ["EVALUATORS", "cross_entropy", "phase_windows", "METHODS", "InferenceProblem", "infer", "add_noise",
            "profile_errors", "ssd_error", "DEFAULT_PROPERTIES", "PROPERTY_OWNER", "check_properties", "perturb",
-           "property_units", "AffineWindowResponse", "Window", "WindowSimulator", "double_integration",
-           "QualityLimits", "limit_class", "quality_limits", "track_quality"]
+           "property_units", "DISTRIBUTIONS", "DESIGNS", "PropertyDistribution", "correlation_matrix", "design_points",
+           "design_row", "draw_properties", "apply_properties", "AffineWindowResponse", "Window", "WindowSimulator",
+           "double_integration", "QualityLimits", "limit_class", "quality_limits", "track_quality"]
