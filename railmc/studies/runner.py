@@ -4,8 +4,9 @@ By default the study runs on a :class:`dask.distributed.LocalCluster` of this ma
 (worker processes, one thread each, so Numba and BLAS do not compete); given a scheduler
 address it runs on an existing Dask cluster instead. The actual profile and its clean
 simulation are computed once and sent to every worker; each case adds its own noise,
-draws its own properties and runs its own inference, every draw seeded from
-``(root seed, uncertainty, test, purpose)``, so a case's result does not depend on where, when
+draws its own properties (:meth:`Study.case_properties`) and runs its own inference, every draw
+seeded from ``(root seed, uncertainty, test, purpose)`` (a property design's from its level's
+``(root seed, uncertainty, 0, "design")``), so a case's result does not depend on where, when
 or beside what it ran. The process that runs the study is the store's only writer.
 """
 from __future__ import annotations
@@ -88,7 +89,7 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
     :data:`railmc.studies.store.METHOD_SCALARS` and the inferred profile and its band; the
     case's measurement, drawn properties and wall time.
     """
-    from ..inference import add_noise, infer, perturb
+    from ..inference import add_noise, infer
 
     t0 = time.perf_counter()
     level = study.levels[level_index].uncertainty
@@ -99,8 +100,7 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
             a = measured[name]
             measured[name] = a + perturbation * float(a.std()) * rng.standard_normal(a.shape)
     vehicle, track, contact, sim = study.belief_params
-    vehicle, track, drawn = perturb(vehicle, track, level, study.properties,
-                                    seed=study.case_seed(level_index, test_index, "properties"))
+    vehicle, track, drawn = study.case_properties(level_index, test_index, vehicle, track)
     per_method, method_errors = [], []
     for k, variant in enumerate(study.variants):
         seed = study.case_seed(level_index, test_index, "ce" if variant.method == "ce" else "posterior")

@@ -5,18 +5,32 @@ and unknown property names are refused with a message naming the field and what 
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import sys
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args, get_origin
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from ..deprecation import renamed_keys
 from ..errors import StudyError
-from ..inference.uncertainty import DEFAULT_PROPERTIES, PROPERTY_OWNER, check_properties
+from ..inference.uncertainty import (
+    DEFAULT_PROPERTIES,
+    PROPERTY_OWNER,
+    DesignName,
+    PropertyDistribution,
+    apply_properties,
+    check_properties,
+    correlation_matrix,
+    design_points,
+    design_row,
+    draw_properties,
+    nominal_values,
+    perturb,
+)
 from ..io import read_utf8
 from ..params import (
     EVALUATORS,
@@ -160,7 +174,36 @@ class TruthSpec(_Strict):
 
 
 class Study(_Strict):
-    """A Monte Carlo uncertainty study (the paper's: ``studies/paper.toml``)."""
+    """A Monte Carlo uncertainty study (the paper's: ``studies/paper.toml``).
+
+    Each case (uncertainty level u, test j) draws the believed value of every property of
+    ``properties`` (:meth:`case_properties`):
+
+    - ``properties`` is a list of names, or a table of one ``[properties.<name>]`` table per
+      drawn property, in the order written, each a :class:`~railmc.inference.uncertainty.PropertyDistribution`
+      (``distribution``, ``std``, ``relative``, ``low``, ``high``); an empty table, or a name
+      of the list, is the plain draw: N(p, (u p)^2) truncated to positive values.
+    - At uncertainty level 0 every property keeps its nominal value p (the model as believed).
+      At a level u > 0 a property without its own ``std`` has the level's relative std u p;
+      one with its own ``std`` (or a uniform one with its own ``low`` and ``high``) is drawn
+      alike at every level > 0.
+    - ``correlation = [["kpw", "ks", 0.5], ...]`` correlates drawn properties through a
+      Gaussian copula (:func:`~railmc.inference.uncertainty.correlation_matrix`: |rho| < 1,
+      the matrix positive definite; the properties' Spearman correlation is
+      ``(6/pi) asin(rho/2)``).
+    - ``design`` lays a level's draws out: ``"random"`` (default) draws each case from its own
+      seed, ``"lhs"`` a Latin hypercube over the level's ``tests``, ``"sobol"`` a scrambled
+      Sobol' sequence (:func:`~railmc.inference.uncertainty.design_points` and
+      :func:`~railmc.inference.uncertainty.design_row`: rows stay the same when a level's
+      tests are extended beyond its declared ``tests``).
+
+    A study whose properties are all plain, uncorrelated and drawn by the ``"random"`` design
+    draws each case with :func:`~railmc.inference.uncertainty.perturb`, as every study did
+    before distributions and designs existed; its results and its fingerprint are theirs.
+    """
+
+    # a dump names ``properties`` as a study file does (the field behind it is property_distributions)
+    model_config = ConfigDict(extra="forbid", frozen=True, serialize_by_alias=True)
 
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
     seed: int = Field(0, ge=0, description="root seed of every case's noise, property draws and CE")
@@ -168,7 +211,13 @@ class Study(_Strict):
     speed_kmh: float = Field(150.0, gt=0, le=600)
     noise: float = Field(0.03, description="noise level, fraction of the signal's std, 0..1")
     levels: list[LevelSpec] = Field(min_length=1)
-    properties: list[str] = Field(default_factory=lambda: list(DEFAULT_PROPERTIES))
+    # the study file's ``properties`` (a list of names or a table of distributions): see the ``properties`` property
+    property_distributions: dict[str, PropertyDistribution] = Field(
+        default_factory=lambda: {name: PropertyDistribution() for name in DEFAULT_PROPERTIES}, alias="properties",
+        description="drawn properties: a list of names, or [properties.<name>] tables of their distributions")
+    correlation: list[tuple[str, str, float]] = Field(
+        default_factory=list, description="[name, name, rho] entries: the Gaussian copula's correlations")
+    design: DesignName = Field("random", description="the design of a level's property draws")
     method: str | list[str] = Field(METHODS[0], description="a method, a [methods.<label>] label, or a list of them")
     methods: dict[str, MethodSpec] = Field(default_factory=dict, description="labelled method variants")
     channels: list[str] | None = Field(None, description="channels least squares stacks (default the leading bogie)")
@@ -208,10 +257,23 @@ class Study(_Strict):
             raise ValueError(f"uncertainty levels repeat: {values}")
         return v
 
-    @field_validator("properties")
+    @field_validator("property_distributions", mode="before")
     @classmethod
     def _properties(cls, v):
-        return list(check_properties(v))
+        if isinstance(v, (list, tuple)):
+            return {name: PropertyDistribution() for name in check_properties(v)}
+        if isinstance(v, dict):
+            check_properties(list(v))
+            return v
+        raise ValueError(f"properties must be a list of property names or a table of [properties.<name>] tables, "
+                         f"got {v!r}")
+
+    @field_validator("correlation")
+    @classmethod
+    def _correlation(cls, v, info: ValidationInfo):
+        if v and "property_distributions" in info.data:  # (a bad properties is reported by its own field)
+            correlation_matrix(list(info.data["property_distributions"]), v)
+        return v
 
     _vehicle = field_validator("vehicle")(lambda cls, v: _override_model(VehicleParams)(v))
     _track = field_validator("track")(lambda cls, v: _override_model(TrackParams)(v))
@@ -244,6 +306,11 @@ class Study(_Strict):
                 if extra:
                     raise ValueError(f"method {variant.label!r} estimates {extra}, which the study does not draw "
                                      f"(properties: {self.properties})")
+            if not self.draws_as_perturb:  # every distribution can be drawn at every level
+                nominal = nominal_values(self.vehicle_params, self.track_params, self.properties)
+                for u in self.uncertainty_levels:
+                    draw_properties(np.full((1, len(nominal)), 0.5), self.property_distributions.values(), nominal, u,
+                                    properties=[f"properties.{p} at uncertainty {u:g}" for p in self.properties])
             for prefix, (vehicle, _, _contact, sim) in (("", self.belief_params), ("truth.", self.truth_params)):
                 layout_need = vehicle.length + sim.end_clearance
                 if sim.lead_in <= layout_need:
@@ -252,6 +319,43 @@ class Study(_Strict):
         except (TypeError, ValueError) as exc:
             raise ValueError(str(exc)) from None
         return self
+
+    # -- the drawn properties --
+    @property
+    def properties(self) -> list[str]:
+        """The names of the drawn properties, in their order (a study file's list, or its tables' names)."""
+        return list(self.property_distributions)
+
+    @property
+    def draws_as_perturb(self) -> bool:
+        """Whether every case draws with :func:`~railmc.inference.uncertainty.perturb`: plain, uncorrelated, random."""
+        return (self.design == "random" and not self.correlation
+                and all(d.is_plain for d in self.property_distributions.values()))
+
+    def case_properties(self, level_index: int, test_index: int, vehicle: VehicleParams, track: TrackParams):
+        """The drawn properties of one case: ``(vehicle, track, drawn)``, as :func:`~railmc.inference.perturb` returns.
+
+        ``vehicle`` and ``track`` hold the nominal values (the study's belief in a run).
+        Every seed is the case's (:meth:`case_seed`): a ``"random"`` design draws from the
+        case's ``"properties"`` seed; ``"lhs"`` and ``"sobol"`` take row ``test_index`` of the
+        level's design, seeded by ``case_seed(level_index, 0, "design")``
+        (:func:`~railmc.inference.uncertainty.design_row`, blocks of the level's ``tests``).
+        ``test_index`` may pass the level's declared tests: its earlier rows stay the same.
+        """
+        level = self.levels[level_index]
+        if self.draws_as_perturb:
+            return perturb(vehicle, track, level.uncertainty, self.properties,
+                           seed=self.case_seed(level_index, test_index, "properties"))
+        d = len(self.properties)
+        if self.design == "random":
+            point = design_points("random", 1, d, self.case_seed(level_index, test_index, "properties"))[0]
+        else:
+            point = design_row(self.design, test_index, level.tests, d, self.case_seed(level_index, 0, "design"))
+        correlation = correlation_matrix(self.properties, self.correlation) if self.correlation else None
+        values = draw_properties(point[None, :], self.property_distributions.values(),
+                                 nominal_values(vehicle, track, self.properties), level.uncertainty,
+                                 correlation=correlation, properties=self.properties)[0]
+        return apply_properties(vehicle, track, self.properties, values, level.uncertainty)
 
     # -- resolved parameter sets --
     @property
@@ -337,7 +441,19 @@ class Study(_Strict):
     def resolved(self) -> dict[str, Any]:
         """The study with every default filled in: what the results depend on."""
         data = self.model_dump(mode="json", exclude={"output", "sensitivity", "truth", "method", "methods",
-                                                      "channels", "evaluator", "ce", "ls"})
+                                                      "channels", "evaluator", "ce", "ls", "property_distributions",
+                                                      "correlation", "design"})
+        data["properties"] = self.properties
+        # how the properties are drawn, where it is not the default (so that a study of the default keeps its hash)
+        distributions = {name: d.to_dict() for name, d in self.property_distributions.items() if not d.is_plain}
+        if distributions:
+            data["distributions"] = distributions
+        if self.correlation:
+            order = self.properties.index
+            pairs = [sorted((a, b), key=order) + [rho] for a, b, rho in self.correlation]
+            data["correlation"] = sorted(pairs, key=lambda e: (order(e[0]), order(e[1])))
+        if self.design != "random":
+            data["design"] = self.design
         data.update(vehicle=self.vehicle_params.to_dict(), track=self.track_params.to_dict(),
                     contact=self.contact_params.to_dict(), simulation=self.simulation_params.to_dict(),
                     methods={v.label: v.describe() for v in self.variants},
@@ -363,7 +479,7 @@ def _format_errors(exc: ValidationError, source: str) -> str:
     for err in exc.errors():
         loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
         msg = err["msg"].removeprefix("Value error, ")
-        if err["type"] == "extra_forbidden":
+        if err["type"] in ("extra_forbidden", "unexpected_keyword_argument"):
             parent = err["loc"][:-1]
             allowed = _allowed_keys(parent)
             msg = f"unknown key; allowed: {allowed}"
@@ -374,15 +490,19 @@ def _format_errors(exc: ValidationError, source: str) -> str:
 
 
 def _allowed_keys(loc) -> list[str]:
-    model: type[BaseModel] = Study
+    """The keys of the table at ``loc`` (a study file's names: a field's alias where it has one)."""
+    node: Any = Study
     for part in loc:
-        field = model.model_fields.get(part) if isinstance(part, str) else None
-        annotation = getattr(field, "annotation", None)
-        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-            model = annotation
-        elif part == "levels" or isinstance(part, int):
-            model = LevelSpec
-    return sorted(model.model_fields)
+        if isinstance(node, type) and issubclass(node, BaseModel):
+            fields = {f.alias or name: f for name, f in node.model_fields.items()}
+            node = fields[part].annotation if part in fields else None
+        elif get_origin(node) in (dict, list):  # a table's key or a list's index: its value's type
+            node = get_args(node)[-1]
+    if isinstance(node, type) and issubclass(node, BaseModel):
+        return sorted(f.alias or name for name, f in node.model_fields.items())
+    if isinstance(node, type) and dataclasses.is_dataclass(node):
+        return [f.name for f in dataclasses.fields(node)]
+    return []
 
 
 def study_from_dict(data: dict[str, Any], source: str = "study") -> Study:

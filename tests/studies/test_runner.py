@@ -307,3 +307,22 @@ def test_a_method_failing_beside_the_primary_leaves_the_case_and_its_results(tmp
     spec = {**spec, "name": "primary", "method": ["double_integration", "least_squares"]}
     run = run_study(study_from_dict(spec), dask_client, out=tmp_path / "primary.zarr")
     assert len(run.failed) == 2
+
+
+def test_a_case_draws_its_properties_with_the_studys_design(monkeypatch):
+    # the case's noise and inference faked away: the primary method failing keeps the drawn values
+    import railmc.inference
+    from railmc.studies.runner import run_case
+
+    def no_inference(*args, **kwargs):
+        raise RuntimeError("no inference here")
+
+    monkeypatch.setattr(railmc.inference, "add_noise", lambda clean, noise, seed: clean)
+    monkeypatch.setattr(railmc.inference, "infer", no_inference)
+    study = study_from_dict({"name": "t", "seed": 3, "design": "lhs", "levels": {"0.1": 4},
+                             "properties": {"kpw": {"distribution": "uniform", "low": 0.8, "high": 1.2}, "ks": {}}})
+    vehicle, track, _, _ = study.belief_params
+    for j in range(4):
+        out = run_case(study, xr.Dataset(), 0, j)
+        assert out["status"] == "failed" and "no inference here" in out["error"]
+        np.testing.assert_array_equal(out["property_value"], study.case_properties(0, j, vehicle, track)[2].values)

@@ -2,9 +2,12 @@
 from pathlib import Path
 from typing import get_args
 
+import numpy as np
 import pytest
 
 from railmc.cli import main
+from railmc.errors import StudyError
+from railmc.inference.uncertainty import DESIGNS, PropertyDistribution, perturb
 from railmc.params import EVALUATORS, METHODS
 from railmc.studies.methods import MethodSpec
 from railmc.studies.spec import Study, load_study, study_from_dict
@@ -32,6 +35,7 @@ def test_study_files_name_the_declared_methods_and_evaluators():
     # the schema's Literal types (what mypy reads) are the declared tuples, value for value
     assert get_args(MethodSpec.model_fields["method"].annotation) == METHODS
     assert get_args(Study.model_fields["evaluator"].annotation) == EVALUATORS
+    assert get_args(Study.model_fields["design"].annotation) == DESIGNS
 
 
 def test_methods_as_names_and_labelled_tables():
@@ -102,6 +106,20 @@ def test_case_seeds_are_independent_of_order():
     ('[methods.x]\nmethod = "ce"\nestimate = ["kpw"]\n', "estimate is a key for method 'least_squares'"),
     ('[methods.x]\nmethod = "least_squares"\nestimate = ["stiffness"]\n', "methods.x.estimate"),
     ('[methods.x]\nmethod = "least_squares"\n', "not run: add them to method"),
+    ('[properties.kpw]\ndistribution = "gamma"\n', "properties.kpw.distribution: Input should be 'normal', "
+                                                   "'lognormal', 'uniform' or 'truncated_normal' (got 'gamma')"),
+    ("[properties.kpw]\nspread = 0.1\n", "properties.kpw.spread: unknown key; allowed: ['distribution', 'std', "
+                                          "'relative', 'low', 'high']"),
+    ("[properties.kpw]\nstd = -0.1\n", "properties.kpw: std must be > 0"),
+    ("[properties.kpw]\nstd = 0.1\nrelative = 3\n", "properties.kpw.relative"),
+    ('[properties.ks]\ndistribution = "uniform"\nlow = 0.8\n', "properties.ks: a uniform distribution takes both"),
+    ('[properties.mb]\ndistribution = "truncated_normal"\n', "properties.mb: a truncated_normal distribution takes"),
+    ("[properties.stiffness]\n", "properties: unknown property name(s) ['stiffness']"),
+    ("properties = 3\n", "properties must be a list of property names or a table"),
+    ('correlation = [["kpw", "mb", 0.5]]\n', "correlation: entry ['kpw', 'mb', 0.5] names 'mb', which is not drawn"),
+    ('correlation = [["kpw", "ks", 1.0]]\n', "correlation: rho of entry ['kpw', 'ks', 1.0] must be > -1 and < 1"),
+    ('correlation = [["kpw", "ks"]]\n', "correlation.0.2"),
+    ('design = "grid"\n', "design: Input should be 'random', 'lhs' or 'sobol' (got 'grid')"),
 ])
 def test_bad_study_exit_2_names_the_field(tmp_path, monkeypatch, capsys, extra, field):
     monkeypatch.chdir(tmp_path)
@@ -174,3 +192,117 @@ def test_paper_and_fidelity_studies_name_their_models():
     _, _, contact, sim = fidelity.truth_params
     assert contact.law == "hertz" and sim.substeps == 8
     assert fidelity.belief_params == paper.belief_params  # the paper's 2 ms linear model believed
+
+
+TABLES = {"kpw": {"distribution": "lognormal"}, "ks": {"distribution": "uniform", "low": 0.8, "high": 1.2},
+          "mb": {"distribution": "truncated_normal", "std": 0.05, "low": 0.9, "high": 1.1}, "cpw": {}}
+
+
+def test_properties_as_tables_of_distributions():
+    study = study_from_dict({"name": "t", "levels": {"0.0": 1, "0.1": 4}, "properties": TABLES})
+    assert study.properties == ["kpw", "ks", "mb", "cpw"]  # in the order written
+    assert study.property_distributions["ks"] == PropertyDistribution("uniform", low=0.8, high=1.2)
+    assert study.property_distributions["cpw"].is_plain
+    assert not study.draws_as_perturb
+    # a dump reads back as the same study
+    assert study_from_dict(study.model_dump(mode="json")) == study
+    resolved = study.resolved()
+    assert resolved["properties"] == ["kpw", "ks", "mb", "cpw"]
+    assert resolved["distributions"] == {k: v for k, v in TABLES.items() if v}  # the plain one left out
+    assert "correlation" not in resolved and "design" not in resolved
+
+
+def test_fingerprint_takes_distributions_correlation_and_design_only_when_not_the_default():
+    base = {"name": "t", "levels": {"0.0": 1, "0.1": 2}, "properties": ["kpw", "ks", "cs"]}
+    plain = study_from_dict(base)
+    # the same study written as tables of defaults
+    as_tables = study_from_dict({**base, "properties": {"kpw": {}, "ks": {}, "cs": {"distribution": "normal"}}})
+    assert as_tables.draws_as_perturb and as_tables.fingerprint() == plain.fingerprint()
+    assert study_from_dict({**base, "design": "random", "correlation": []}).fingerprint() == plain.fingerprint()
+    changed = [study_from_dict({**base, **extra}).fingerprint() for extra in (
+        {"properties": {"kpw": {"std": 0.1}, "ks": {}, "cs": {}}},
+        {"properties": {"kpw": {"distribution": "lognormal"}, "ks": {}, "cs": {}}},
+        {"correlation": [["kpw", "ks", 0.3]]},
+        {"design": "lhs"}, {"design": "sobol"})]
+    assert len(set(changed + [plain.fingerprint()])) == 6
+    # the order of the pairs, or of a pair's names, is no difference
+    one = study_from_dict({**base, "correlation": [["kpw", "ks", 0.3], ["cs", "kpw", -0.2]]})
+    two = study_from_dict({**base, "correlation": [["kpw", "cs", -0.2], ["ks", "kpw", 0.3]]})
+    assert one.fingerprint() == two.fingerprint()
+
+
+def test_random_design_of_plain_properties_draws_bitwise_as_before():
+    study = study_from_dict({"name": "t", "seed": 7, "levels": {"0.0": 2, "0.05": 3, "0.3": 3},
+                             "properties": ["kpw", "kp", "mba"]})
+    vehicle, track, _, _ = study.belief_params
+    nominal = [vehicle.kpw, track.kp, track.mba]
+    for i, j in study.cases():
+        u = study.uncertainty_levels[i]
+        # the oracle: the paper's rejection draw from the case's own stream, written out
+        rng = np.random.default_rng(np.random.SeedSequence(7, spawn_key=(i, j, 1)))
+        expected = []
+        for p in nominal:
+            value = p
+            while u > 0:
+                value = p + u * p * rng.standard_normal()
+                if value > 0:
+                    break
+            expected.append(value)
+        v, t, drawn = study.case_properties(i, j, vehicle, track)
+        np.testing.assert_array_equal(drawn.values, expected)
+        assert (v.kpw, t.kp, t.mba) == tuple(expected)
+        seed = study.case_seed(i, j, "properties")
+        assert drawn.identical(perturb(vehicle, track, u, study.properties, seed=seed)[2])
+
+
+def test_a_latin_hypercube_study_stratifies_each_level_over_its_tests():
+    n = 6
+    study = study_from_dict({"name": "t", "seed": 3, "design": "lhs", "levels": {"0.0": 2, "0.1": n, "0.2": n},
+                             "properties": {"kpw": {"distribution": "uniform", "low": 0.8, "high": 1.2},
+                                            "mb": {"distribution": "uniform", "low": 0.5, "high": 1.5}}})
+    vehicle, track, _, _ = study.belief_params
+    p = np.array([vehicle.kpw, vehicle.mb])
+    lo, width = np.array([0.8, 0.5]) * p, np.array([0.4, 1.0]) * p
+    for j in range(2):  # level 0: the model as believed
+        np.testing.assert_array_equal(study.case_properties(0, j, vehicle, track)[2].values, p)
+    levels = []
+    for i in (1, 2):
+        # the declared tests, and the next batch of as many (tests extended beyond the declared ones)
+        rows = np.array([study.case_properties(i, j, vehicle, track)[2].values for j in range(2 * n)])
+        strata = np.floor((rows - lo) / width * n)
+        for block in (strata[:n], strata[n:]):
+            for k in range(2):
+                np.testing.assert_array_equal(np.sort(block[:, k]), np.arange(n))
+        assert not np.array_equal(strata[:n], strata[n:])
+        levels.append(rows)
+    assert not np.array_equal(levels[0], levels[1])  # each level its own design (the same bounds at both)
+
+
+def test_a_sobol_study_keeps_its_first_rows_when_the_tests_grow():
+    spec = {"name": "t", "seed": 3, "design": "sobol", "properties": {"kpw": {"distribution": "lognormal"}, "ks": {}},
+            "correlation": [["kpw", "ks", 0.5]]}
+    few, many = (study_from_dict({**spec, "levels": {"0.1": n}}) for n in (4, 16))
+    vehicle, track, _, _ = few.belief_params
+    rows = [[s.case_properties(0, j, vehicle, track)[2].values for j in range(4)] for s in (few, many)]
+    np.testing.assert_array_equal(rows[0], rows[1])
+
+
+@pytest.mark.parametrize("extra,message", [
+    ({"properties": {"kpw": {"distribution": "uniform", "std": 0.7}}},
+     "properties.kpw at uncertainty 0.1: uniform on the nominal value +- sqrt(3) std reaches"),
+    ({"properties": {"cp": {"distribution": "lognormal", "std": 100.0, "relative": False}}, "track": {"cp": 0.0}},
+     "properties.cp at uncertainty 0.1: a lognormal needs a nominal value > 0"),
+    ({"properties": {"cp": {}}, "track": {"cp": 0.0}, "design": "lhs"},
+     "properties.cp at uncertainty 0.1: the level's relative std (0.1) times the nominal value 0"),
+    ({"properties": {"kpw": {"distribution": "truncated_normal", "std": 0.01, "low": 2.0}}},
+     "properties.kpw at uncertainty 0.1: the bounds hold no probability"),
+    ({"properties": ["kpw", "ks", "cs"], "correlation": [["kpw", "ks", 0.9], ["ks", "cs", 0.9], ["kpw", "cs", -0.9]]},
+     "correlation: the entries' correlation matrix is not positive definite"),
+    ({"properties": ["kpw", "ks"], "correlation": [["kpw", "ks", 0.2], ["ks", "kpw", 0.2]]},
+     "gives the pair 'ks', 'kpw' a second time"),
+    ({"properties": ["kpw", "ks"], "correlation": [["kpw", "kpw", 0.2]]}, "pairs 'kpw' with itself"),
+])
+def test_a_distribution_the_study_cannot_draw_is_refused_when_it_loads(extra, message):
+    with pytest.raises(StudyError) as err:
+        study_from_dict({"name": "t", "levels": {"0.0": 1, "0.1": 1}, **extra})
+    assert message in str(err.value)
