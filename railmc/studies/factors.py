@@ -117,7 +117,8 @@ def parse_factors(table: Mapping[str, Any]) -> tuple[dict[str, list], list[list[
 def factor_dims(factors: Mapping[str, list], zips: Sequence[Sequence[str]]) -> list[FactorDim]:
     """The store's factor dims in the order the factors are written (``method`` is not one)."""
     grouped = {name: group for group in zips for name in group}
-    dims, done = [], set()
+    dims: list[FactorDim] = []
+    done: set[str] = set()
     for name in factors:
         if name == "method" or name in done:
             continue

@@ -4,8 +4,9 @@ By default the study runs on a :class:`dask.distributed.LocalCluster` of this ma
 (worker processes, one thread each, so Numba and BLAS do not compete); given a scheduler
 address it runs on an existing Dask cluster instead. The actual profile and its clean
 simulation are computed once and sent to every worker; each case adds its own noise,
-draws its own properties and runs its own inference, every draw seeded from
-``(root seed, uncertainty, test, purpose)``, so a case's result does not depend on where, when
+draws its own properties (:meth:`Study.case_properties`) and runs its own inference, every draw
+seeded from ``(root seed, uncertainty, test, purpose)`` (a property design's from its level's
+``(root seed, uncertainty, 0, "design")``), so a case's result does not depend on where, when
 or beside what it ran. The process that runs the study is the store's only writer.
 """
 from __future__ import annotations
@@ -81,8 +82,12 @@ def clean_simulation(study: Study, profile: xr.DataArray | None = None) -> xr.Da
                     contact=contact, sim=sim)
 
 
-def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int, perturbation: float = 0.0) -> dict:
+def run_case(study: Study, clean: xr.Dataset | None, level_index: int, test_index: int,
+             perturbation: float = 0.0) -> dict:
     """One case of the study: noise and property draws seeded by the case, then every method on them.
+
+    ``clean``: the study's clean simulation; a study whose profile varies simulates the
+    case's own (``clean`` is not used, and may be None).
 
     ``perturbation`` adds seeded Gaussian noise of that fraction of each signal's std to the
     measurement (1e-12: a run that differs from the plain one by round-off only). Returns
@@ -90,7 +95,7 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
     :data:`railmc.studies.store.METHOD_SCALARS` and the inferred profile and its band; the
     case's measurement, drawn properties and wall time.
     """
-    from ..inference import add_noise, infer, perturb
+    from ..inference import add_noise, infer
 
     t0 = time.perf_counter()
     level = study.levels[level_index].uncertainty
@@ -99,6 +104,8 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
         profile = case_profile(study, level_index, test_index)
         clean = clean_simulation(study, profile)
         own = {"profile": clean["profile"].values, "clean_acceleration": clean["bogie_acceleration"].values}
+    elif clean is None:
+        raise ValueError("run_case needs the study's clean simulation (only a varying profile makes its own)")
     measured = add_noise(clean, study.noise, seed=study.case_seed(level_index, test_index, "noise"))
     if perturbation:
         rng = np.random.default_rng(study.case_seed(level_index, test_index, "roundoff"))
@@ -106,8 +113,7 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
             a = measured[name]
             measured[name] = a + perturbation * float(a.std()) * rng.standard_normal(a.shape)
     vehicle, track, contact, sim = study.belief_params
-    vehicle, track, drawn = perturb(vehicle, track, level, study.properties,
-                                    seed=study.case_seed(level_index, test_index, "properties"))
+    vehicle, track, drawn = study.case_properties(level_index, test_index, vehicle, track)
     per_method, method_errors = [], []
     for k, variant in enumerate(study.variants):
         seed = study.case_seed(level_index, test_index, "ce" if variant.method == "ce" else "posterior")
@@ -141,10 +147,11 @@ def run_case(study: Study, clean: xr.Dataset, level_index: int, test_index: int,
     return out
 
 
-def run_case_guarded(study: Study, clean: xr.Dataset, perturbation: float, case: tuple[int, int]) -> dict:
+def run_case_guarded(study: Study, clean: xr.Dataset | None, perturbation: float, case: tuple[int, ...]) -> dict:
     """:func:`run_case` of one ``(level index, test index)``, a failure returned rather than raised."""
     try:
-        return run_case(study, clean, *case, perturbation=perturbation)
+        level_index, test_index = case
+        return run_case(study, clean, level_index, test_index, perturbation=perturbation)
     except Exception as exc:
         return _failure(exc)
 
@@ -183,7 +190,7 @@ def _failure(exc: BaseException) -> dict:
     return {"status": "failed", "error": text[:2000], "finished_at": time.time()}
 
 
-def _cases_to_resume(study: Study, path: Path, perturbation: float) -> list[tuple[int, int]]:
+def _cases_to_resume(study: Study, path: Path, perturbation: float) -> list[tuple[int, ...]]:
     ds = _store.open_results(path)
     if ds.attrs.get("fingerprint") != study.fingerprint():
         raise StoreError(
