@@ -46,7 +46,8 @@ _LAYERS = {
     "studies": {
         "load_study": "studies.spec", "run_study": "studies.runner", "open_results": "studies.store",
         "infer_line": "studies.line", "infer_pieces": "studies.line", "line_profile": "studies.line",
-        "LineSettings": "studies.line",
+        "LineSettings": "studies.line", "running_statistics": "studies.convergence",
+        "tests_needed": "studies.convergence", "estimates_converged": "studies.convergence",
     },
     "reporting": {
         "write_report": "reporting.report", "write_survey": "reporting.survey_report",

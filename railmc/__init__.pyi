@@ -65,6 +65,11 @@ from .studies.line import (
     line_profile as line_profile,
     LineSettings as LineSettings,
 )
+from .studies.convergence import (
+    running_statistics as running_statistics,
+    tests_needed as tests_needed,
+    estimates_converged as estimates_converged,
+)
 # reporting
 from .reporting.report import write_report as write_report
 from .reporting.survey_report import write_survey as write_survey

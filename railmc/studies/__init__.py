@@ -7,6 +7,9 @@
   their one record writer;
 - :mod:`.store`: the study's Zarr store and :func:`open_results`;
 - :mod:`.progress`: :data:`~railmc.studies.progress.Progress`, the progress callback of the long runs;
+- :mod:`.convergence`: the convergence of the Monte Carlo estimates (not the solvers'): the
+  running statistic of a metric over a study's tests, its bootstrap interval and the tests
+  an answer needs (:func:`~railmc.studies.convergence.tests_needed`);
 - :mod:`.sensitivity`: one-at-a-time and Sobol sensitivity of the bogie signal;
 - :mod:`.cluster`: the Dask client, the worker set-up and the chunked map they share.
 """
