@@ -579,7 +579,7 @@ def run_line_study(args) -> int:
     from ..studies.line_study import load_line_study
     from ..studies.line_study import run_line_study as run_study
 
-    refuse_given(args, ("perturb_measurement",), "for Monte Carlo studies, not line studies")
+    refuse_given(args, ("perturb_measurement", "until", "max_tests"), "for Monte Carlo studies, not line studies")
     try:
         study = load_line_study(args.study)
     except RailmcError as exc:

@@ -17,6 +17,7 @@ from .common import (
     dashboard_callback,
     load_study,
     number,
+    positive_int,
     progress_bar,
     stored_line,
 )
@@ -26,6 +27,8 @@ ROUNDOFF_PERTURBATION = 1e-12
 
 
 def add_parsers(sub) -> None:
+    from ..studies.runner import MAX_TESTS
+
     def store_args(p, store: str):
         add_cluster_args(p)
         p.add_argument("--overwrite", action="store_true", help="replace an existing store")
@@ -36,6 +39,11 @@ def add_parsers(sub) -> None:
     p.add_argument("--resume", action="store_true", help="run only the cases of the store that are not ok")
     p.add_argument("--perturb-measurement", type=number, default=0.0, metavar="FRACTION",
                    help="perturb every measurement by this fraction of its std (1e-12: a round-off twin)")
+    p.add_argument("--until", type=number, default=None, metavar="HALF_WIDTH",
+                   help="add tests in batches until every estimate's relative interval half-width is at most "
+                        "this (0.1: +-10 %% at 90 %% confidence), per cell, level and method")
+    p.add_argument("--max-tests", type=positive_int, default=None, metavar="N",
+                   help=f"with --until: the most tests of one level of one cell (default {MAX_TESTS})")
     store_args(p, "the study's output")
     p.set_defaults(func=cmd_run)
 
@@ -78,7 +86,8 @@ def cmd_run(args) -> int:
     try:
         with progress_bar(f"{study.name} cases", failed=True) as progress:
             run = run_study(study, **cluster, resume=args.resume, out=out, overwrite=args.overwrite,
-                            perturbation=args.perturb_measurement, progress=progress, on_start=dashboard_callback)
+                            perturbation=args.perturb_measurement, progress=progress, on_start=dashboard_callback,
+                            until=args.until, max_tests=args.max_tests)
     except KeyboardInterrupt:
         raise Interrupted(stored_line(out)) from None
     except (RailmcError, ValueError, TypeError, OSError) as exc:

@@ -44,6 +44,8 @@ class StudyRun:
     compute_time: float = 0.0  #: first submission to last result written (s)
     dashboard: str | None = None
     notes: list = field(default_factory=list)  #: things the user should know (a stale lock taken over)
+    batches: int = 0  #: batches of tests a run until a half-width added
+    until: float | None = None  #: the target half-width of a run that added tests until it was met
 
     @property
     def ok(self) -> bool:
@@ -190,7 +192,62 @@ def _failure(exc: BaseException) -> dict:
     return {"status": "failed", "error": text[:2000], "finished_at": time.time()}
 
 
-def _cases_to_resume(study: Study, path: Path, perturbation: float) -> list[tuple[int, ...]]:
+#: The most tests of one (cell, level) a run ``until`` a half-width adds up to, unless told.
+MAX_TESTS = 100
+
+
+def check_until(study: Study, until: float | None, max_tests: int | None) -> int | None:
+    """Check ``until`` and ``max_tests`` of :func:`run_study`; returns the most tests of one (cell, level)."""
+    if until is None:
+        if max_tests is not None:
+            raise ValueError("max_tests (--max-tests) caps the tests that until (--until) adds; give until too")
+        return None
+    if isinstance(until, bool) or not (isinstance(until, (int, float)) and 0 < until < 1):
+        raise ValueError(f"until (--until) is a relative half-width, a number between 0 and 1 (0.1: +-10 %), "
+                         f"got {until!r}")
+    max_tests = MAX_TESTS if max_tests is None else max_tests
+    if isinstance(max_tests, bool) or not isinstance(max_tests, int) or max_tests < max(study.n_tests):
+        raise ValueError(f"max_tests (--max-tests) must be a whole number at least the study's largest level "
+                         f"({max(study.n_tests)} tests), got {max_tests!r}")
+    return max_tests
+
+
+def more_tests(study: Study, path: Path, until: float, max_tests: int) -> list[tuple[int, ...]]:
+    """The next batch of tests of a run ``until`` a half-width: for each (cell, level) not converged, more tests.
+
+    A (cell, level) has converged when every method's estimate of every metric of
+    :data:`railmc.studies.convergence.DEFAULT_METRICS` meets ``until`` (a metric no ok case
+    defines is passed over). One that has not gets the extrapolated tests it still needs, at
+    least one and at most its level's declared tests, up to ``max_tests`` in all.
+    """
+    from .convergence import DEFAULT_METRICS, tests_needed
+
+    ds = _store.open_results(path)
+    status = np.asarray(ds["status"].values).astype(str)
+    present = (status != "unused").sum(axis=-1)  # tests of each (cell, level) so far
+    need = np.zeros(present.shape, dtype=int)
+    for metric in DEFAULT_METRICS:
+        if metric not in ds:
+            continue
+        needed = tests_needed(ds, metric, until)
+        dims = [d for d in ds["status"].dims if d != "test"]
+        undefined = (needed["cases"] > 0) & (needed["tests"] == 0)
+        short = (~(needed["met"] | undefined)).transpose(..., *dims)
+        wanted = needed["tests_needed"].fillna(0).transpose(..., *dims)
+        # over the methods: the most any of them still needs
+        gap = np.where(short.values, np.maximum(wanted.values - present, 1), 0)
+        need = np.maximum(need, gap.reshape((-1,) + present.shape).max(axis=0))
+    batch = np.asarray(study.n_tests)
+    need = np.minimum(np.minimum(need, batch), max_tests - present)
+    cases: list[tuple[int, ...]] = []
+    for index in np.ndindex(present.shape):
+        first = int(present[index])
+        cases.extend(tuple(int(k) for k in index) + (j,) for j in range(first, first + max(int(need[index]), 0)))
+    return cases
+
+
+def _cases_to_resume(study: Study, path: Path, perturbation: float,
+                     max_tests: int | None = None) -> list[tuple[int, ...]]:
     ds = _store.open_results(path)
     if ds.attrs.get("fingerprint") != study.fingerprint():
         raise StoreError(
@@ -199,13 +256,18 @@ def _cases_to_resume(study: Study, path: Path, perturbation: float) -> list[tupl
     if float(ds.attrs.get("measurement_perturbation", 0.0)) != perturbation:
         raise StoreError(f"{path} was run with measurement perturbation "
                          f"{ds.attrs.get('measurement_perturbation', 0.0)}, not {perturbation}")
+    if max_tests is not None and max_tests > ds.sizes["test"]:
+        raise StoreError(f"{path} has room for {ds.sizes['test']} tests of a level; --max-tests {max_tests} "
+                         f"needs a new store (--overwrite)")
     status = ds["status"].values.astype(str)
-    return [case for case in study.cases() if status[case] != "ok"]
+    # every case the store holds that is not done: the declared ones, and those a run until a half-width added
+    return [tuple(int(k) for k in case) for case in np.argwhere((status == "pending") | (status == "failed"))]
 
 
 def run_study(study: Study, client=None, *, scheduler: str | None = None, workers: int | None = None,
               resume: bool = False, out=None, progress: Progress | None = None, overwrite: bool = False,
-              on_start=None, perturbation: float = 0.0, connect_timeout: float = CONNECT_TIMEOUT) -> StudyRun:
+              on_start=None, perturbation: float = 0.0, connect_timeout: float = CONNECT_TIMEOUT,
+              until: float | None = None, max_tests: int | None = None) -> StudyRun:
     """Run every case of a study (or, with ``resume``, every case not yet ok) into its store.
 
     Nothing is written until the cluster is up; the store holds a lock while it is written,
@@ -236,17 +298,28 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
         Relative perturbation of every measurement (see :func:`run_case`), recorded in the store.
     connect_timeout : float
         Seconds to wait for ``scheduler`` before giving up (ConnectionError naming it).
+    until : float, optional
+        Add tests in batches until every estimate's relative interval half-width is at most
+        this (:func:`railmc.studies.convergence.estimates_converged` of
+        :data:`~railmc.studies.convergence.DEFAULT_METRICS`, per cell, level and method):
+        after the declared tests, each (cell, level) not yet converged gets up to its
+        level's declared number of tests more (fewer where the extrapolated need is fewer),
+        until it converges or reaches ``max_tests``.
+    max_tests : int, optional
+        With ``until``: the most tests of one (cell, level) (default :data:`MAX_TESTS`); the
+        store is made with room for them.
     """
     path = Path(out) if out is not None else study.output_path
     check_workers(workers)
+    max_tests = check_until(study, until, max_tests)
     if not (perturbation >= 0 and np.isfinite(perturbation)):
         raise ValueError(f"perturbation must be a finite number >= 0, got {perturbation!r}")
     _store.check_target(path, resume, overwrite)
     t0 = time.perf_counter()
-    cases = _cases_to_resume(study, path, perturbation) if resume else study.cases()
+    cases = _cases_to_resume(study, path, perturbation, max_tests) if resume else study.cases()
     cleans = cell_simulations(study)
-    run = StudyRun(path)
-    if resume and not cases:
+    run = StudyRun(path, until=until)
+    if resume and not cases and until is None:
         with _store.store_lock(path, take_over_stale=True) as stale:
             if stale is not None:
                 run.notes.append(f"took over the stale lock of {stale.describe()}")
@@ -262,24 +335,33 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
                 run.notes.append(f"took over the stale lock of {stale.describe()}")
             if not resume:
                 _store.create_store(path, study, list(cleans.values()), overwrite=overwrite,
-                                    perturbation=perturbation)
+                                    perturbation=perturbation, max_tests=max_tests)
             t_submit = time.perf_counter()
             run.startup_time = t_submit - t_cluster
             writer = _store.CaseWriter(path)
+            total, done = len(cases), 0
             if progress is not None:
-                progress(0, 0, len(cases))
-            parts = map_parts(c, run_cell_case, (study_f, clean_f, perturbation), cases,
-                              key=f"railmc-case-{study.fingerprint()}")
-            for done, (k, result) in enumerate(parts, 1):
-                case = cases[k]
-                if isinstance(result, BaseException):  # the worker itself failed (e.g. it died)
-                    result = _failure(result)
-                if result["status"] != "ok":
-                    run.failed[case] = result["error"]
-                writer.write_case(case, result)
-                run.ran.append(case)
-                if progress is not None:
-                    progress(done, len(run.failed), len(cases))
+                progress(0, 0, total)
+            while True:
+                parts = map_parts(c, run_cell_case, (study_f, clean_f, perturbation), cases,
+                                  key=f"railmc-case-{study.fingerprint()}-{done}")
+                for k, result in parts:
+                    case = cases[k]
+                    if isinstance(result, BaseException):  # the worker itself failed (e.g. it died)
+                        result = _failure(result)
+                    if result["status"] != "ok":
+                        run.failed[case] = result["error"]
+                    writer.write_case(case, result)
+                    run.ran.append(case)
+                    done += 1
+                    if progress is not None:
+                        progress(done, len(run.failed), total)
+                cases = [] if until is None or max_tests is None else more_tests(study, path, until, max_tests)
+                if not cases:
+                    break
+                _store.add_cases(path, cases)
+                total += len(cases)
+                run.batches += 1
             run.compute_time = time.perf_counter() - t_submit
     run.wall_time = time.perf_counter() - t0
     return run
@@ -323,6 +405,8 @@ def describe(run: StudyRun, study: Study) -> str:
             indent = "    "
         lines.extend(indent + line for line in _describe_levels(cell))
     lines.append("  " + convergence_summary(_store.converged_counts(ds)))
+    if run.until is not None:
+        lines.append("  " + _until_summary(ds, run))
     if run.failed:
         lines.append(f"  {len(run.failed)} case(s) failed:")
         for case, msg in sorted(run.failed.items()):
@@ -331,6 +415,26 @@ def describe(run: StudyRun, study: Study) -> str:
             lines.append(f"    {where + ', ' if where else ''}uncertainty {ds['uncertainty'].values[case[-2]]:g} "
                          f"test {case[-1]}: {last}")
     return "\n".join(lines)
+
+
+def _until_summary(ds: xr.Dataset, run: StudyRun) -> str:
+    from .convergence import DEFAULT_METRICS, tests_needed
+
+    status = np.asarray(ds["status"].values).astype(str)
+    met = np.ones(status.shape[:-1], dtype=bool)
+    for metric in DEFAULT_METRICS:
+        if metric in ds:
+            needed = tests_needed(ds, metric, run.until)
+            undefined = (needed["cases"] > 0) & (needed["tests"] == 0)
+            ok = (needed["met"] | undefined).transpose(..., *[d for d in ds["status"].dims if d != "test"]).values
+            met &= ok.reshape((-1,) + met.shape).all(axis=0)
+    tests = (status != "unused").sum(axis=-1)
+    text = (f"estimates within +-{100 * run.until:g} %: {int(met.sum())} of {met.size} (cell, level)s, after "
+            f"{run.batches} added batch(es); tests per level {int(tests.min())}-{int(tests.max())}")
+    capped = int((~met & (tests >= ds.sizes["test"])).sum())
+    if capped:
+        text += f"; {capped} stopped at the cap of {ds.sizes['test']} tests (--max-tests) short of the target"
+    return text
 
 
 def _describe_levels(ds: xr.Dataset) -> list[str]:

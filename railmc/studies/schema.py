@@ -272,7 +272,7 @@ def study_schema(factor_dims: tuple[str, ...] = (), vary_profile: bool = False) 
             else:
                 variables[name] = Variable(factor_dims + v.dims, v.long_name, v.units, kind="fixed", written="never")
             continue
-        if "uncertainty" in v.dims and name != "n_tests":
+        if "uncertainty" in v.dims:
             v = Variable(factor_dims + v.dims, v.long_name, v.units, v.kind, v.written, v.key, v.extra)
         variables[name] = v
     for name, (units, long_name) in CELL_FIXED.items():

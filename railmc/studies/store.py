@@ -52,7 +52,7 @@ __all__ = ["STORE_VERSION", "STATUS", "METHOD_SCALARS", "METHOD_SERIES", "CASE_S
            "open_results", "check_target", "check_replaceable", "store_version", "check_store_version", "count_status",
            "method_record", "failed_method_record", "method_error_text", "recorded_channels", "solver_converged",
            "solver_note", "converged_counts", "READABLE_VERSIONS", "store_schema", "schema_of",
-           "cell_view"]
+           "cell_view", "add_cases"]
 
 #: The study store's layout version (see :data:`railmc.studies.schema.STUDY`).
 STORE_VERSION = STUDY.version
@@ -236,7 +236,7 @@ def schema_of(ds: xr.Dataset) -> StoreSchema:
     return study_schema(dims, bool(int(ds.attrs.get("profile_vary", 0))))
 
 
-def _template(study, cleans, perturbation: float = 0.0) -> xr.Dataset:
+def _template(study, cleans, perturbation: float = 0.0, max_tests: int | None = None) -> xr.Dataset:
     """The empty store of a study; ``cleans`` holds each cell's clean simulation, in :meth:`Study.cells`'s order."""
     schema = store_schema(study)
     cells = study.cells()
@@ -245,7 +245,7 @@ def _template(study, cleans, perturbation: float = 0.0) -> xr.Dataset:
     fshape = tuple(d.size for d in factor_dims)
     fnames = tuple(d.name for d in factor_dims)
     levels = study.uncertainty_levels
-    n_level, n_test = len(levels), max(study.n_tests)
+    n_level, n_test = len(levels), max(study.n_tests) if max_tests is None else max_tests
     n_scan = max(c.sizes["scan"] for c in cleans)
     properties = list(study.properties)
     from ..inference.uncertainty import PROPERTY_OWNER, property_units
@@ -269,7 +269,7 @@ def _template(study, cleans, perturbation: float = 0.0) -> xr.Dataset:
 
     fixed = {"actual_profile": per_cell(lambda c: c["profile"].values),
              "clean_acceleration": per_cell(lambda c: c["bogie_acceleration"].values),
-             "n_tests": np.asarray(study.n_tests),
+             "n_tests": np.broadcast_to(np.asarray(study.n_tests), fshape + (n_level,)).copy(),
              "first_profile_scan": per_cell(lambda c: c.attrs["first_profile_scan"]),
              "last_profile_scan": per_cell(lambda c: c.attrs["last_profile_scan"]),
              "profile_length": per_cell(lambda c: c.attrs["profile_length"]),
@@ -340,11 +340,13 @@ def _template(study, cleans, perturbation: float = 0.0) -> xr.Dataset:
     return ds
 
 
-def create_store(path, study, clean, *, overwrite: bool = False, perturbation: float = 0.0) -> Path:
+def create_store(path, study, clean, *, overwrite: bool = False, perturbation: float = 0.0,
+                 max_tests: int | None = None) -> Path:
     """Create the store of a study, every case pending.
 
     ``clean``: the study's clean simulation, or, for a factored study, a list of each cell's
-    (in :meth:`~railmc.studies.spec.Study.cells`'s order).
+    (in :meth:`~railmc.studies.spec.Study.cells`'s order). ``max_tests``: room for that many
+    tests of a level (a run until a half-width adds them; see :func:`add_cases`).
 
     The store is written beside ``path`` and moved into place whole, so a failure leaves
     nothing; an existing store is replaced only with ``overwrite``. The caller holds the
@@ -356,7 +358,7 @@ def create_store(path, study, clean, *, overwrite: bool = False, perturbation: f
             raise StoreError(f"{path} exists: continue it with --resume, or replace it with --overwrite")
         check_replaceable(path)
     cleans = list(clean) if isinstance(clean, (list, tuple)) else [clean]
-    template = _template(study, cleans, perturbation)
+    template = _template(study, cleans, perturbation, max_tests)
     schema = store_schema(study)
     # the lazy variables carry their chunks; the others are given theirs
     encoding = schema.encoding(template.sizes,
@@ -387,6 +389,26 @@ class CaseWriter:
     def write_case(self, index: tuple[int, ...], result: dict) -> None:
         """Write the case at ``index``: (level index, test index) after the cell's index along each factor dim."""
         self.records.write(tuple(index), result)
+
+
+def add_cases(path, cases) -> None:
+    """Make ``unused`` cases of a store ``pending`` (a run until a half-width adds them) and count them in ``n_tests``.
+
+    The caller holds the store's lock. ``n_tests`` is written after the statuses, so a run
+    killed between the two leaves pending cases that ``--resume`` runs.
+    """
+    import zarr
+
+    group = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
+    status, n_tests = group["status"], group["n_tests"]
+    if not (isinstance(status, zarr.Array) and isinstance(n_tests, zarr.Array)):
+        raise StoreError(f"{path} is not a railmc store: status and n_tests must be arrays")
+    for case in cases:
+        if str(status[tuple(case)]) != "unused":
+            raise StoreError(f"{path}: case {tuple(case)} is {status[tuple(case)]!s}, not unused: it cannot be added")
+        status[tuple(case)] = "pending"
+    values = np.asarray(status[...]).astype(str)
+    n_tests[...] = (values != "unused").sum(axis=-1)
 
 
 def method_error_text(ds: xr.Dataset) -> np.ndarray | None:

@@ -181,3 +181,36 @@ def test_a_profile_per_case_is_drawn_from_the_case_seed_and_stored_with_it(tmp_p
 def test_vary_refuses_a_user_profile_file():
     with pytest.raises(StudyError, match="cannot vary a user's profile.file"):
         study_from_dict({**BASE, "profile": {"file": "p.csv", "vary": True}})
+
+
+def test_a_run_until_a_half_width_adds_batches_until_each_level_meets_it_or_the_cap(tmp_path, dask_client):
+    from railmc.studies.convergence import tests_needed
+
+    study = study_from_dict({**BASE, "levels": {"0.0": 2, "0.1": 2}})
+    path = tmp_path / "until.zarr"
+    run = run_study(study, dask_client, out=path, until=0.3, max_tests=7)
+    ds = study_store.open_results(path)
+    status = ds["status"].values.astype(str)
+    assert ds.sizes["test"] == 7 and (status != "pending").all()
+    present = (status != "unused").sum(axis=-1)
+    np.testing.assert_array_equal(ds["n_tests"].values, present)
+    assert run.batches >= 1 and len(run.ran) == present.sum()
+    assert (present >= 5).all()  # the fewest tests whose interval may count as met
+    for metric in ("rms_error", "ssd_error"):
+        needed = tests_needed(ds, metric, 0.3)
+        for i in range(2):  # each level either met the target or stopped at the cap
+            assert bool(needed["met"].values[0, i]) or present[i] == 7
+    # resumed with the same target: nothing left to add, nothing run again
+    again = run_study(study, dask_client, out=path, resume=True, until=0.3, max_tests=7)
+    assert again.ran == []
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"max_tests": 10}, "give until too"),
+    ({"until": 1.5}, "between 0 and 1"),
+    ({"until": 0.1, "max_tests": 1}, "at least the study's largest level"),
+])
+def test_bad_until_options_are_refused_before_any_work(tmp_path, options, message):
+    with pytest.raises(ValueError, match=message):
+        run_study(plain(), out=tmp_path / "x.zarr", **options)
+    assert not (tmp_path / "x.zarr").exists()
