@@ -181,6 +181,8 @@ def cmd_reproduce(args) -> int:
              ["sensitivity", args.study, "--overwrite", *common],
              ["report", str(store), "--out", args.out or str(store.parent), "--roundoff", str(roundoff),
               "--overwrite"]]
+    if study.factored or study.profile.vary:  # many models and profiles: no one twin or sensitivity stands for them
+        steps = [["report", str(store), "--out", args.out or str(store.parent), "--overwrite"]]
     for step in steps:
         code = main(step)
         if code not in (0, 1):

@@ -190,6 +190,9 @@ def run_sensitivity(study, client=None, *, scheduler=None, workers=None, out=Non
     from .runner import actual_profile, clean_simulation
 
     progress = as_progress(progress, "run_sensitivity")
+    if study.factored or study.profile.vary:
+        raise ValueError("the sensitivity analysis moves one model over one profile; a study with [factors] or "
+                         "[profile] vary = true has many: run it on a study without them (e.g. one cell's values)")
     spec = study.sensitivity
     path = Path(out) if out is not None else study.sensitivity_path
     if path.suffix != ".zarr":

@@ -214,3 +214,12 @@ def test_bad_until_options_are_refused_before_any_work(tmp_path, options, messag
     with pytest.raises(ValueError, match=message):
         run_study(plain(), out=tmp_path / "x.zarr", **options)
     assert not (tmp_path / "x.zarr").exists()
+
+
+@pytest.mark.parametrize("spec", [{"factors": FACTORS}, {"profile": {"length": 8.0, "vary": True}}])
+def test_the_sensitivity_analysis_refuses_many_models_or_profiles(tmp_path, spec):
+    from railmc.studies.sensitivity import run_sensitivity
+
+    with pytest.raises(ValueError, match="one model over one profile"):
+        run_sensitivity(study_from_dict({**BASE, **spec}), out=tmp_path / "s.zarr")
+    assert not (tmp_path / "s.zarr").exists()
