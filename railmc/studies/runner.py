@@ -420,16 +420,17 @@ def describe(run: StudyRun, study: Study) -> str:
 def _until_summary(ds: xr.Dataset, run: StudyRun) -> str:
     from .convergence import DEFAULT_METRICS, tests_needed
 
+    until = float(run.until or 0.0)
     status = np.asarray(ds["status"].values).astype(str)
     met = np.ones(status.shape[:-1], dtype=bool)
     for metric in DEFAULT_METRICS:
         if metric in ds:
-            needed = tests_needed(ds, metric, run.until)
+            needed = tests_needed(ds, metric, until)
             undefined = (needed["cases"] > 0) & (needed["tests"] == 0)
             ok = (needed["met"] | undefined).transpose(..., *[d for d in ds["status"].dims if d != "test"]).values
             met &= ok.reshape((-1,) + met.shape).all(axis=0)
     tests = (status != "unused").sum(axis=-1)
-    text = (f"estimates within +-{100 * run.until:g} %: {int(met.sum())} of {met.size} (cell, level)s, after "
+    text = (f"estimates within +-{100 * until:g} %: {int(met.sum())} of {met.size} (cell, level)s, after "
             f"{run.batches} added batch(es); tests per level {int(tests.min())}-{int(tests.max())}")
     capped = int((~met & (tests >= ds.sizes["test"])).sum())
     if capped:
