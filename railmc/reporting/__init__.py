@@ -9,6 +9,8 @@ Modules:
 - :mod:`~railmc.reporting.bands`: the profile and the error by wavelength band;
 - :mod:`~railmc.reporting.reproducibility`: a store compared with its round-off twin;
 - :mod:`~railmc.reporting.methods`: a study's methods side by side (table and figure);
+- :mod:`~railmc.reporting.convergence`: the convergence of the Monte Carlo estimates (how
+  many tests each level's answer needs: table, figure and section; not the solvers');
 - :mod:`~railmc.reporting.figures`: the study's figures and the shared figure helpers;
 - :mod:`~railmc.reporting.sensitivity_figures`: the figures of a sensitivity analysis;
 - :mod:`~railmc.reporting.document`: Markdown and HTML rendering of a list of blocks;

@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 
 from ..io import atomic_output
 from ..studies.store import converged_counts
+from . import convergence as C
 from . import figures as F
 from . import sections as S
 from .document import Block, render_html, render_markdown
@@ -158,6 +159,11 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
         tables["methods"] = methods_table(every)
         tables["estimation"] = estimation_table(every)
         figures["method_errors"] = fig_method_errors(every)
+    convergence = C.convergence_results(every if every is not None else ds)
+    tables[C.STEM] = C.convergence_table(convergence)
+    primary = C.primary_metric(convergence)
+    if primary is not None:
+        figures[C.STEM] = C.fig_convergence(*convergence[primary], study_name=ds.attrs.get("study_name", ""))
     for stem, fig in figures.items():
         F.save_figure(fig, tmp, stem)
     csv_tables = {name: (tables[name], name in ("ssd_statistics", "error_statistics", "error_by_level"))
@@ -176,6 +182,8 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
         except ValueError as exc:  # a twin of another study: say so, compare nothing
             twin_notes.append(f"The round-off twin `{inputs['twin_text']}` was not compared: {exc}.")
             twin = None
+    if primary is not None:
+        csv_tables[C.STEM] = (tables[C.STEM], False)
     if comparison is not None:
         csv_tables["roundoff_comparison"] = (comparison, True)
     csv_tables.update(_sensitivity_tables(sens))
@@ -194,11 +202,12 @@ def _build(ds, inputs: dict, tmp: Path) -> None:
                     "other file of the report depends on the results alone.")]
     blocks += [("p", note) for note in notes]
     blocks += [("h2", "What was run"), *S.run_description(ds, inputs["store_text"]),
-               ("p", S.convergence_text(converged_counts(every if every is not None else ds)))]
+               ("p", S.solver_convergence_text(converged_counts(every if every is not None else ds)))]
     blocks += S.failed_section(tables["failed_cases"])
     if every is not None:
         blocks += methods_section(every, tables["methods"], tables["estimation"])
     blocks += _ssd_section(tables, kw)
+    blocks += C.convergence_section(convergence, tables[C.STEM])
     blocks += S.figure_sections(ds, figures)
     blocks += S.correlation_section(tables["property_correlations"])
     blocks += S.band_section(ds, tables["band_errors"])

@@ -344,8 +344,10 @@ def reproducibility_section(ds, twin, comparison: pd.DataFrame | None, twin_text
     return blocks
 
 
-def convergence_text(counts: dict[str, dict[str, int]]) -> str:
-    """How many cases of each method stopped short of convergence, or that none did.
+def solver_convergence_text(counts: dict[str, dict[str, int]]) -> str:
+    """How many cases of each method a solver stopped short of convergence on, or that none did.
+
+    Not the convergence of the Monte Carlo estimates (:mod:`railmc.reporting.convergence`).
 
     ``counts`` is :func:`railmc.studies.store.converged_counts` of the store: per method,
     of the cases it has a result on, those ``converged``, ``stopped_short`` and ``unknown``.
@@ -360,7 +362,7 @@ def convergence_text(counts: dict[str, dict[str, int]]) -> str:
         if rest:
             text += " No other method stopped short" + (f" ({', '.join(rest)})." if len(counts) > 1 else ".")
     else:
-        text = "Convergence: no solver stage of any method stopped at its iteration cap on any case."
+        text = "Solver convergence: no solver stage of any method stopped at its iteration cap on any case."
     unknown = {label: c["unknown"] for label, c in counts.items() if c["unknown"]}
     if unknown:
         text += " Not recorded for " + ", ".join(f"{label} on {n} case(s)" for label, n in unknown.items()) + "."

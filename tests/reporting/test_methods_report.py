@@ -68,6 +68,16 @@ def test_report_has_the_methods_section_and_its_tables(trio):
     csv = pd.read_csv(out / "methods.csv")
     assert len(csv) == 6 and "D1 error SD (mm)" in csv
     assert len(pd.read_csv(out / "estimation.csv")) == 2
+    # the convergence of the estimates: a row per metric, level and method, each method's own ok values
+    conv = pd.read_csv(out / "convergence.csv")
+    assert len(conv) == 3 * 2 * 3 and list(conv["method"][:3]) == SPEC["method"]
+    ds = as_results(store, all_methods=True).compute()
+    for _, row in conv[conv["metric"] == "rms_error"].iterrows():
+        i = [0.0, 0.1].index(row["uncertainty"])
+        ok = ds["status"].isel(uncertainty=i).values == "ok"
+        values = ds["rms_error"].sel({"method": row["method"]}).isel(uncertainty=i).values[ok]
+        assert row["tests"] == values.size and row["value"] == pytest.approx(values.mean(), rel=1e-12)
+    assert "## Convergence of the Monte Carlo estimates" in md and "](convergence.png)" in md
     timings = json.loads((out / "timings.json").read_text())
     assert {(t["method"], t["level"]) for t in timings["methods"]} == {
         (m, lv) for m in SPEC["method"] for lv in (0.0, 0.1)}

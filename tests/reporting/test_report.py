@@ -1,5 +1,6 @@
 """The report: figures with labelled axes, PNG/SVG/CSV/Markdown/HTML files, failures reported, bad input refused."""
 import json
+import math
 import shutil
 
 import numpy as np
@@ -10,13 +11,14 @@ from matplotlib.figure import Figure
 
 from railmc import StoreError
 from railmc.inference import PROPERTY_OWNER
+from railmc.reporting import convergence as C
 from railmc.reporting import figures as F
 from railmc.reporting import report as R
 from railmc.reporting import sensitivity_figures as SF
 from railmc.reporting.results import as_results  # a store, its primary method selected
 
 TABLES = ("ssd_statistics", "error_statistics", "error_by_level", "kruskal_wallis", "property_correlations",
-          "band_errors", "failed_cases", "cases")
+          "band_errors", "failed_cases", "cases", "convergence")
 
 
 def sensitivity_dataset(selected, sobol_ssd=True):
@@ -64,7 +66,7 @@ def test_report_files(small_report):
     out = small_report.parent
     assert small_report == out / "report.md"
     stems = ["profiles", "ssd_by_level", "ssd_per_test_0pct", "properties_5pct", "properties_10pct",
-             "band_errors", "sensitivity_oat", "sensitivity_sobol"]
+             "band_errors", "sensitivity_oat", "sensitivity_sobol", "convergence"]
     md = small_report.read_text()
     html = (out / "report.html").read_text()
     for stem in stems:
@@ -122,7 +124,7 @@ def test_failed_cases_are_reported(failing_store, tmp_path, figures_not_drawn):
     assert (tmp_path / "out" / "properties_10pct.png").exists()
 
 
-def test_level_without_ok_case(failing_store, tmp_path):
+def test_level_without_ok_case(failing_store, tmp_path, figures_not_drawn):
     ds = as_results(failing_store).compute()
     ds["status"].values[0, 0] = "failed"  # 0 %: its one case failed
     error = np.asarray(ds["error"].values).astype(object)
@@ -131,7 +133,8 @@ def test_level_without_ok_case(failing_store, tmp_path):
     path = R.write_report(ds, tmp_path / "one")
     assert "an invented failure" in path.read_text()
     assert (tmp_path / "one" / "ssd_per_test_0pct.svg").exists()
-    for fig in (F.fig_profiles(ds), F.fig_band_errors(ds), F.fig_ssd_by_level(ds), F.fig_ssd_per_test(ds, 0.0)):
+    for fig in (F.fig_profiles(ds), F.fig_band_errors(ds), F.fig_ssd_by_level(ds), F.fig_ssd_per_test(ds, 0.0),
+                C.fig_convergence(*C.convergence_results(ds)["rms_error"])):
         assert_labelled(fig)
     ds["status"].values[1] = np.where(ds["status"].values[1] == "ok", "failed", ds["status"].values[1])
     path = R.write_report(ds, tmp_path / "none")  # no ok case at all
@@ -313,3 +316,37 @@ def test_store_path_is_relative(failing_store, tmp_path, figures_not_drawn):
     for name in ("report.md", "report.html"):
         text = (out / name).read_text()
         assert str(tmp_path) not in text and str(tmp_path.resolve()) not in text
+
+
+def test_convergence_of_the_estimates_in_report(small_report, small_store):
+    """The section, its table and the solver's line apart, against the ok cases' values by hand."""
+    md = small_report.read_text()
+    out = small_report.parent
+    ds = as_results(small_store)  # read lazily: the few variables the checks need
+    status = ds["status"].values.astype(str)
+    table = pd.read_csv(out / "convergence.csv")
+    assert set(table["metric"]) == {"rms_error", "D1_error_std", "ssd_error"}
+    assert "## Convergence of the Monte Carlo estimates" in md and "](convergence.png)" in md
+    assert "Solver convergence: no solver stage" in md  # the solvers' line says which convergence it is
+    head = md.index("## Convergence of the Monte Carlo estimates")
+    section = md[head:md.index("\n## ", head + 1)]
+    for i, level in enumerate(ds["uncertainty"].values):
+        for metric in ("rms_error", "ssd_error"):
+            v = ds[metric].values[i][status[i] == "ok"]
+            row = table[(table["metric"] == metric) & np.isclose(table["uncertainty"], level)].iloc[0]
+            assert row["tests"] == v.size == row["cases"] and row["method"] == "least_squares"
+            assert row["value"] == pytest.approx(v.mean(), rel=1e-12)
+            assert row["ci_low"] <= v.mean() <= row["ci_high"]
+            assert row["ci_low"] >= v.min() and row["ci_high"] <= v.max()  # resampled means lie within the values
+            assert row["relative_half_width"] == pytest.approx((row["ci_high"] - row["ci_low"]) / 2 / v.mean())
+            # four tests: fewer than the five asked, so never met, and the tests needed an estimate
+            assert not row["met"] and row["estimated"]
+            assert row["tests_needed"] == max(5, math.ceil(v.size * (row["relative_half_width"] / 0.1) ** 2))
+        row = table[(table["metric"] == "rms_error") & np.isclose(table["uncertainty"], level)].iloc[0]
+        v = ds["rms_error"].values[i][status[i] == "ok"]
+        assert (f"| {100 * level:g} % | least_squares | {v.size} | {v.mean():.4g} | {row['ci_low']:.4g} to "
+                f"{row['ci_high']:.4g} | {100 * row['relative_half_width']:.3g} % | about "
+                f"{int(row['tests_needed'])} (estimate) |") in section
+    # D1 needs 25 m of section; this one has 10: no value, said so
+    assert (table[table["metric"] == "D1_error_std"]["tests"] == 0).all()
+    assert "The D1 error SD has no value on any ok case" in section

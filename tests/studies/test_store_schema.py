@@ -97,7 +97,7 @@ def test_the_report_counts_the_cases_that_stopped_short(capped_store, tiny_store
     assert "least_squares on 4 of its 4 case(s)" in report
     assert "No other method stopped short (free)." in report
     plain = write_report(tiny_store, tmp_path / "tiny").read_text(encoding="utf-8")
-    assert "Convergence: no solver stage of any method stopped at its iteration cap on any case." in plain
+    assert "Solver convergence: no solver stage of any method stopped at its iteration cap on any case." in plain
     assert "Stopped short" not in plain
 
 
