@@ -19,7 +19,13 @@ narrow enough (:func:`estimates_converged`).
   usable tests, the half-width they reach, whether the target is met and the tests needed
   (met: the first ``n`` from which it stays met; not met: an extrapolation, flagged as an
   estimate);
-- :func:`estimates_converged`: whether every cell of every metric meets the target.
+- :func:`estimates_converged`: whether every cell of every metric meets the target (drawing
+  the interval of all the tests alone, for a run that asks after each batch of tests).
+
+Cost: the running statistics draw ``bootstrap`` resamples of every ``n``, so they grow with
+the square of the tests (a metric of 6 methods x 3 levels: about 0.03 s with 20 tests, 1 s
+with 200, on one core); :func:`estimates_converged` grows with the tests alone (0.01 s for
+three metrics of 20 tests, 0.05 s of 200).
 
 A test is usable in a cell when its case's ``status`` is ``ok`` and the metric is finite
 there (a method that failed on an ok case leaves NaN): failed, pending and unused cases and
@@ -57,8 +63,6 @@ MIN_TESTS = 5
 STATISTICS = ("mean", "median")
 #: The dim of the tests in a store, and the dim of the number of tests in a running Dataset.
 TEST_DIM, RUNNING_DIM = "test", "n_tests"
-#: Largest number of resampled values held at once by the median's bootstrap (values, not bytes).
-_BLOCK = 4_000_000
 
 
 def _check(ds: xr.Dataset, metric: str, statistic: str, confidence: float, bootstrap: int) -> None:
@@ -78,6 +82,14 @@ def _check(ds: xr.Dataset, metric: str, statistic: str, confidence: float, boots
         raise ValueError(f"bootstrap (resamples) must be an int >= 1, got {bootstrap!r}")
 
 
+def _check_target(half_width: float, min_tests: int) -> None:
+    if not (isinstance(half_width, (int, float)) and not isinstance(half_width, bool) and half_width > 0
+            and math.isfinite(half_width)):
+        raise ValueError(f"half_width (the target relative half-width) must be a number > 0, got {half_width!r}")
+    if isinstance(min_tests, bool) or not isinstance(min_tests, (int, np.integer)) or min_tests < 1:
+        raise ValueError(f"min_tests must be an int >= 1, got {min_tests!r}")
+
+
 def _usable(ds: xr.Dataset, metric: str) -> tuple[xr.DataArray, xr.DataArray, xr.DataArray]:
     """The metric, its ok cases and its usable tests (ok and finite), broadcast to one another, ``test`` last."""
     values = ds[metric].astype(float)
@@ -93,19 +105,48 @@ def _cell_coords(values: xr.DataArray) -> dict:
     return {name: coord.variable for name, coord in values.coords.items() if TEST_DIM not in coord.dims}
 
 
-def _bootstrap(sample: np.ndarray, draws: np.ndarray, statistic: str) -> np.ndarray:
-    """The statistic of each resample: ``sample`` (cells, n), ``draws`` (resamples, n) indices -> (cells, resamples)."""
+def _bootstrap(ordered: np.ndarray, draws: np.ndarray, statistic: str) -> np.ndarray:
+    """The statistic of each resample: ``ordered`` (cells, n) sorted along n, ``draws`` (resamples, n) indices into
+    it -> (cells, resamples).
+
+    Both statistics need only how often each value is drawn, the same for every cell: the
+    means are one product with those counts, and the medians are the values at the middle
+    ranks of each resample, found once for all cells from the counts' running sums.
+    """
     resamples, n = draws.shape
+    counts = np.bincount((draws + n * np.arange(resamples)[:, None]).ravel(), minlength=resamples * n)
+    counts = counts.reshape(resamples, n)
     if statistic == "mean":
-        # how often each value is drawn in each resample: the resampled means are one product
-        # (einsum, not matmul: a multi-threaded BLAS is many times slower on a busy machine at these sizes)
-        counts = np.bincount((draws + n * np.arange(resamples)[:, None]).ravel(), minlength=resamples * n)
-        return np.einsum("cn,rn->cr", sample, counts.reshape(resamples, n).astype(float)) / n
-    out = np.empty((sample.shape[0], resamples))
-    step = max(1, _BLOCK // (resamples * n))
-    for start in range(0, sample.shape[0], step):
-        out[start:start + step] = np.median(sample[start:start + step][:, draws], axis=2)
-    return out
+        # einsum, not matmul: a multi-threaded BLAS is many times slower on a busy machine at these sizes
+        return np.einsum("cn,rn->cr", ordered, counts.astype(float)) / n
+    at_or_below = np.cumsum(counts, axis=1)  # drawn values at or below each of the ordered ones
+    low = np.argmax(at_or_below >= (n + 1) // 2, axis=1)  # the middle ranks (the same one when n is odd)
+    high = np.argmax(at_or_below >= n // 2 + 1, axis=1)
+    return (ordered[:, low] + ordered[:, high]) / 2
+
+
+def _compacted(ds: xr.Dataset, metric: str) -> tuple[xr.DataArray, xr.DataArray, np.ndarray, np.ndarray]:
+    """The metric, its ok cases, each cell's usable values first in test order (cells, most usable; NaN after) and
+    their counts."""
+    values, ok, usable = _usable(ds, metric)
+    v = np.asarray(values.values, dtype=float).reshape(-1, values.shape[-1])
+    m = np.asarray(usable.values, dtype=bool).reshape(v.shape)
+    order = np.argsort(~m, axis=1, kind="stable")  # the usable tests first, in test order
+    count = m.sum(axis=1)
+    n_max = int(count.max()) if count.size else 0
+    have = np.arange(1, n_max + 1)[None, :] <= count[:, None]
+    return values, ok, np.where(have, np.take_along_axis(v, order, axis=1)[:, :n_max], np.nan), count
+
+
+def _interval(sample: np.ndarray, statistic: str, confidence: float, bootstrap: int,
+              seed) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The statistic of each row of ``sample`` (cells, n) and its bootstrap interval, drawn by ``(seed, n)``."""
+    k = sample.shape[1]
+    point = sample.mean(axis=1) if statistic == "mean" else np.median(sample, axis=1)
+    draws = np.random.default_rng(child_seed(seed, k)).integers(0, k, size=(bootstrap, k))
+    alpha = (1 - confidence) / 2
+    lo, hi = np.quantile(_bootstrap(np.sort(sample, axis=1), draws, statistic), [alpha, 1 - alpha], axis=1)
+    return point, lo, hi
 
 
 def running_statistics(ds: xr.Dataset, metric: str = DEFAULT_METRICS[0], statistic: str = "mean",
@@ -128,11 +169,12 @@ def running_statistics(ds: xr.Dataset, metric: str = DEFAULT_METRICS[0], statist
     bootstrap : int
         Resamples (with replacement) of the first ``n`` usable tests, for each ``n``.
     seed : int or numpy.random.SeedSequence
-        The resamples of ``n`` tests are drawn by a :class:`numpy.random.Generator` seeded
-        by ``(seed, n)`` (:func:`railmc.seeding.child_seed`), the same draws in every cell:
-        a cell's interval at ``n`` depends on its first ``n`` usable values and the seed
-        alone, not on the other cells nor on the tests that follow (a study that adds tests
-        keeps its earlier intervals).
+        The resamples of ``n`` tests are ``numpy.random.default_rng(child_seed(seed,
+        n)).integers(0, n, size=(bootstrap, n))`` (:func:`railmc.seeding.child_seed`),
+        indices into a cell's first ``n`` usable values sorted ascending, the same draws in
+        every cell: a cell's interval at ``n`` depends on those values and the seed alone,
+        not on their order, the other cells nor the tests that follow (a study that adds
+        tests keeps its earlier intervals).
 
     Returns
     -------
@@ -158,31 +200,16 @@ def running_statistics(ds: xr.Dataset, metric: str = DEFAULT_METRICS[0], statist
     """
     _check(ds, metric, statistic, confidence, bootstrap)
     seed = check_seed(seed)
-    values, ok, usable = _usable(ds, metric)
+    values, ok, compact, count = _compacted(ds, metric)
     cell_dims = list(values.dims[:-1])
     cell_shape = values.shape[:-1]
-    v = np.asarray(values.values, dtype=float).reshape(-1, values.shape[-1])
-    m = np.asarray(usable.values, dtype=bool).reshape(v.shape)
-    order = np.argsort(~m, axis=1, kind="stable")  # the usable tests first, in test order
-    count = m.sum(axis=1)
-    n_max = int(count.max()) if count.size else 0
+    n_max = compact.shape[1]
     n = np.arange(1, n_max + 1)
-    have = n[None, :] <= count[:, None]
-    compact = np.where(have, np.take_along_axis(v, order, axis=1)[:, :n_max], np.nan)
-
-    point = np.full(compact.shape, np.nan)
-    if statistic == "mean":
-        point[have] = (np.cumsum(np.where(have, compact, 0.0), axis=1) / n)[have]
-    lo, hi = np.full(compact.shape, np.nan), np.full(compact.shape, np.nan)
-    alpha = (1 - confidence) / 2
+    point, lo, hi = (np.full(compact.shape, np.nan) for _ in range(3))
     for k in n:
         rows = np.flatnonzero(count >= k)
-        sample = compact[rows, :k]
-        if statistic == "median":
-            point[rows, k - 1] = np.median(sample, axis=1)
-        draws = np.random.default_rng(child_seed(seed, int(k))).integers(0, k, size=(bootstrap, k))
-        lo[rows, k - 1], hi[rows, k - 1] = np.quantile(_bootstrap(sample, draws, statistic), [alpha, 1 - alpha],
-                                                        axis=1)
+        point[rows, k - 1], lo[rows, k - 1], hi[rows, k - 1] = _interval(compact[rows, :k], statistic, confidence,
+                                                                          bootstrap, seed)
     with np.errstate(divide="ignore", invalid="ignore"):
         relative = (hi - lo) / 2 / np.abs(point)
 
@@ -210,11 +237,7 @@ def running_statistics(ds: xr.Dataset, metric: str = DEFAULT_METRICS[0], statist
 def tests_needed_from(running: xr.Dataset, half_width: float = DEFAULT_HALF_WIDTH, *,
                       min_tests: int = MIN_TESTS) -> xr.Dataset:
     """:func:`tests_needed` of a Dataset of :func:`running_statistics` (for a caller that also needs the latter)."""
-    if not (isinstance(half_width, (int, float)) and not isinstance(half_width, bool) and half_width > 0
-            and math.isfinite(half_width)):
-        raise ValueError(f"half_width (the target relative half-width) must be a number > 0, got {half_width!r}")
-    if isinstance(min_tests, bool) or not isinstance(min_tests, (int, np.integer)) or min_tests < 1:
-        raise ValueError(f"min_tests must be an int >= 1, got {min_tests!r}")
+    _check_target(half_width, min_tests)
     count = np.asarray(running["tests"].values, dtype=int)
     relative = np.asarray(running["relative_half_width"].values, dtype=float).reshape(count.size, -1)
     flat = count.ravel()
@@ -313,26 +336,28 @@ def tests_needed(ds: xr.Dataset, metric: str = DEFAULT_METRICS[0], half_width: f
 
 
 def estimates_converged(ds: xr.Dataset, metrics: Iterable[str] = DEFAULT_METRICS,
-                        half_width: float = DEFAULT_HALF_WIDTH, **options) -> bool:
+                        half_width: float = DEFAULT_HALF_WIDTH, *, statistic: str = "mean",
+                        confidence: float = DEFAULT_CONFIDENCE, bootstrap: int = DEFAULT_BOOTSTRAP, seed=0,
+                        min_tests: int = MIN_TESTS) -> bool:
     """Whether every cell of every metric meets the target half-width: the study has tests enough.
 
     Parameters
     ----------
     ds : xarray.Dataset
         A study's results (see :func:`running_statistics`).
-    metrics : iterable of str
+    metrics : str or iterable of str
         The metrics (:data:`DEFAULT_METRICS`).
-    half_width : float
-        The target relative half-width (:func:`tests_needed`).
-    **options
-        ``statistic``, ``confidence``, ``bootstrap``, ``seed`` and ``min_tests`` of
-        :func:`tests_needed`.
+    half_width, statistic, confidence, bootstrap, seed, min_tests
+        As for :func:`tests_needed`.
 
     Returns
     -------
     bool
-        True when :func:`tests_needed` meets the target in every cell of every metric. A
-        cell without any ok case is not met (it needs tests); a cell whose ok cases all
+        True when :func:`tests_needed` meets the target in every cell of every metric
+        (``met``): a cell's interval of all its usable tests, at least ``min_tests``, is
+        within ``half_width``. Only that interval is drawn (the same draws as there), so
+        the cost grows with the tests, not with their square as the running statistics'.
+        A cell without any ok case is not met (it needs tests); a cell whose ok cases all
         leave the metric NaN (a metric the study does not define, e.g. ``D1_error_std`` on
         a section shorter than 25 m) is passed over, since more tests would not define it.
         Not the solvers' convergence (the store's ``converged``): see the module.
@@ -340,9 +365,17 @@ def estimates_converged(ds: xr.Dataset, metrics: Iterable[str] = DEFAULT_METRICS
     metrics = [metrics] if isinstance(metrics, str) else list(metrics)
     if not metrics:
         raise ValueError("metrics must name at least one metric of the Dataset")
+    _check_target(half_width, min_tests)
+    seed = check_seed(seed)
     for metric in metrics:
-        needed = tests_needed(ds, metric, half_width, **options)
-        undefined = (needed["cases"] > 0) & (needed["tests"] == 0)
-        if not bool((needed["met"] | undefined).all()):
+        _check(ds, metric, statistic, confidence, bootstrap)
+        _, ok, compact, count = _compacted(ds, metric)
+        cases = np.asarray(ok.values, dtype=bool).reshape(count.size, -1).any(axis=1)
+        if ((count == 0) & ~cases).any() or ((count > 0) & (count < min_tests)).any():
             return False
+        for k in np.unique(count[count > 0]):
+            point, lo, hi = _interval(compact[count == k, :k], statistic, confidence, bootstrap, seed)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                if not ((hi - lo) / 2 / np.abs(point) <= half_width).all():
+                    return False
     return True

@@ -233,15 +233,52 @@ def test_bad_options_are_refused_in_one_line(call, match):
 
 
 def test_running_is_reused_and_costs_little():
-    """3 levels x 20 tests x 6 methods, three metrics: well under a second (it measured 0.04 s)."""
+    """3 levels x 20 tests x 6 methods, three metrics: well under a second each way (measured 0.07 s and 0.01 s)."""
     rng = np.random.default_rng(13)
-    x = rng.lognormal(0, 0.3, (6, 3, 20))
+    x = rng.lognormal(0, 0.05, (6, 3, 20))  # every cell met: nothing cut short
     ds = results(x, ssd_error=x**2, D1_error_std=0.5 * x)
     start = time.perf_counter()
-    estimates_converged(ds)
+    needed = [MC.tests_needed(ds, metric) for metric in DEFAULT_METRICS]
+    assert time.perf_counter() - start < 1.0 and all(n["met"].all() for n in needed)
+    start = time.perf_counter()
+    assert estimates_converged(ds)
     assert time.perf_counter() - start < 1.0
     running = running_statistics(ds, "ssd_error", seed=2)
     direct = MC.tests_needed(ds, "ssd_error", seed=2, half_width=0.2)
     xr.testing.assert_identical(MC.tests_needed_from(running, 0.2), direct)
     assert direct.attrs["metric"] == "ssd_error" and direct.attrs["half_width"] == 0.2
     assert math.isclose(direct.attrs["confidence"], 0.9)
+
+
+def test_estimates_converged_is_every_cell_met():
+    """Drawing the last interval alone gives what the running statistics' tests_needed say, cell by cell."""
+    rng = np.random.default_rng(14)
+    for trial in range(6):
+        x = rng.lognormal(0, 0.08 + 0.02 * trial, (3, 2, 16))
+        status = np.where(rng.random((2, 16)) < 0.15, "failed", "ok")
+        ds = results(x, status)
+        for half_width in (0.03, 0.05, 0.08):
+            needed = MC.tests_needed(ds, half_width=half_width, seed=trial)
+            assert estimates_converged(ds, "rms_error", half_width, seed=trial) == bool(needed["met"].all())
+    short = results(rng.lognormal(0, 0.01, (1, 1, 4)))  # narrow, but fewer than MIN_TESTS
+    assert not estimates_converged(short, "rms_error") and estimates_converged(short, "rms_error", min_tests=4)
+
+
+@pytest.mark.parametrize("statistic", ["mean", "median"])
+def test_the_interval_is_that_of_the_documented_resamples(statistic):
+    """Each n's resamples, drawn as the docstring says and taken by brute force, give the same interval."""
+    from railmc.seeding import child_seed
+
+    x = np.random.default_rng(15).lognormal(0, 0.5, 9)
+    x[3] = x[5]  # a tie
+    run = running_statistics(results(x[None, None]), statistic=statistic, bootstrap=300, seed=4)
+    stat = np.mean if statistic == "mean" else np.median
+    for n in range(1, 10):
+        draws = np.random.default_rng(child_seed(4, n)).integers(0, n, size=(300, n))
+        resampled = stat(np.sort(x[:n])[draws], axis=1)
+        lo, hi = np.quantile(resampled, [0.05, 0.95])
+        assert float(run["lo"].sel(n_tests=n).squeeze()) == pytest.approx(lo, rel=1e-12)
+        assert float(run["hi"].sel(n_tests=n).squeeze()) == pytest.approx(hi, rel=1e-12)
+    # the order of the tests moves the running statistic, not the interval of all of them
+    back = running_statistics(results(x[::-1][None, None]), statistic=statistic, bootstrap=300, seed=4)
+    np.testing.assert_allclose(back["hi"].isel(n_tests=-1), run["hi"].isel(n_tests=-1), rtol=1e-12)
