@@ -411,11 +411,17 @@ def add_cases(path, cases) -> None:
     n_tests[...] = (values != "unused").sum(axis=-1)
 
 
+def _method_first(da: xr.DataArray) -> xr.DataArray:
+    """A per-method variable with dim ``method`` first (a factored store has the factor dims before it)."""
+    return da.transpose("method", ...) if "method" in da.dims else da
+
+
 def method_error_text(ds: xr.Dataset) -> np.ndarray | None:
-    """The store's ``method_error`` as Python strings, shape (method, uncertainty, test); None in a store without it."""
+    """The store's ``method_error`` as Python strings, shape (method, uncertainty, test) (after ``method``, a
+    factored store's factor dims); None in a store without it."""
     if "method_error" not in ds:
         return None
-    values = np.asarray(ds["method_error"].values)
+    values = np.asarray(_method_first(ds["method_error"]).values)
     return np.array([str(v) for v in values.ravel()], dtype=object).reshape(values.shape)
 
 
@@ -429,7 +435,7 @@ def converged_counts(ds: xr.Dataset) -> dict[str, dict[str, int]]:
     ok = np.asarray(ds["status"].values).astype(str) == "ok"
     labels = [str(m) for m in np.atleast_1d(ds["method"].values)]
     shape = (len(labels),) + ok.shape
-    converged = (np.asarray(ds["converged"].values, dtype=float).reshape(shape) if "converged" in ds
+    converged = (np.asarray(_method_first(ds["converged"]).values, dtype=float).reshape(shape) if "converged" in ds
                  else np.full(shape, np.nan))
     errors = method_error_text(ds)
     failed = (errors.reshape(shape) != "") if errors is not None else np.zeros(shape, dtype=bool)
