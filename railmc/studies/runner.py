@@ -420,6 +420,7 @@ def describe(run: StudyRun, study: Study) -> str:
 def _until_summary(ds: xr.Dataset, run: StudyRun) -> str:
     from .convergence import DEFAULT_METRICS, tests_needed
 
+    assert run.until is not None  # called for a run until a half-width only
     status = np.asarray(ds["status"].values).astype(str)
     met = np.ones(status.shape[:-1], dtype=bool)
     for metric in DEFAULT_METRICS:
