@@ -15,6 +15,10 @@ Modules:
 - :mod:`~railmc.reporting.sections`: the sections of the written report;
 - :mod:`~railmc.reporting.report`: :func:`~railmc.reporting.report.write_report`, which
   writes it all into a directory;
+- :mod:`~railmc.reporting.factors`: the report of a study with factors or a profile per
+  case (its cells side by side), which ``write_report`` writes for such a store, from
+  :mod:`~railmc.reporting.factor_tables` (its tables), :mod:`~railmc.reporting.factor_figures`
+  (its figures) and :mod:`~railmc.reporting.factor_sections` (its text);
 - :mod:`~railmc.reporting.survey`: the track quality of a surveyed line (a stitched
   inferred profile over km) per segment: statistics, EN 13848-5 classes, the segment CSV,
   detection counts against the truth;

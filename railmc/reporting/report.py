@@ -6,6 +6,8 @@
 :mod:`railmc.reporting.sections`, rendered by :mod:`railmc.reporting.document`) into a
 directory, atomically. Two reports of the same results are byte for byte the same, except
 ``timings.json``, the one file of the numbers that differ from run to run (wall times).
+A store with factors or a profile per case gets the report over its cells of
+:mod:`railmc.reporting.factors` instead.
 """
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ from ..studies.store import converged_counts
 from . import figures as F
 from . import sections as S
 from .document import Block, render_html, render_markdown
+from .factors import factor_report
 from .methods import estimation_table, fig_method_errors, method_timings, methods_section, methods_table
 from .reproducibility import roundoff_comparison, twin_path
 from .results import as_results, level_label, levels
@@ -220,7 +223,9 @@ def write_report(store, out_dir, sensitivity=None, roundoff=None, *, overwrite: 
     Parameters
     ----------
     store : path or xarray.Dataset
-        The study's store (see :func:`railmc.open_results`).
+        The study's store (see :func:`railmc.open_results`). A store with factors or a
+        profile per case gets :func:`railmc.reporting.factors.factor_report`'s report (its
+        cells side by side), which takes no ``sensitivity`` or ``roundoff`` (ValueError).
     out_dir : path
         Directory of the report, written through :func:`railmc.io.atomic_output` with
         ``merge=True``: everything is written beside it first and moved into place only
@@ -258,6 +263,14 @@ def write_report(store, out_dir, sensitivity=None, roundoff=None, *, overwrite: 
         raise FileExistsError(f"{out_dir} exists and is not a directory")
     if not overwrite:
         _refuse_existing(out_dir, REPORT_FILES)
+    factored = factor_report(store, sensitivity, roundoff,
+                             store_text=_relative(store_path, out_dir) if store_path is not None else None)
+    if factored is not None:  # factors or a profile per case: the report over the cells (railmc.reporting.factors)
+        with atomic_output(out_dir, merge=True) as tmp:
+            factored(tmp)
+            if not overwrite:
+                _refuse_existing(out_dir, sorted(item.name for item in tmp.iterdir()))
+        return out_dir / "report.md"
     with_methods = as_results(store, all_methods=True)
     every = with_methods.compute() if with_methods.sizes.get("method", 1) > 1 else None
     ds = as_results(store)

@@ -39,7 +39,10 @@ def as_results(store, *, all_methods: bool = False) -> xr.Dataset:
     if not isinstance(store, xr.Dataset):
         raise StoreError(f"expected a railmc store (path or xarray.Dataset), got {type(store).__name__}")
     check_store_version(store, "the Dataset")
-    missing = [name for name in REQUIRED if name not in store.variables]
+    # a store of a profile per case holds each case's ``profile`` in place of the one ``actual_profile``
+    vary = bool(int(store.attrs.get("profile_vary", 0)))
+    required = [("profile" if vary and name == "actual_profile" else name) for name in REQUIRED]
+    missing = [name for name in required if name not in store.variables]
     if missing:
         raise StoreError(f"the Dataset is not a complete railmc store: missing {missing}")
     return _primary(store, all_methods)
