@@ -265,7 +265,7 @@ def _failed_table(cases: pd.DataFrame, names: list[str], ds) -> pd.DataFrame:
 
 
 def factor_blocks(ds, tables: dict[str, pd.DataFrame], cases: pd.DataFrame, figure_stems, *,
-                  store_text: str | None = None, notes=()) -> list[Block]:
+                  store_text: str | None = None, notes=(), convergence: list[Block] | tuple = ()) -> list[Block]:
     """The blocks of ``report.md`` / ``report.html`` (:mod:`railmc.reporting.document`).
 
     ``ds`` is the store (every method), ``tables`` :func:`factor_tables`, ``cases``
@@ -292,7 +292,7 @@ def factor_blocks(ds, tables: dict[str, pd.DataFrame], cases: pd.DataFrame, figu
     if pending:
         blocks.append(("p", f"{pending} case(s) are still pending: the run did not finish (continue it with "
                             "`railmc run STUDY --resume`); the report uses the ok cases."))
-    blocks.append(("p", S.convergence_text(converged_counts(ds))))
+    blocks.append(("p", S.solver_convergence_text(converged_counts(ds))))
     blocks += S.failed_section(_failed_table(cases, names, ds))
     blocks += _factors_section(ds, info, layout, n_cells)
     blocks += [("h2", "Every cell, level and method"),
@@ -336,6 +336,7 @@ def factor_blocks(ds, tables: dict[str, pd.DataFrame], cases: pd.DataFrame, figu
         blocks += [("h2", "By uncertainty level"), ("p", factor_text(table, [], labels)),
                    ("figure", "rms_by_level", "RMS error by uncertainty level: median (point) and IQR (bar) per "
                                               "method, the cases as dots")]
+    blocks += list(convergence)  # the Monte Carlo estimates' convergence section, per cell
     blocks += [("h2", "Files"),
                ("list", [f"[{f}.png]({f}.png), [{f}.svg]({f}.svg)" for f in figure_stems]
                 + [f"[{t}.csv]({t}.csv)" for t in tables]

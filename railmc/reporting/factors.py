@@ -36,9 +36,11 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import xarray as xr
 
 from ..studies.schema import CELL_FIXED
+from . import convergence as C
 from . import figures as F
 from .document import render_html, render_markdown
 from .factor_figures import factor_figures
@@ -63,6 +65,10 @@ def _siblings(store_path: Path | None) -> list[str]:
         notes.append(f"The round-off twin `{twin.name}` beside the store is not compared: the report of a study "
                      "with factors compares its cells only.")
     return notes
+
+
+#: The most (cell, level) panels the convergence figure of a factor report draws (beyond, the table alone).
+MAX_CONVERGENCE_PANELS = 12
 
 
 def factor_report(store, sensitivity=None, roundoff=None, *,
@@ -108,17 +114,29 @@ def factor_report(store, sensitivity=None, roundoff=None, *,
     described = _described(ds, small)
     cases = factor_cases(small)
     tables = factor_tables(small, cases)
+    convergence = C.convergence_results(small)
+    tables[C.STEM] = C.convergence_table(convergence)
     timings = factor_timings(described)
 
     def write(directory: Path) -> None:
         directory = Path(directory)
         figures = factor_figures(small, cases)
+        primary = C.primary_metric(convergence)
+        panels = int(np.prod([small.sizes[d] for d in small["status"].dims if d != "test"]))
+        if primary is not None and panels <= MAX_CONVERGENCE_PANELS:
+            figures[C.STEM] = C.fig_convergence(*convergence[primary], study_name=ds.attrs.get("study_name", ""))
         for stem, fig in figures.items():
             F.save_figure(fig, directory, stem)
         for name, table in tables.items():
             table.to_csv(directory / f"{name}.csv", index=False)
         (directory / TIMINGS_FILE).write_text(json.dumps(timings, indent=2) + "\n", encoding="utf-8")
-        blocks = factor_blocks(described, tables, cases, list(figures), store_text=store_text, notes=notes)
+        section = C.convergence_section(convergence, tables[C.STEM])
+        if C.STEM not in figures:  # too many cells to draw a panel each: the table says it
+            section = [b for b in section if not (b[0] == "figure" and b[1] == C.STEM)]
+            section.append(("p", f"The figure of the running means is drawn for at most "
+                                 f"{MAX_CONVERGENCE_PANELS} (cell, level)s; this study has {panels}."))
+        blocks = factor_blocks(described, tables, cases, list(figures), store_text=store_text, notes=notes,
+                               convergence=section)
         name = ds.attrs.get("study_name", "study")
         (directory / "report.md").write_text(render_markdown(blocks), encoding="utf-8")
         (directory / "report.html").write_text(render_html(blocks, f"railmc report: study {name}"), encoding="utf-8")
