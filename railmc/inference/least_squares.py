@@ -62,10 +62,12 @@ from ..deprecation import renamed_keywords
 from ..errors import ConvergenceWarning
 from ..model.irregularity import FRA_CLASSES
 from ..params import LS_SOLVERS, LSParams
+from ..resources import blas_threads_for
 from .approximations import DenseProblem, SearchProblem, StationaryModel, band_matvec
 from .response import RecordResponse, fra_prior_band, second_difference_band
 
-__all__ = ["LeastSquaresResult", "least_squares", "check_regularisation", "prior_precision", "search_problem"]
+__all__ = ["LeastSquaresResult", "least_squares", "check_regularisation", "prior_precision", "search_problem",
+           "largest_matrix"]
 
 
 @dataclass
@@ -100,6 +102,21 @@ def prior_precision(settings: LSParams, n: int, dx: float, anchored: bool, end: 
         return Q, n if (anchored or end == "known") else n - 2
     corner = FRA_CLASSES[4][1]  # the FRA corner wavenumber, the same for every class
     return fra_prior_band(n, anchored, dx, corner, settings.prior_length, end), n
+
+
+def largest_matrix(n_unknowns: int, solver: str, settings: LSParams) -> int:
+    """The rows of the largest matrix a solve of ``n_unknowns`` factors, which sets its BLAS threads.
+
+    The dense solver's normal matrix is ``n_unknowns`` square; conjugate gradients factor
+    the weight's banded search problem (at most ``settings.search_unknowns``) and, up to
+    ``settings.dense_unknowns``, the stationary model's dense matrix (beyond, FFTs), so
+    their matrices are small whatever the record's length
+    (:func:`railmc.resources.blas_threads_for`).
+    """
+    if solver == "dense":
+        return int(n_unknowns)
+    searched = min(n_unknowns, settings.search_unknowns)
+    return max(searched, n_unknowns if n_unknowns <= settings.dense_unknowns else 0)
 
 
 def search_problem(response: RecordResponse, residual: np.ndarray, weights: np.ndarray, settings: LSParams,
@@ -413,6 +430,12 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
     search_skip : int
         Unknowns at the record's start left out of the weight's search (see :func:`search_problem`).
 
+    Notes
+    -----
+    The solve runs on one BLAS thread when its largest matrix is small
+    (:func:`largest_matrix`, :func:`railmc.resources.blas_threads_for`), as a study's
+    workers run it: the same bits, and no fight with another process's BLAS threads.
+
     Raises
     ------
     ValueError
@@ -440,13 +463,14 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
         raise ValueError(f"measured channel {int(flat[0])} is constant ({measured[flat[0], 0]:.6g} at every step): "
                          "least squares weighs each channel by its spread and has nothing to fit (a dead sensor?)")
     Q, rank_Q = prior_precision(settings, response.n_unknowns, response.model.layout.dx, anchored, end)
-    if solver == "dense":
-        result = _solve_dense(response, residual, channel_std, Q, rank_Q, regularisation=regularisation,
-                              assumed_noise=assumed_noise, settings=settings)
-    else:
-        result = _solve_cg(response, residual, channel_std, Q, regularisation=regularisation,
-                           assumed_noise=assumed_noise, anchored=anchored, end=end, settings=settings, seed=seed,
-                           search_skip=search_skip)
+    with blas_threads_for(largest_matrix(response.n_unknowns, solver, settings)):
+        if solver == "dense":
+            result = _solve_dense(response, residual, channel_std, Q, rank_Q, regularisation=regularisation,
+                                  assumed_noise=assumed_noise, settings=settings)
+        else:
+            result = _solve_cg(response, residual, channel_std, Q, regularisation=regularisation,
+                               assumed_noise=assumed_noise, anchored=anchored, end=end, settings=settings, seed=seed,
+                               search_skip=search_skip)
     for message in result.stopped_short:
         warnings.warn(message, ConvergenceWarning, stacklevel=3)  # past renamed_keywords' wrapper, to the caller
     return result

@@ -20,6 +20,7 @@ from scipy import optimize
 
 from ..errors import ConvergenceWarning
 from ..params import LSParams
+from ..resources import blas_threads_for
 from .least_squares import search_problem
 from .uncertainty import PROPERTY_OWNER, check_properties, with_properties
 
@@ -89,8 +90,10 @@ def estimate_properties(problem_for, vehicle, track, names, uncertainty: float, 
         response = problem.record_response(channels, ends)
         measured = data_for(response)
         residual = measured - response.offset()
-        search = search_problem(response, residual, 1.0 / measured.std(axis=1), settings, True, ends)
-        return float(search.evaluate(weight, trace=False)["ml"]) + float(np.dot(z, z))
+        with blas_threads_for(min(response.n_unknowns, settings.search_unknowns)):  # a banded factorisation
+            search = search_problem(response, residual, 1.0 / measured.std(axis=1), settings, True, ends)
+            ml = float(search.evaluate(weight, trace=False)["ml"])
+        return ml + float(np.dot(z, z))
 
     d = len(names)
     start = np.zeros(d)

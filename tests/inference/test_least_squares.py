@@ -279,3 +279,40 @@ def test_a_constant_channel_is_refused_by_name_not_a_crash(clean20, regularisati
     dead["bogie_acceleration"].values[:] = 0.0
     with pytest.raises(ValueError, match="channel 0 is constant.*dead sensor"):
         railmc.infer(dead, method="least_squares", regularisation=regularisation)
+
+
+@pytest.fixture(scope="module")
+def clean5():
+    return measurement(5.0)
+
+
+@pytest.mark.parametrize("solver", ["cg", "dense"])
+def test_the_solve_runs_on_one_blas_thread_whatever_the_process_has(clean5, solver, monkeypatch):
+    """A small solve is single-threaded, as a study's workers run it, even in a process given two threads."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from railmc.inference import least_squares as module
+
+    seen = []
+    inner = getattr(module, f"_solve_{solver}")
+
+    def spy(*args, **kwargs):
+        seen.append({p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"})
+        return inner(*args, **kwargs)
+
+    monkeypatch.setattr(module, f"_solve_{solver}", spy)
+    with threadpool_limits(limits=2, user_api="blas"):
+        railmc.infer(clean5, method="least_squares", solver=solver, regularisation=1e-6)
+        after = {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
+    assert seen == [{1}] and after == {2}
+
+
+def test_largest_matrix_of_a_solve():
+    from railmc.inference.least_squares import largest_matrix
+
+    settings = LSParams()
+    assert largest_matrix(50_000, "dense", settings) == 50_000
+    # conjugate gradients factor the searched unknowns and, up to dense_unknowns, the stationary model
+    assert largest_matrix(1000, "cg", settings) == 1000
+    assert largest_matrix(settings.dense_unknowns, "cg", settings) == settings.dense_unknowns
+    assert largest_matrix(50_000, "cg", settings) == settings.search_unknowns
