@@ -25,7 +25,7 @@ from railmc.cli.parser import subparser
 from railmc.studies.line import LineRun, infer_pieces, line_profile, open_line, piece_path
 
 #: The library's keywords, which a message of the command line must not name (it names the flags).
-API_WORDS = re.compile(r"\b(split_at_gaps|max_gap|min_speed|max_acceleration|start_chainage|speed_kmh|"
+API_WORDS = re.compile(r"\b(split_at_gaps|max_gap|min_speed|max_acceleration|start_chainage|speed_kmh|speed_smoothing|"
                        r"(time|speed|position|acceleration)_units|overwrite)\b|\b\w+=(True\b|\s|$)")
 UNITS = "time=s; acceleration=m s-2; speed=m/s"
 N, DT, SPEED = 400, 0.002, 20.0
@@ -49,6 +49,9 @@ def d(tmp_path_factory):
     d = tmp_path_factory.mktemp("reading")
     write_csv(d / "good.csv", good_columns())
     write_csv(d / "good.txt", good_columns())
+    moving = {"time": good_columns()["time"], "acceleration": good_columns()["acceleration"],
+              "position": SPEED * good_columns()["time"]}
+    write_csv(d / "position.csv", moving, "time=s; acceleration=m s-2; position=m")
     stop = good_columns()
     stop["speed"][200:260] = 0.0
     write_csv(d / "stop.csv", stop)
@@ -97,6 +100,10 @@ REFUSED = [
     ("survey {d}/good.csv --out {d}/o --time-units h", r"--time-units: invalid choice: 'h' \(choose from 's', 'ms'\)$"),
     ("survey {d}/good.csv --out {d}/o --max-gap 0", r"--max-gap: must be a finite number > 0, got '0'$"),
     ("survey {d}/good.csv --out {d}/o --start-chainage nan", r"--start-chainage: must be a finite number"),
+    ("survey {d}/good.csv --out {d}/o --speed-smoothing -1", r"--speed-smoothing: must be a finite number >= 0, got "
+                                                             r"'-1'$"),
+    ("infer {d}/position.csv --out {d}/o.zarr --speed-smoothing 1",
+     r"--speed-smoothing given, but the motion column is the position 'position': it smooths a speed column$"),
     ("infer {d}/good.csv --out {d}/o.zarr --format xlsx", r"--format: invalid choice: 'xlsx'"),
     ("survey {d}/good.txt --out {d}/o", r"suffix '\.txt': use one of .* or name the format with --format \(one"),
     ("survey {d}/good.csv --out {d}/o --position-column pos",
@@ -161,10 +168,11 @@ def test_the_reading_options_reach_read_recording(d, monkeypatch, capsys):
     assert main(["survey", str(d / "good.csv"), "--out", str(d / "o"), "--format", "csv", "--time-units", "ms",
                  "--acceleration-units", "m/s^2", "--speed-units", "km/h", "--spacing", "0.25", "--max-gap", "0.01",
                  "--min-speed", "0.5", "--max-acceleration", "80", "--split-at-gaps",
-                 "--start-chainage", "-1000.5"]) == 2
+                 "--start-chainage", "-1000.5", "--speed-smoothing", "1.5"]) == 2
     assert seen == {"time": "time", "acceleration": "acceleration", "format": "csv", "time_units": "ms",
                     "acceleration_units": "m/s^2", "speed_units": "km/h", "spacing": 0.25, "max_gap": 0.01,
-                    "min_speed": 0.5, "max_acceleration": 80.0, "split_at_gaps": True, "start_chainage": -1000.5}
+                    "min_speed": 0.5, "max_acceleration": 80.0, "split_at_gaps": True, "start_chainage": -1000.5,
+                    "speed_smoothing": 1.5}
     help_text = subparser(build_parser(), "survey").format_help()
     for role, units in railmc.recording.UNITS.items():
         assert f"--{role}-units" in help_text

@@ -15,6 +15,7 @@ from .common import (
     dashboard_callback,
     finite,
     given,
+    non_negative,
     number,
     positive,
     progress_bar,
@@ -26,7 +27,7 @@ from .plausibility import add_plausibility_args, check_recording
 
 #: read_recording's keywords given by options of the same name (the columns' are ``--<role>-column``).
 READING_OPTIONS = ("format", "time_units", "acceleration_units", "speed_units", "position_units", "spacing", "max_gap",
-                   "min_speed", "max_acceleration", "split_at_gaps", "start_chainage")
+                   "min_speed", "max_acceleration", "split_at_gaps", "start_chainage", "speed_smoothing")
 #: The options of a recording and of its line; refused for a simulation.
 RECORDING_OPTIONS = ("vehicle", "track", "time_column", "acceleration_column", "speed_column", "position_column",
                      *READING_OPTIONS, "segment_length", "overlap", "settling", "resume", "scheduler", "workers",
@@ -36,7 +37,15 @@ SIMULATION_OPTIONS = ("noise", "uncertainty", "properties")
 
 
 def add_recording_args(p) -> None:
-    from ..recording import GAP_FACTOR, MAX_ACCELERATION, MIN_SPEED, RECORDING_FORMATS, SUFFIX_FORMATS, UNITS
+    from ..recording import (
+        GAP_FACTOR,
+        MAX_ACCELERATION,
+        MIN_SPEED,
+        RECORDING_FORMATS,
+        SPEED_SMOOTHING,
+        SUFFIX_FORMATS,
+        UNITS,
+    )
     from ..recording.read import normal_unit
 
     p.add_argument("--vehicle", default=None,
@@ -71,6 +80,9 @@ def add_recording_args(p) -> None:
     p.add_argument("--start-chainage", type=finite, default=None, metavar="METRES",
                    help="recording: the chainage (m) of its first sample; the store's x, segments.csv and the map "
                         "then read in chainage (default: the position column as it is, or 0)")
+    p.add_argument("--speed-smoothing", type=non_negative, default=None, metavar="SECONDS",
+                   help="recording: the smoothing length of a held speed column (an odometer's steps), the Gaussian's "
+                        f"standard deviation in time (s; default {SPEED_SMOOTHING:g}; 0: the speed as logged)")
     p.add_argument("--segment-length", type=number, default=None, help="line: segment length (m, default 600)")
     p.add_argument("--overlap", type=number, default=None, help="line: overlap of segments (m, default 2 x settling)")
     p.add_argument("--settling", type=number, default=None,

@@ -33,9 +33,12 @@ one whose units, stated in the file, read ``"<unit> since <date>"`` (NetCDF's CF
 convention, :data:`TIME_SINCE_UNITS`); neither takes given time units.
 
 The position ``x`` of the result is the file's position column as it is, or the speed
-integrated from 0 at the first row; ``start_chainage`` puts the first row at that
-chainage instead. With ``split_at_gaps`` the pieces keep the record's positions: the
-speed is integrated through the stops (the logger gives the speed there), but a gap in
+integrated from 0 at the first row (a held speed, an odometer's value held between its
+updates, first made smooth over ``speed_smoothing`` s: :mod:`.smoothing`, which says what
+it assumes; the result's ``speed_smoothing*`` and ``speed_steps`` attributes say what it
+did); ``start_chainage`` puts the first row at that chainage instead. With
+``split_at_gaps`` the pieces keep the record's positions: the speed is integrated through
+the stops (the logger gives the speed there), but a gap in
 time leaves the distance across it unknown, and the integral starts from 0 (or the start
 chainage) again after one (the piece's ``position_origin`` says so). With a position
 column the speed is its time derivative (``numpy.gradient``), and a stop is any row at
@@ -47,14 +50,16 @@ units, and so is a grid larger than this machine's free memory, both before the 
 The package by job: :mod:`.read` (the formats and units, :func:`read_recording`),
 :mod:`.checks` (the row checks: time going back, ranges, gaps and stops), :mod:`.resample`
 (a piece onto the uniform position grid, by :func:`railmc.quality.resample_in_time`, passed
-on here) and :mod:`.write` (:func:`write_recording`).
+on here), :mod:`.smoothing` (a held speed made smooth) and :mod:`.write` (:func:`write_recording`).
 """
 from ..quality.filters import ANTI_ALIAS_FRACTION, ANTI_ALIAS_ORDER, UNIFORM_STEPS, resample_in_time
 from .checks import GAP_FACTOR, MAX_ACCELERATION, MAX_LINE_LENGTH, MAX_SPEED, MIN_PIECE_LENGTH, MIN_ROWS, MIN_SPEED
 from .read import RECORDING_FORMATS, SUFFIX_FORMATS, TIME_SINCE_UNITS, UNITS, read_recording
 from .resample import COINCIDENT
+from .smoothing import SPEED_SMOOTHING, TRAIN_ACCELERATION
 from .write import write_recording
 
 __all__ = ["RECORDING_FORMATS", "SUFFIX_FORMATS", "UNITS", "TIME_SINCE_UNITS", "MIN_ROWS", "MIN_PIECE_LENGTH",
            "MAX_SPEED", "MAX_ACCELERATION", "GAP_FACTOR", "MIN_SPEED", "MAX_LINE_LENGTH", "ANTI_ALIAS_FRACTION",
-           "ANTI_ALIAS_ORDER", "COINCIDENT", "UNIFORM_STEPS", "read_recording", "write_recording", "resample_in_time"]
+           "ANTI_ALIAS_ORDER", "COINCIDENT", "UNIFORM_STEPS", "SPEED_SMOOTHING", "TRAIN_ACCELERATION", "read_recording",
+           "write_recording", "resample_in_time"]

@@ -4,7 +4,8 @@
 row, and cuts it into the pieces between its gaps and stops (with ``split_at_gaps``), each
 with its position: the position column's, or the speed integrated from 0 at the record's
 first row, through the stops (whose speed is logged) but not across a gap in time (whose
-distance a speed does not give: the integral starts from 0 again after one).
+distance a speed does not give: the integral starts from 0 again after one). A held speed
+is made smooth over each piece first (:mod:`.smoothing`); the rows are checked as logged.
 :func:`check_length` refuses a record longer than :data:`MAX_LINE_LENGTH`.
 """
 from __future__ import annotations
@@ -53,6 +54,13 @@ class Piece(NamedTuple):
     #: The data row (0-based) at which its position is that of the record's first row: 0, or with a speed column
     #: the first row after the last gap in time before the piece (the integral starts again there).
     origin: int = 0
+    #: A speed column's smoothing (:func:`railmc.recording.smoothing.smooth_speed`): what was done, in words ("" for
+    #: a position column), the steps of a held speed detected in the piece, and how far (m) the smoothing moved
+    #: its positions from those of the speed as logged, at most and RMS over its rows.
+    speed_note: str = ""
+    speed_steps: int = 0
+    shift_max: float = 0.0
+    shift_rms: float = 0.0
 
 
 def _first_true(mask) -> int | None:
@@ -61,7 +69,7 @@ def _first_true(mask) -> int | None:
 
 
 def check_rows(t, a, m, *, motion: str, units: dict, where, path, max_gap: float | None, min_speed: float,
-               max_acceleration: float, split_at_gaps: bool):
+               max_acceleration: float, split_at_gaps: bool, speed_smoothing: float = 0.0):
     """Check a record's rows and cut it into pieces (see the module).
 
     Parameters
@@ -76,9 +84,10 @@ def check_rows(t, a, m, *, motion: str, units: dict, where, path, max_gap: float
         0-based data row -> the file and row as the messages name them.
     path : Path
         The file, as the messages name it.
-    max_gap, min_speed, max_acceleration, split_at_gaps
+    max_gap, min_speed, max_acceleration, split_at_gaps, speed_smoothing
         As :func:`railmc.read_recording` takes them (``max_gap`` None: :data:`GAP_FACTOR`
-        x the median step).
+        x the median step; ``speed_smoothing`` in s, 0 for none). The rows are checked
+        with the speed as logged; the positions are integrated from the smoothed one.
 
     Returns
     -------
@@ -153,22 +162,34 @@ def check_rows(t, a, m, *, motion: str, units: dict, where, path, max_gap: float
     if motion == "speed":
         from scipy.integrate import cumulative_trapezoid
 
+        from .smoothing import smooth_speed
+
+        # a held speed smoothed over each moving stretch (a piece's rows), the stops' rows kept as logged
+        v_used, smoothed = v.copy(), {}
+        for first, last in spans:
+            smoothed[first] = smooth_speed(t[first:last + 1], v[first:last + 1], speed_smoothing)
+            v_used[first:last + 1] = smoothed[first].speed
         # the distance from the first row, through the stops; a gap in time starts the integral again
         starts_at = np.r_[0, np.flatnonzero(gap) + 1] if split_at_gaps else np.zeros(1, dtype=int)
-        x_all = np.empty(n)
+        x_all, x_logged = np.empty(n), np.empty(n)
         for a0, b0 in zip(starts_at, np.r_[starts_at[1:], n]):
-            x_all[a0:b0] = cumulative_trapezoid(v[a0:b0], t[a0:b0], initial=0.0)
+            x_all[a0:b0] = cumulative_trapezoid(v_used[a0:b0], t[a0:b0], initial=0.0)
+            x_logged[a0:b0] = cumulative_trapezoid(v[a0:b0], t[a0:b0], initial=0.0)
 
     pieces, dropped = [], []
     for first, last in spans:
         sl = slice(first, last + 1)
         tp, ap = t[sl], a[sl]
         origin = 0
+        smoothing: dict = {}
         if motion == "speed":
-            vp = v[sl]
+            vp = v_used[sl]
             origin = int(starts_at[np.searchsorted(starts_at, first, side="right") - 1])
             xp = x_all[sl]
             v_min = float(vp.min())
+            shift = xp - x_logged[sl]
+            smoothing = dict(speed_note=smoothed[first].note, speed_steps=int(smoothed[first].steps.size),
+                             shift_max=float(np.max(np.abs(shift))), shift_rms=float(np.sqrt(np.mean(shift**2))))
         else:
             xp = m[sl]
             if xp.size > 1:  # the piece's own speeds: at its rows, and over its steps
@@ -179,7 +200,7 @@ def check_rows(t, a, m, *, motion: str, units: dict, where, path, max_gap: float
         if split_at_gaps and (xp.size < MIN_ROWS or xp[-1] - xp[0] < MIN_PIECE_LENGTH):
             dropped.append((first, last, xp[-1] - xp[0]))
             continue
-        pieces.append(Piece(first, last, tp, ap, xp, vp, v_min, origin))
+        pieces.append(Piece(first, last, tp, ap, xp, vp, v_min, origin, **smoothing))
     if split_at_gaps and dropped:
         listed = ", ".join(f"{f + 1}-{last_row + 1} ({length:.3g} m)" for f, last_row, length in dropped)
         warnings.warn(f"{path}: dropped {len(dropped)} piece(s) shorter than {MIN_ROWS} rows or "

@@ -18,6 +18,7 @@ from ..params import GRAVITY
 from ..resources import check_memory
 from .checks import MAX_ACCELERATION, MIN_SPEED, check_length, check_rows, length_units
 from .resample import resample_piece
+from .smoothing import SPEED_SMOOTHING
 
 __all__ = ["RECORDING_FORMATS", "SUFFIX_FORMATS", "UNITS", "TIME_SINCE_UNITS", "normal_unit", "allowed_units",
            "format_of", "check_recording_path", "RecordingTable", "read_table", "check_reading_memory",
@@ -398,11 +399,13 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
                    acceleration_units: str | None = None, speed_units: str | None = None,
                    position_units: str | None = None, spacing: float | None = None, split_at_gaps: bool = False,
                    max_gap: float | None = None, min_speed: float = MIN_SPEED, max_acceleration: float | None = None,
-                   format: str | None = None, start_chainage: float | None = None):
+                   format: str | None = None, start_chainage: float | None = None,
+                   speed_smoothing: float | None = None):
     """A recording file as railmc's input: its acceleration on a uniform position grid.
 
     The file is checked row by row, converted to SI, its position taken from the position
-    column or integrated from the speed (trapezoidal, from 0), and the acceleration
+    column or integrated from the speed (trapezoidal, from 0; a held speed, an odometer's
+    steps, first made smooth, :mod:`railmc.recording.smoothing`), and the acceleration
     resampled onto ``x_k = x_0 + k spacing`` (``x_k <= x_end``) at the scan times
     ``t(x_k)`` (the position-time relation inverted linearly): first a zero-phase
     Butterworth low-pass in time (order :data:`ANTI_ALIAS_ORDER`, forward and backward) at
@@ -444,6 +447,15 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
         The position (m) of the record's first data row on the line's chainage: ``x`` (and
         ``sample_position``) are then the file's positions shifted to put that row there, or
         the speed integrated from it; default: the positions as they are (the speed from 0).
+    speed_smoothing : float, optional
+        A speed column's smoothing length (s): the standard deviation in time of the Gaussian
+        kernel that smooths a held speed (an odometer's value held between its updates) before
+        the positions are integrated from it (:func:`railmc.recording.smoothing.smooth_speed`,
+        which assumes the train's acceleration bounded by
+        :data:`~railmc.recording.smoothing.TRAIN_ACCELERATION`); a speed that is not held
+        (constant, or changing at nearly every row) is integrated as it is. 0 turns it off;
+        default :data:`~railmc.recording.smoothing.SPEED_SMOOTHING` (0.5 s). Not for a
+        position column.
 
     Returns
     -------
@@ -466,7 +478,13 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
         ``start_chainage``), else the data row after a gap in time at which a speed
         column's integral starts again (the distance across the gap being unknown); with
         ``start_chainage``, ``start_chainage`` (m); for a time column of timestamps or in
-        units ``"<unit> since <date>"``, ``time_origin`` (its first sample as read).
+        units ``"<unit> since <date>"``, ``time_origin`` (its first sample as read). What the
+        speed's smoothing did: ``speed_smoothing`` (in words, "none: ..." where nothing
+        was smoothed), ``speed_smoothing_length`` (s, the length in force; 0 for a position
+        column), ``speed_steps`` (the steps of a held speed detected in the piece) and
+        ``speed_smoothing_shift_max`` and ``speed_smoothing_shift_rms`` (m): how far the
+        positions moved from those of the speed as logged, at most and RMS over the rows
+        (the speed over ``scan`` and ``sample_position`` are the smoothed ones).
 
     Raises
     ------
@@ -501,6 +519,14 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
     max_acceleration = _check_positive("max_acceleration", max_acceleration)
     if max_acceleration is None:
         max_acceleration = MAX_ACCELERATION
+    smoothing_given = speed_smoothing is not None
+    smoothing = SPEED_SMOOTHING
+    if speed_smoothing is not None:
+        if isinstance(speed_smoothing, bool) or not isinstance(speed_smoothing, (int, float, np.integer, np.floating)) \
+                or not (math.isfinite(speed_smoothing) and speed_smoothing >= 0):
+            raise ValueError(f"speed_smoothing must be a finite number of seconds >= 0 (0: off), got "
+                             f"{speed_smoothing!r}")
+        smoothing = float(speed_smoothing)
     if start_chainage is not None and (isinstance(start_chainage, bool) or not isinstance(
             start_chainage, (int, float, np.integer, np.floating)) or not math.isfinite(start_chainage)):
         raise ValueError(f"start_chainage must be a finite number of metres, got {start_chainage!r}")
@@ -511,6 +537,9 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
     other = "position" if motion == "speed" else "speed"
     if (speed_units if other == "speed" else position_units) is not None:
         raise ValueError(f"{other}_units= given, but the motion column is the {motion} {motion_name!r}")
+    if motion == "position" and smoothing_given:
+        raise ValueError(f"speed_smoothing= given, but the motion column is the position {motion_name!r}: it smooths "
+                         "a speed column")
     names = {"time": time, "acceleration": acceleration, motion: motion_name}
     for role, name in names.items():
         if name not in table.columns:
@@ -528,7 +557,8 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
     m = table.numbers(motion_name) * units[motion][1]
     step, gap_limit, pieces = check_rows(t, a, m, motion=motion, units=units, where=table.where, path=path,
                                          max_gap=max_gap, min_speed=min_speed, max_acceleration=max_acceleration,
-                                         split_at_gaps=split_at_gaps)
+                                         split_at_gaps=split_at_gaps,
+                                         speed_smoothing=smoothing if motion == "speed" else 0.0)
     if start_chainage is not None:  # the record's first row at start_chainage
         shift = float(start_chainage) - (float(m[0]) if motion == "position" else 0.0)
         pieces = [p._replace(x=p.x + shift) for p in pieces]
@@ -545,7 +575,8 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
         raise DataFileError(f"{exc}: check the spacing and {length_units(motion, units)}") from None
 
     out = []
-    for index, (first, last, tp, ap, xp, vp, v_min, origin) in enumerate(pieces):
+    for index, piece in enumerate(pieces):
+        first, last, tp, ap, xp, vp, v_min, origin = piece[:8]
         if xp[-1] - xp[0] < spacing:
             raise DataFileError(f"{path}: data rows {first + 1}-{last + 1} cover {xp[-1] - xp[0]:.6g} m, less than "
                                 f"one spacing of {spacing:.6g} m: no two scans to resample onto")
@@ -562,6 +593,11 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
             **how,
             "max_gap": float(gap_limit),
             "min_speed": float(min_speed),
+            "speed_smoothing": piece.speed_note if motion == "speed" else "none: a position column is used as it is",
+            "speed_smoothing_length": smoothing if motion == "speed" else 0.0,
+            "speed_steps": piece.speed_steps,
+            "speed_smoothing_shift_max": piece.shift_max,
+            "speed_smoothing_shift_rms": piece.shift_rms,
             "start": "unknown",
             "source_rows": f"{first + 1}-{last + 1}",
             "railmc_version": __version__,
