@@ -4,11 +4,11 @@ Small dense and banded solves run on one BLAS thread (:func:`blas_threads_for`):
 threads on a matrix of a few hundred or thousand rows cost more in hand-overs than they
 save, and when another process also computes (another numpy user, a study's workers) they
 wait on each other at every call. Measured (``benchmarks/blas_threads.py``, 2 cores shared
-with other jobs): ``railmc.infer`` of 50 m by least squares took 1.4 s on one thread and
-6.2 s on numpy's default two, 4.0 s against 16.6 s with another numpy process running
-beside it (medians of 3); nearly all of the difference was its banded Cholesky
-factorisations (``scipy.linalg.cholesky_banded``, 1800 unknowns and 240 lags at most),
-0.3 s each on two threads against 6 ms on one.
+with other jobs, medians of 5): ``railmc.infer`` of 50 m by least squares took 0.85 s on one
+thread and 6.2 s on numpy's default two, 2.5 s against 8.9 s with another numpy process
+running beside it; nearly all of the difference was its banded Cholesky factorisations
+(``scipy.linalg.cholesky_banded``, up to 1800 unknowns and 240 lags), 0.3 s each on two
+threads against 6 ms on one.
 """
 from __future__ import annotations
 
@@ -20,13 +20,13 @@ __all__ = ["MEMORY_SHARE", "SMALL_MATRIX_SIZE", "check_memory", "blas_threads_fo
 #: Share of the available memory a job may plan to use.
 MEMORY_SHARE = 0.8
 #: Rows (unknowns) up to which a solve's matrices are small: :func:`blas_threads_for` runs them on one BLAS thread.
-#: Measured on 2 cores shared with other jobs, a dense normal matrix's product, Cholesky factor and inverse (the
-#: dense least squares' work) took 16, 6.8, 1.7 and 1.4 times as long on two threads as on one at 500, 1000, 2000
-#: and 4000 unknowns, and 3.3, 3.1, 1.0 and 1.1 times with another numpy process beside it: the threads'
-#: hand-overs shrink against the cubic work as the matrix grows, and beyond 4000 BLAS keeps its own threads,
-#: which an idle machine's larger factorisations may use. Every default conjugate-gradient solve lies below it
-#: (its largest matrices: ``LSParams.dense_unknowns`` = 2000 and ``search_unknowns`` = 1800). 0 leaves BLAS
-#: its own threads everywhere.
+#: Measured on 2 cores shared with other jobs (``benchmarks/blas_threads.py --sizes``, medians of 5), a dense
+#: normal matrix's product, Cholesky factor and inverse (the dense least squares' work) took 2.2, 3.2 and 1.5
+#: times as long on two threads as on one at 1000, 2000 and 4000 unknowns, and 3.3, 1.4 and 0.85 times with
+#: another numpy process beside it (an earlier run: 6.8, 1.7, 1.4 and 3.1, 1.0, 1.1): the threads' hand-overs
+#: shrink against the cubic work as the matrix grows, break even about 4000, and beyond it BLAS keeps its own
+#: threads. Every default conjugate-gradient solve lies below it (its largest matrices:
+#: ``LSParams.dense_unknowns`` = 2000 and ``search_unknowns`` = 1800). 0 leaves BLAS its own threads everywhere.
 SMALL_MATRIX_SIZE = 4000
 
 
