@@ -1,13 +1,31 @@
-"""Fixtures shared by the test files: one Dask cluster, study files from dicts, small real stores."""
+"""Fixtures shared by the test files: one Dask cluster, study files from dicts, small real stores.
+
+The test processes run BLAS on one thread, as distributed runs each Dask worker
+(``distributed.nanny.pre-spawn-environ``): the suite runs in two processes on two cores
+(README.md), beside the session cluster's workers, and OpenBLAS's threads, spinning while
+they wait for a core, made the banded Cholesky factors of least squares (the prior weight's
+search) two to ten times slower in a test process than on a worker. The thread count does
+not change the results: with two threads in the test process too, the line's segments
+inferred there equalled the workers' bit for bit (tests/studies/test_line.py).
+"""
 import logging
+import os
 import sys
 from pathlib import Path
 
-import pytest
-import tomli_w
+# before numpy loads its BLAS (read when the library loads), and for the processes the tests start
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_name] = "1"
 
-from railmc import run_study
-from railmc.studies.spec import study_from_dict
+import pytest  # noqa: E402
+import tomli_w  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
+
+from railmc import run_study  # noqa: E402
+from railmc.studies.spec import study_from_dict  # noqa: E402
+
+# and for a BLAS loaded before this file (by a plugin that imports numpy)
+threadpool_limits(limits=1, user_api="blas")
 
 ROOT = Path(__file__).resolve().parent.parent
 # the test files import the shared oracles and helpers of this folder by module name, which
