@@ -302,15 +302,17 @@ def test_the_cli_says_the_estimated_run_time_at_the_start(line_store, rec_file, 
     assert main(["infer", str(rec_file), "--out", str(store), "--resume", *LINE_ARGS,
                  "--scheduler", dask_client.scheduler.address]) == 0
     lines = capsys.readouterr().err.strip().splitlines()  # capsys's stderr is no terminal
-    start = re.fullmatch(r"segments: 1 to run on 2 workers, estimated (\d+) s \(from a (\d+\.\d) s trial of 60 m\)",
-                         lines[0])
+    # the estimate "41 s", or "1 min 7 s" on a slow machine (progress.duration_text)
+    start = re.fullmatch(r"segments: 1 to run on 2 workers, estimated (?:(\d+) min )?(\d+) s "
+                         r"\(from a (\d+\.\d) s trial of 60 m\)", lines[0])
     assert start, lines
+    estimate = 60 * int(start.group(1) or 0) + int(start.group(2))
     # the 300 m segment costs (its scans over the trial's) ** TIME_EXPONENT trials: the trial's time said to 0.1 s,
     # the estimate to 1 s
     spacing = float(recording["x"][1] - recording["x"][0])
     trials = ((plan.last[0] - plan.first[0] + 1) / (round(2 * SETTLING / spacing) + 1)) ** line_module.TIME_EXPONENT
     assert 4 ** line_module.TIME_EXPONENT < trials < 5 ** line_module.TIME_EXPONENT
-    assert abs(int(start.group(1)) - trials * float(start.group(2))) <= 0.5 + trials * 0.05, lines[0]
+    assert abs(estimate - trials * float(start.group(3))) <= 0.5 + trials * 0.05, lines[0]
     assert lines[-1].startswith("segments: 1/1 done, 0 failed"), lines
     assert_same_segments(store, line_store)
 
