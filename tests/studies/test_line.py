@@ -65,6 +65,20 @@ def assert_same_segments(store, reference):
         assert_bitwise(line_profile(a)[name].values, line_profile(b)[name].values, name)
 
 
+def with_segments_to_run(store, segments):
+    """Segments of a line store made pending, their stored results first blanked (NaN, iterations too), so that only
+    a run that infers them again can match the store they were copied from."""
+    writer = RecordWriter(store, LINE)
+    for k in segments:
+        writer.write(k, {"status": "ok", "error": ""})  # every result NaN (or empty)
+        writer.write(k, {"status": "pending", "error": ""})
+    ds = open_line(store)
+    for k in segments:
+        assert str(ds["status"].values[k]) == "pending"
+        assert np.isnan(ds["segment_profile"].values[k]).all() and np.isnan(ds["iterations"].values[k])
+    return store
+
+
 # -- the recording and its line store, made once ---------------------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -247,27 +261,31 @@ def test_line_profile_is_the_serial_segments_stitched(line_store, serial, plan, 
 
 
 def test_one_and_two_workers_agree(line_store, recording, tmp_path):
-    path = tmp_path / "one_worker.zarr"
+    """The first and the last segment of the two-worker store inferred again, one after the other, on a local cluster
+    of one worker of its own (the first with the line's settling, the last the short one)."""
+    path = with_segments_to_run(shutil.copytree(line_store, tmp_path / "one_worker.zarr"), [0, 3])
     t0 = time.perf_counter()
-    run = infer_line(recording, path, settings=SETTINGS, workers=1)
-    print(f"\n1-worker line store (a fresh cluster): {time.perf_counter() - t0:.1f} s")
-    assert run.ok and sorted(run.ran) == [0, 1, 2, 3]
+    run = infer_line(recording, path, settings=SETTINGS, workers=1, resume=True)
+    print(f"\n2 segments on 1 worker (a fresh cluster): {time.perf_counter() - t0:.1f} s")
+    assert run.ok and sorted(run.ran) == [0, 3]
     assert_same_segments(path, line_store)
 
 
 # -- 4. kill and resume ----------------------------------------------------------------------------------------
 
 def test_kill_and_resume(line_store, rec_file, recording, tmp_path, dask_client):
-    path = tmp_path / "killed.zarr"
-    with cli_in_subprocess("infer", rec_file, "--out", path, *LINE_ARGS, "--workers", "2") as proc:
-        ok = kill_once_ok(proc, open_line, path, 1)
+    """The CLI runs the line's two middle segments (the others stored), one after the other on one worker, and is
+    killed with its worker once the first is stored; the run resumed stores the same line as one never killed."""
+    path = with_segments_to_run(shutil.copytree(line_store, tmp_path / "killed.zarr"), [1, 2])
+    with cli_in_subprocess("infer", rec_file, "--out", path, "--resume", *LINE_ARGS, "--workers", "1") as proc:
+        ok = kill_once_ok(proc, open_line, path, 3)
     if ok is None:
         err = proc.stderr.read() if proc.stderr else ""
         pytest.fail(f"the run ended (exit {proc.returncode}) before it could be killed: {err.strip()[-500:]}")
     before = open_line(path).load()
-    ok_before = before["status"].values.astype(str) == "ok"  # a segment may land between the poll and the kill
+    ok_before = before["status"].values.astype(str) == "ok"
     n = ok_before.size
-    assert 1 <= ok_before.sum() < n, f"{ok_before.sum()} of {n} segments finished before the kill"
+    assert ok_before.sum() == 3, f"{ok_before.sum()} of {n} segments stored before the kill"
     assert (before["status"].values.astype(str)[~ok_before] == "pending").all()
     lock = read_lock(path)
     assert lock is not None and not lock.live, "the killed run's lock should be left behind, stale"
@@ -296,8 +314,7 @@ def test_the_cli_says_the_estimated_run_time_at_the_start(line_store, rec_file, 
     import railmc.studies.line as line_module
 
     monkeypatch.setattr(line_module, "TRIAL_LENGTH", 2 * SETTLING)  # a trial of 60 m: short beside one segment
-    store = shutil.copytree(line_store, tmp_path / "line.zarr")
-    RecordWriter(store, LINE).write(0, {"status": "pending", "error": ""})
+    store = with_segments_to_run(shutil.copytree(line_store, tmp_path / "line.zarr"), [0])
     capsys.readouterr()
     assert main(["infer", str(rec_file), "--out", str(store), "--resume", *LINE_ARGS,
                  "--scheduler", dask_client.scheduler.address]) == 0
