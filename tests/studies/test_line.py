@@ -22,6 +22,7 @@ from railmc.inference.quality import band_pass
 from railmc.params import LSParams
 from railmc.studies.line import (
     LineSettings,
+    SegmentPlan,
     infer_line,
     infer_segment,
     line_profile,
@@ -77,6 +78,13 @@ def with_segments_to_run(store, segments):
         assert str(ds["status"].values[k]) == "pending"
         assert np.isnan(ds["segment_profile"].values[k]).all() and np.isnan(ds["iterations"].values[k])
     return store
+
+
+def head(recording, metres):
+    """The recording's first ``metres`` as a recording of its own."""
+    x = recording["x"].values
+    a, b = np.array([0]), np.array([int(np.searchsorted(x - x[0], metres))])
+    return segment_recording(recording, SegmentPlan(a, b, a, b), 0)
 
 
 # -- the recording and its line store, made once ---------------------------------------------------------------
@@ -519,8 +527,12 @@ def test_a_line_store_of_another_version_is_refused_and_replaced_with_overwrite(
         open_line(old)
     with pytest.raises(StoreError, match="line store of version"):
         infer_line(recording, old, settings=SETTINGS, client=dask_client, resume=True)
-    assert infer_line(recording, old, settings=SETTINGS, client=dask_client, overwrite=True).ok
-    assert open_line(old).attrs[LINE.version_attr] == LINE.version
+    # replaced by a line of the recording's first 100 m (one segment)
+    short = head(recording, 100.0)
+    assert infer_line(short, old, settings=SETTINGS, client=dask_client, overwrite=True).ok
+    replaced = open_line(old)
+    assert replaced.attrs[LINE.version_attr] == LINE.version
+    assert replaced.sizes["segment"] == 1 and replaced.sizes["scan"] == short.sizes["scan"]
 
 
 def test_a_segment_that_stops_short_is_stored_and_named_by_the_survey(line_store, recording, plan, tmp_path):
@@ -568,9 +580,13 @@ def test_a_segment_that_stops_short_is_stored_and_named_by_the_survey(line_store
 
 
 def test_infer_line_stores_each_segments_convergence(recording, tmp_path, dask_client):
-    capped = LineSettings(segment_length=SEGMENT_LENGTH, settling=SETTLING, ls=LSParams(max_iterations=1))
-    assert infer_line(recording, tmp_path / "capped.zarr", settings=capped, client=dask_client).ok
+    """The recording's first 300 m in segments of 100 m (settling 10 m), each solve capped at one conjugate-gradient
+    iteration: one step cannot solve the normal equations of a segment's some 700 to 1200 unknowns (100 m took 8 to
+    11 iterations on studies/line.toml, railmc.studies.line.TIME_EXPONENT's note), so every segment stops short."""
+    capped = LineSettings(segment_length=100.0, settling=10.0, ls=LSParams(max_iterations=1))
+    assert infer_line(head(recording, 300.0), tmp_path / "capped.zarr", settings=capped, client=dask_client).ok
     ds = open_line(tmp_path / "capped.zarr")
+    assert ds.sizes["segment"] == 4  # from 0, 80, 160 and 240 m, the last 60 m long: over half a segment, kept
     np.testing.assert_array_equal(ds["iterations"].values, 1.0)
     np.testing.assert_array_equal(ds["converged"].values, 0.0)
     assert line_profile(ds).attrs["segments_converged"] == 0
