@@ -592,13 +592,13 @@ def test_infer_line_stores_each_segments_convergence(recording, tmp_path, dask_c
     assert line_profile(ds).attrs["segments_converged"] == 0
 
 
-def test_survey_and_report(line_store, rec_file, tmp_path, capsys):
+def test_survey_and_report(line_store, rec_file, tmp_path, capsys, dask_client):
     store = shutil.copytree(line_store, tmp_path / "line.zarr")
     before = open_line(store).load()
     out = tmp_path / "survey"
     t0 = time.perf_counter()
     assert main(["survey", str(rec_file), "--out", str(out), "--store", str(store), "--resume", *LINE_ARGS,
-                 "--workers", "1"]) == 0
+                 "--scheduler", dask_client.scheduler.address]) == 0
     wall = time.perf_counter() - t0
     text = capsys.readouterr().out
     assert "4 ok, 0 failed, 0 pending; ran 0" in text, text  # a completed store resumed runs nothing
