@@ -15,11 +15,14 @@ from railmc.reporting.sections import roundoff_finding
 from railmc.studies.spec import study_from_dict
 
 SPEC = {"name": "repro", "seed": 7, "profile": {"length": 6.0, "seed": 2}, "levels": {"0.0": 2, "0.1": 2}}
+#: Another study (another fingerprint), of one case: a twin that is no twin of SPEC's store.
+OTHER = {**SPEC, "name": "other", "seed": 8, "levels": {"0.0": 1}}
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory, dask_client):
-    """Two runs of one study, each with its report; then a round-off twin beside the first, and its report."""
+    """Two runs of one study, each with its report; then a round-off twin beside the first, and its report; and a
+    store of another study."""
     base = tmp_path_factory.mktemp("reproducible")
     out = {}
     for name in ("a", "b"):
@@ -30,6 +33,8 @@ def runs(tmp_path_factory, dask_client):
     twin = base / "a" / "repro_roundoff.zarr"
     run_study(study_from_dict(SPEC), dask_client, out=twin, perturbation=1e-12)
     out["twin"] = twin
+    out["other"] = base / "other" / "other.zarr"
+    run_study(study_from_dict(OTHER), dask_client, out=out["other"])
     with pytest.MonkeyPatch.context() as patch:  # its text and tables are read, not its figures
         write_placeholder_figures(patch)
         out["report_twin"] = R.write_report(out["a"], base / "a" / "report_twin").parent
@@ -131,13 +136,13 @@ def test_roundoff_section_in_report(runs):
     assert "The twin was made on the same machine." in section
 
 
-def test_twin_given_explicitly(runs, small_store, tmp_path, figures_not_drawn):
+def test_twin_given_explicitly(runs, tmp_path, figures_not_drawn):
     twin = as_results(runs["twin"])
     md = R.write_report(runs["b"], tmp_path / "given", roundoff=twin).read_text()
     assert "repro (a Dataset)" in md and "| largest SSD ratio |" in md
     md = R.write_report(runs["b"], tmp_path / "path", roundoff=runs["twin"]).read_text()
     relative = os.path.relpath(runs["twin"].resolve(), (tmp_path / "path").resolve())
     assert relative.startswith("..") and f"the round-off twin `{relative}`" in md and "largest SSD ratio" in md
-    md = R.write_report(runs["b"], tmp_path / "other", roundoff=small_store).read_text()
+    md = R.write_report(runs["b"], tmp_path / "other", roundoff=runs["other"]).read_text()
     assert "was not compared: the round-off twin holds another study" in md
     assert "largest SSD ratio" not in md
