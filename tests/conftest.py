@@ -49,12 +49,20 @@ def repo_root() -> Path:
 
 @pytest.fixture(scope="session")
 def dask_client():
-    """One local Dask cluster (2 single-threaded worker processes) for every test that needs any cluster."""
+    """One local Dask cluster (2 single-threaded worker processes) for every test that needs any cluster.
+
+    The studies are given the client; dask's own collections that a test process computes (the
+    stores opened lazily, ``open_results``, ``open_line``, read back by the tests and the reports)
+    use dask's threads in this process, as ``railmc report`` does with no cluster, instead of a
+    round trip through the cluster's scheduler and workers for each small read.
+    """
+    import dask
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                       silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
-        yield client
+        with dask.config.set(scheduler="threads"):
+            yield client
 
 
 @pytest.fixture
