@@ -28,8 +28,9 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 from .progress import Progress
 
-__all__ = ["CONNECT_TIMEOUT", "MAX_LOCAL_WORKERS", "check_workers", "local_workers", "client_for", "scatter",
-           "map_parts", "RailmcWorkerPlugin", "worker_cache_dir", "warm_up"]
+__all__ = ["CONNECT_TIMEOUT", "MAX_LOCAL_WORKERS", "check_workers", "local_workers", "client_for",
+           "TORNADO_CALLBACK_LOGGER", "InterruptedSyncFilter", "scatter", "map_parts", "RailmcWorkerPlugin",
+           "worker_cache_dir", "warm_up"]
 
 #: Most worker processes of the local cluster by default (one per core up to this).
 MAX_LOCAL_WORKERS = 8
@@ -59,11 +60,14 @@ def client_for(client=None, scheduler: str | None = None, workers: int | None = 
     """The Dask client to use: the given one, one connected to a scheduler, or a local cluster.
 
     An unreachable scheduler raises :class:`ConnectionError` naming its address after
-    ``connect_timeout`` seconds. The cluster is set up with :class:`RailmcWorkerPlugin`.
+    ``connect_timeout`` seconds. The cluster is set up with :class:`RailmcWorkerPlugin`. A
+    KeyboardInterrupt in the block leaves no traceback of distributed's on stderr: the
+    :class:`InterruptedSyncFilter` is put on tornado's callback logger first.
     """
     from distributed import Client, LocalCluster
 
     n = check_workers(workers)
+    _drop_interrupted_sync_tracebacks()
     if client is not None:
         client.register_plugin(RailmcWorkerPlugin())
         yield client
@@ -85,6 +89,51 @@ def client_for(client=None, scheduler: str | None = None, workers: int | None = 
     with cluster, Client(cluster) as c:
         c.register_plugin(RailmcWorkerPlugin())
         yield c
+
+
+#: The logger of tornado's event loop, which logs an exception raised by a callback (``IOLoop._run_callback``).
+TORNADO_CALLBACK_LOGGER = "tornado.application"
+
+
+class InterruptedSyncFilter(logging.Filter):
+    """Drops the traceback that distributed's ``sync`` leaves when interrupted before its coroutine has started.
+
+    ``distributed.utils.sync`` waits in this thread for a coroutine on the client's event loop;
+    a KeyboardInterrupt in that wait puts a ``cancel`` of the coroutine's future on the loop.
+    When the interrupt comes before the loop has started the coroutine, ``cancel`` reads a
+    variable not yet bound and fails with a NameError, which tornado logs on
+    :data:`TORNADO_CALLBACK_LOGGER` ("Exception in callback", with its traceback): on the
+    command line a screen of traceback under the one line of the interruption. There was
+    nothing to cancel, so the record says nothing; this filter drops it, and only it (a
+    NameError raised in a function ``cancel`` of ``distributed/utils.py``).
+    """
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if not isinstance(exc, NameError):
+            return True
+        tb = exc.__traceback__
+        while tb is not None and tb.tb_next is not None:
+            tb = tb.tb_next
+        if tb is None:
+            return True
+        code = tb.tb_frame.f_code
+        return not (code.co_name == "cancel" and Path(code.co_filename).parts[-2:] == ("distributed", "utils.py"))
+
+
+_SYNC_FILTER = InterruptedSyncFilter()
+
+
+def _drop_interrupted_sync_tracebacks() -> None:
+    """Put :class:`InterruptedSyncFilter` on tornado's callback logger (once), for the rest of the process.
+
+    Before any interrupt, not when one comes: the loop runs in its own thread and may run sync's
+    ``cancel`` before this thread has unwound the interrupt to an ``except``, and for a client
+    given, after the block. The record dropped comes of an interrupt alone and tells nothing.
+    """
+    logger = logging.getLogger(TORNADO_CALLBACK_LOGGER)
+    if _SYNC_FILTER not in logger.filters:
+        logger.addFilter(_SYNC_FILTER)
 
 
 @contextlib.contextmanager

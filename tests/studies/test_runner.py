@@ -1,11 +1,15 @@
 """Studies on Dask: worker-count independence, kill and resume, failures, locks, an existing scheduler."""
+import asyncio
 import json
+import logging
 import os
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +18,7 @@ from interrupted_runs import cli_in_subprocess, kill_once_ok, wait_for_ok
 
 from railmc import StoreError, StoreLockedError, open_results, run_study
 from railmc.cli import main
+from railmc.studies.cluster import TORNADO_CALLBACK_LOGGER, client_for
 from railmc.studies.spec import study_from_dict
 from railmc.studies.store import STORE_VERSION, StoreLock, lock_path, read_lock, store_lock
 
@@ -195,6 +200,86 @@ def test_ctrl_c_stops_with_one_line_and_keeps_the_stored_cases(tmp_path, study_t
     stored = int((open_results(out)["status"].values.astype(str) == "ok").sum())
     assert last == f"railmc run: interrupted: {stored} of 8 cases stored in {out}; continue with --resume"
     assert read_lock(out) is None
+
+
+def waits_in_sync(thread_id) -> bool:
+    """Whether the thread waits in distributed's ``sync`` for its coroutine (in sync's own ``wait``)."""
+    frame = sys._current_frames().get(thread_id)
+    while frame is not None:
+        code = frame.f_code
+        if code.co_name == "wait" and Path(code.co_filename).parts[-2:] == ("distributed", "utils.py"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def sync_interrupted_before_it_starts(client):
+    """Interrupt (SIGINT to this thread) distributed's ``sync`` of a coroutine while the client's event loop is held,
+    so that the loop runs sync's cancel before the coroutine: the race of a Ctrl-C. Raises the KeyboardInterrupt
+    once the loop has run the cancel."""
+    from distributed.utils import sync
+
+    me, release = threading.get_ident(), threading.Event()
+
+    def hold():  # on the loop: interrupt the waiting thread, then hold the loop until it has taken the interrupt
+        deadline = time.monotonic() + 30.0
+        while not waits_in_sync(me) and time.monotonic() < deadline:
+            time.sleep(0.005)
+        signal.pthread_kill(me, signal.SIGINT)
+        release.wait(30.0)
+
+    client.loop.add_callback(hold)
+    try:
+        sync(client.loop, asyncio.sleep, 0)
+    except KeyboardInterrupt:
+        release.set()
+        sync(client.loop, asyncio.sleep, 0)  # queued after the cancel: returns once the loop has run it
+        raise
+    release.set()
+    pytest.fail("the sync was not interrupted")
+
+
+class Records(logging.Handler):
+    def __init__(self):
+        super().__init__()
+        self.records = []
+
+    def emit(self, record):
+        self.records.append(record)
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="SIGINT reaches the main thread")
+def test_an_interrupted_client_leaves_no_traceback_of_distributeds_sync(dask_client):
+    """The race of test_ctrl_c_stops_with_one_line..., made certain: a Ctrl-C that stops a run while distributed's
+    sync waits for a coroutine the loop has not started. Tornado then logs sync's cancel failing (a NameError, with
+    its traceback, on stderr beside the interruption's one line); within client_for that record is dropped, and no
+    other."""
+    logger = logging.getLogger(TORNADO_CALLBACK_LOGGER)
+    caught, kept = Records(), list(logger.filters)
+    logger.addHandler(caught)
+    try:
+        for f in kept:  # as before any interruption of this process
+            logger.removeFilter(f)
+        with pytest.raises(KeyboardInterrupt):
+            sync_interrupted_before_it_starts(dask_client)
+        assert [(r.exc_info[0], r.getMessage().split("(")[0]) for r in caught.records] == [
+            (NameError, "Exception in callback functools.partial")], "the race was not made: nothing to mend"
+        caught.records.clear()
+        with pytest.raises(KeyboardInterrupt), client_for(dask_client):
+            sync_interrupted_before_it_starts(dask_client)
+        assert caught.records == []
+        # another NameError, and another error, still pass
+        for error in (NameError("name 'x' is not defined"), ValueError("x")):
+            try:
+                raise error
+            except type(error):
+                logger.error("Exception in callback", exc_info=True)
+        assert [r.exc_info[0] for r in caught.records] == [NameError, ValueError]
+    finally:
+        logger.removeHandler(caught)
+        for f in kept:
+            if f not in logger.filters:
+                logger.addFilter(f)
 
 
 def test_failed_cases_are_recorded_and_the_rest_finish(failing_store, capsys):
