@@ -297,9 +297,10 @@ def test_failed_cases_are_recorded_and_the_rest_finish(failing_store, capsys):
     assert (lv[status == "ok"] < 20.0 - 5.0 - 3.0).all()
 
 
-def test_failed_cases_exit_1_and_are_listed(tmp_path, capsys, study_toml, failing_spec):
+def test_failed_cases_exit_1_and_are_listed(tmp_path, capsys, study_toml, failing_spec, dask_client):
     path = study_toml(failing_spec)
-    assert main(["run", str(path), "--workers", "2", "--out", str(tmp_path / "f.zarr")]) == 1
+    out = tmp_path / "f.zarr"
+    assert main(["run", str(path), "--scheduler", dask_client.scheduler.address, "--out", str(out)]) == 1
     text = capsys.readouterr().out
     assert "failed" in text and "lead_in" in text and "RMS error" in text
 
