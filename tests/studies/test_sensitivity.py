@@ -71,11 +71,11 @@ def test_vti_response():
     assert out[2, 0] == 0.0
 
 
-def test_railmc_sensitivity_command(tmp_path, capsys, study_toml):
+def test_railmc_sensitivity_command(tmp_path, capsys, study_toml, dask_client):
     path = study_toml({"name": "s", "profile": {"length": 6.0}, "levels": {"0.0": 1, "0.1": 1},
                        "sensitivity": {"properties": ["kpw", "cs", "Ar"], "sobol_samples": 8, "chunk": 8}})
     out = tmp_path / "s_sens.zarr"
-    assert main(["sensitivity", str(path), "--workers", "2", "--out", str(out)]) == 0
+    assert main(["sensitivity", str(path), "--scheduler", dask_client.scheduler.address, "--out", str(out)]) == 0
     ds = open_sensitivity(out)
     assert ds.sizes["property"] == 3 and ds.sizes["sobol_property"] == 8
     assert ds["oat_rank"].sel(property="Ar").item() == 3
