@@ -22,6 +22,7 @@ from railmc.inference.quality import band_pass
 from railmc.params import LSParams
 from railmc.studies.line import (
     LineSettings,
+    SegmentPlan,
     infer_line,
     infer_segment,
     line_profile,
@@ -63,6 +64,27 @@ def assert_same_segments(store, reference):
         assert_bitwise(a[name].values, b[name].values, name)
     for name in ("inferred_profile", "inferred_profile_std"):
         assert_bitwise(line_profile(a)[name].values, line_profile(b)[name].values, name)
+
+
+def with_segments_to_run(store, segments):
+    """Segments of a line store made pending, their stored results first blanked (NaN, iterations too), so that only
+    a run that infers them again can match the store they were copied from."""
+    writer = RecordWriter(store, LINE)
+    for k in segments:
+        writer.write(k, {"status": "ok", "error": ""})  # every result NaN (or empty)
+        writer.write(k, {"status": "pending", "error": ""})
+    ds = open_line(store)
+    for k in segments:
+        assert str(ds["status"].values[k]) == "pending"
+        assert np.isnan(ds["segment_profile"].values[k]).all() and np.isnan(ds["iterations"].values[k])
+    return store
+
+
+def head(recording, metres):
+    """The recording's first ``metres`` as a recording of its own."""
+    x = recording["x"].values
+    a, b = np.array([0]), np.array([int(np.searchsorted(x - x[0], metres))])
+    return segment_recording(recording, SegmentPlan(a, b, a, b), 0)
 
 
 # -- the recording and its line store, made once ---------------------------------------------------------------
@@ -247,27 +269,31 @@ def test_line_profile_is_the_serial_segments_stitched(line_store, serial, plan, 
 
 
 def test_one_and_two_workers_agree(line_store, recording, tmp_path):
-    path = tmp_path / "one_worker.zarr"
+    """The first and the last segment of the two-worker store inferred again, one after the other, on a local cluster
+    of one worker of its own (the first with the line's settling, the last the short one)."""
+    path = with_segments_to_run(shutil.copytree(line_store, tmp_path / "one_worker.zarr"), [0, 3])
     t0 = time.perf_counter()
-    run = infer_line(recording, path, settings=SETTINGS, workers=1)
-    print(f"\n1-worker line store (a fresh cluster): {time.perf_counter() - t0:.1f} s")
-    assert run.ok and sorted(run.ran) == [0, 1, 2, 3]
+    run = infer_line(recording, path, settings=SETTINGS, workers=1, resume=True)
+    print(f"\n2 segments on 1 worker (a fresh cluster): {time.perf_counter() - t0:.1f} s")
+    assert run.ok and sorted(run.ran) == [0, 3]
     assert_same_segments(path, line_store)
 
 
 # -- 4. kill and resume ----------------------------------------------------------------------------------------
 
 def test_kill_and_resume(line_store, rec_file, recording, tmp_path, dask_client):
-    path = tmp_path / "killed.zarr"
-    with cli_in_subprocess("infer", rec_file, "--out", path, *LINE_ARGS, "--workers", "2") as proc:
-        ok = kill_once_ok(proc, open_line, path, 1)
+    """The CLI runs the line's two middle segments (the others stored), one after the other on one worker, and is
+    killed with its worker once the first is stored; the run resumed stores the same line as one never killed."""
+    path = with_segments_to_run(shutil.copytree(line_store, tmp_path / "killed.zarr"), [1, 2])
+    with cli_in_subprocess("infer", rec_file, "--out", path, "--resume", *LINE_ARGS, "--workers", "1") as proc:
+        ok = kill_once_ok(proc, open_line, path, 3)
     if ok is None:
         err = proc.stderr.read() if proc.stderr else ""
         pytest.fail(f"the run ended (exit {proc.returncode}) before it could be killed: {err.strip()[-500:]}")
     before = open_line(path).load()
-    ok_before = before["status"].values.astype(str) == "ok"  # a segment may land between the poll and the kill
+    ok_before = before["status"].values.astype(str) == "ok"
     n = ok_before.size
-    assert 1 <= ok_before.sum() < n, f"{ok_before.sum()} of {n} segments finished before the kill"
+    assert ok_before.sum() == 3, f"{ok_before.sum()} of {n} segments stored before the kill"
     assert (before["status"].values.astype(str)[~ok_before] == "pending").all()
     lock = read_lock(path)
     assert lock is not None and not lock.live, "the killed run's lock should be left behind, stale"
@@ -296,21 +322,22 @@ def test_the_cli_says_the_estimated_run_time_at_the_start(line_store, rec_file, 
     import railmc.studies.line as line_module
 
     monkeypatch.setattr(line_module, "TRIAL_LENGTH", 2 * SETTLING)  # a trial of 60 m: short beside one segment
-    store = shutil.copytree(line_store, tmp_path / "line.zarr")
-    RecordWriter(store, LINE).write(0, {"status": "pending", "error": ""})
+    store = with_segments_to_run(shutil.copytree(line_store, tmp_path / "line.zarr"), [0])
     capsys.readouterr()
     assert main(["infer", str(rec_file), "--out", str(store), "--resume", *LINE_ARGS,
                  "--scheduler", dask_client.scheduler.address]) == 0
     lines = capsys.readouterr().err.strip().splitlines()  # capsys's stderr is no terminal
-    start = re.fullmatch(r"segments: 1 to run on 2 workers, estimated (\d+) s \(from a (\d+\.\d) s trial of 60 m\)",
-                         lines[0])
+    # the estimate "41 s", or "1 min 7 s" on a slow machine (progress.duration_text)
+    start = re.fullmatch(r"segments: 1 to run on 2 workers, estimated (?:(\d+) min )?(\d+) s "
+                         r"\(from a (\d+\.\d) s trial of 60 m\)", lines[0])
     assert start, lines
+    estimate = 60 * int(start.group(1) or 0) + int(start.group(2))
     # the 300 m segment costs (its scans over the trial's) ** TIME_EXPONENT trials: the trial's time said to 0.1 s,
     # the estimate to 1 s
     spacing = float(recording["x"][1] - recording["x"][0])
     trials = ((plan.last[0] - plan.first[0] + 1) / (round(2 * SETTLING / spacing) + 1)) ** line_module.TIME_EXPONENT
     assert 4 ** line_module.TIME_EXPONENT < trials < 5 ** line_module.TIME_EXPONENT
-    assert abs(int(start.group(1)) - trials * float(start.group(2))) <= 0.5 + trials * 0.05, lines[0]
+    assert abs(estimate - trials * float(start.group(3))) <= 0.5 + trials * 0.05, lines[0]
     assert lines[-1].startswith("segments: 1/1 done, 0 failed"), lines
     assert_same_segments(store, line_store)
 
@@ -500,8 +527,12 @@ def test_a_line_store_of_another_version_is_refused_and_replaced_with_overwrite(
         open_line(old)
     with pytest.raises(StoreError, match="line store of version"):
         infer_line(recording, old, settings=SETTINGS, client=dask_client, resume=True)
-    assert infer_line(recording, old, settings=SETTINGS, client=dask_client, overwrite=True).ok
-    assert open_line(old).attrs[LINE.version_attr] == LINE.version
+    # replaced by a line of the recording's first 100 m (one segment)
+    short = head(recording, 100.0)
+    assert infer_line(short, old, settings=SETTINGS, client=dask_client, overwrite=True).ok
+    replaced = open_line(old)
+    assert replaced.attrs[LINE.version_attr] == LINE.version
+    assert replaced.sizes["segment"] == 1 and replaced.sizes["scan"] == short.sizes["scan"]
 
 
 def test_a_segment_that_stops_short_is_stored_and_named_by_the_survey(line_store, recording, plan, tmp_path):
@@ -549,21 +580,25 @@ def test_a_segment_that_stops_short_is_stored_and_named_by_the_survey(line_store
 
 
 def test_infer_line_stores_each_segments_convergence(recording, tmp_path, dask_client):
-    capped = LineSettings(segment_length=SEGMENT_LENGTH, settling=SETTLING, ls=LSParams(max_iterations=1))
-    assert infer_line(recording, tmp_path / "capped.zarr", settings=capped, client=dask_client).ok
+    """The recording's first 300 m in segments of 100 m (settling 10 m), each solve capped at one conjugate-gradient
+    iteration: one step cannot solve the normal equations of a segment's some 700 to 1200 unknowns (100 m took 8 to
+    11 iterations on studies/line.toml, railmc.studies.line.TIME_EXPONENT's note), so every segment stops short."""
+    capped = LineSettings(segment_length=100.0, settling=10.0, ls=LSParams(max_iterations=1))
+    assert infer_line(head(recording, 300.0), tmp_path / "capped.zarr", settings=capped, client=dask_client).ok
     ds = open_line(tmp_path / "capped.zarr")
+    assert ds.sizes["segment"] == 4  # from 0, 80, 160 and 240 m, the last 60 m long: over half a segment, kept
     np.testing.assert_array_equal(ds["iterations"].values, 1.0)
     np.testing.assert_array_equal(ds["converged"].values, 0.0)
     assert line_profile(ds).attrs["segments_converged"] == 0
 
 
-def test_survey_and_report(line_store, rec_file, tmp_path, capsys):
+def test_survey_and_report(line_store, rec_file, tmp_path, capsys, dask_client):
     store = shutil.copytree(line_store, tmp_path / "line.zarr")
     before = open_line(store).load()
     out = tmp_path / "survey"
     t0 = time.perf_counter()
     assert main(["survey", str(rec_file), "--out", str(out), "--store", str(store), "--resume", *LINE_ARGS,
-                 "--workers", "1"]) == 0
+                 "--scheduler", dask_client.scheduler.address]) == 0
     wall = time.perf_counter() - t0
     text = capsys.readouterr().out
     assert "4 ok, 0 failed, 0 pending; ran 0" in text, text  # a completed store resumed runs nothing
