@@ -238,7 +238,12 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         band-passed and integrated twice.
     vehicle, track, contact : parameter sets, optional
         The model the inference believes (perhaps perturbed); by default the ones that
-        made the measurement (from its attrs).
+        made the measurement (from its attrs): a simulation is then inferred with no
+        mismatch at all. A recording carries no model: by default railmc's
+        (``VehicleParams()``, ``TrackParams()``), as a line's (:class:`railmc.LineSettings`).
+        To compare a simulation's inference with its recording's under a mismatch, give
+        both the same believed model: inferred so, their D1 standard deviations per 200 m
+        agree within 0.02 mm (to a few micrometres on 1 km), and a mismatch moves both alike.
     sim : SimulationParams, optional
         Must have the measurement's speed and dt; default the measurement's.
     seed : int, SeedSequence or Generator

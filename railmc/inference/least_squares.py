@@ -111,6 +111,18 @@ def search_problem(response: RecordResponse, residual: np.ndarray, weights: np.n
     searched are the first ones, or those after the first ``skip`` (a recording's settling
     stretch, where the believed start is wrong), as far as the record allows. A record cut
     short has an open end whatever ``end`` says, and one entered after ``skip`` an open start.
+
+    Entered after ``skip``, the stretch's first data (``kernel_length`` scans) still hold the
+    response to the elevations just before it, which the problem leaves out: read as noise,
+    they raise the weight a recording's search finds (FRA class 5, 3 % noise: 1.1 to 10 times
+    that of the same stretch with them among its unknowns and its data from ``skip``, which
+    gives 0.84 to 1.09 times a known start's). They stay out: that higher weight holds down
+    the error an unknown start on rough track leaves in the waves near 6 m (twice the axle
+    spacing, which one bogie-bounce channel hardly sees, so that the error lasts the whole
+    segment). With them in, the weight of the second 600 m segment of a 1 km line (150 km/h,
+    the model exact) fell 4.7 times and its D1 error rose from 0.19 to 0.49 mm RMS on FRA
+    class 4 (0.048 to 0.124 mm on class 6); its D1 standard deviation per 200 m moved by up
+    to 0.02 mm.
     """
     n = response.n_unknowns
     k = min(n, settings.search_unknowns)
