@@ -96,6 +96,15 @@ def _methods(cases: pd.DataFrame) -> list[str]:
     return [str(m) for m in dict.fromkeys(cases["method"])]
 
 
+def _panel(ax, at: pd.DataFrame, x: str, order: list, methods: list) -> None:
+    """One panel: the cases' points per method along ``x`` in ``order``, or the axis saying it has no data."""
+    if len(at):
+        _points(ax, at, x, order, methods)
+    else:
+        ax.set_xticks(range(len(order)), order)
+        F.no_data(ax)
+
+
 def fig_rms_by_factor(cases: pd.DataFrame, names: list[str], study_name: str = "") -> Figure:
     """The per-case RMS error against one factor dim's values: a column per level, hue the method.
 
@@ -111,12 +120,7 @@ def fig_rms_by_factor(cases: pd.DataFrame, names: list[str], study_name: str = "
     fig, axes = F.new_figure(1, len(levels), figsize=(1.2 + 3.4 * len(levels), 4.4), sharey=True)
     for k, level in enumerate(levels):
         ax = axes[0, k]
-        at = data[data["uncertainty"] == level]
-        if len(at):
-            _points(ax, at, "_x", order, methods)
-        else:
-            ax.set_xticks(range(len(order)), order)
-            F.no_data(ax)
+        _panel(ax, data[data["uncertainty"] == level], "_x", order, methods)
         ax.set_title(f"uncertainty {level_label(level)}", fontsize="medium")
         ax.set_xlabel(" / ".join(names))
         ax.set_ylabel("RMS error (mm)" if k == 0 else "")
@@ -143,12 +147,8 @@ def fig_rms_crossed(cases: pd.DataFrame, rows: list[str], cols: list[str], study
     for r, row_value in enumerate(row_values):
         for c, col_value in enumerate(col_values):
             ax = axes[r, c]
-            at = usable[(usable["_row"] == row_value) & (usable["_col"] == col_value)]
-            if len(at):
-                _points(ax, at, "_level", order, methods)
-            else:
-                ax.set_xticks(range(len(order)), order)
-                F.no_data(ax)
+            _panel(ax, usable[(usable["_row"] == row_value) & (usable["_col"] == col_value)], "_level", order,
+                   methods)
             ax.set_title(f"{row_value}; {col_value}", fontsize="small")
             ax.set_xlabel("uncertainty level" if r == len(row_values) - 1 else "")
             ax.set_ylabel("RMS error (mm)" if c == 0 else "")
@@ -165,11 +165,7 @@ def fig_rms_by_level(cases: pd.DataFrame, study_name: str = "") -> Figure:
     data = _usable(cases.assign(_level=[level_label(v) for v in cases["uncertainty"]]))
     fig, axes = F.new_figure(figsize=(7, 4.4))
     ax = axes[0, 0]
-    if len(data):
-        _points(ax, data, "_level", order, methods)
-    else:
-        ax.set_xticks(range(len(order)), order)
-        F.no_data(ax)
+    _panel(ax, data, "_level", order, methods)
     ax.set_xlabel("uncertainty level")
     ax.set_ylabel("RMS error (mm)")
     _finish(fig, axes, data, f"RMS error by uncertainty level, study {study_name}\nmedian and IQR of the ok cases "

@@ -29,6 +29,8 @@ from .progress import Progress
 from .spec import Study
 
 __all__ = ["StudyRun", "actual_profile", "clean_simulation", "run_case", "run_study", "run_serial", "describe",
+           "tests_still_needed", "more_tests", "check_until", "MAX_TESTS", "run_cell_case", "case_profile",
+           "cell_simulations",
            "convergence_summary"]
 
 
@@ -212,31 +214,37 @@ def check_until(study: Study, until: float | None, max_tests: int | None) -> int
     return max_tests
 
 
-def more_tests(study: Study, path: Path, until: float, max_tests: int) -> list[tuple[int, ...]]:
-    """The next batch of tests of a run ``until`` a half-width: for each (cell, level) not converged, more tests.
+def tests_still_needed(ds: xr.Dataset, until: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per (cell, level) of a store: the tests it has, and the tests it still needs to meet ``until`` (0: met).
 
-    A (cell, level) has converged when every method's estimate of every metric of
-    :data:`railmc.studies.convergence.DEFAULT_METRICS` meets ``until`` (a metric no ok case
-    defines is passed over). One that has not gets the extrapolated tests it still needs, at
-    least one and at most its level's declared tests, up to ``max_tests`` in all.
+    A (cell, level) meets ``until`` when every method's estimate of every metric of
+    :data:`railmc.studies.convergence.DEFAULT_METRICS` does (a metric no ok case defines is
+    passed over); one that does not still needs the extrapolated tests beyond those it has,
+    at least one, the most any method and metric needs.
     """
     from .convergence import DEFAULT_METRICS, tests_needed
 
-    ds = _store.open_results(path)
     status = np.asarray(ds["status"].values).astype(str)
     present = (status != "unused").sum(axis=-1)  # tests of each (cell, level) so far
+    dims = [d for d in ds["status"].dims if d != "test"]
     need = np.zeros(present.shape, dtype=int)
     for metric in DEFAULT_METRICS:
         if metric not in ds:
             continue
         needed = tests_needed(ds, metric, until)
-        dims = [d for d in ds["status"].dims if d != "test"]
         undefined = (needed["cases"] > 0) & (needed["tests"] == 0)
         short = (~(needed["met"] | undefined)).transpose(..., *dims)
         wanted = needed["tests_needed"].fillna(0).transpose(..., *dims)
         # over the methods: the most any of them still needs
         gap = np.where(short.values, np.maximum(wanted.values - present, 1), 0)
         need = np.maximum(need, gap.reshape((-1,) + present.shape).max(axis=0))
+    return present, need
+
+
+def more_tests(study: Study, path: Path, until: float, max_tests: int) -> list[tuple[int, ...]]:
+    """The next batch of tests of a run ``until`` a half-width: each (cell, level) not converged gets the tests
+    :func:`tests_still_needed` says, at most its level's declared tests, up to ``max_tests`` in all."""
+    present, need = tests_still_needed(_store.open_results(path), until)
     batch = np.asarray(study.n_tests)
     need = np.minimum(np.minimum(need, batch), max_tests - present)
     cases: list[tuple[int, ...]] = []
@@ -418,18 +426,9 @@ def describe(run: StudyRun, study: Study) -> str:
 
 
 def _until_summary(ds: xr.Dataset, run: StudyRun) -> str:
-    from .convergence import DEFAULT_METRICS, tests_needed
-
     until = float(run.until or 0.0)
-    status = np.asarray(ds["status"].values).astype(str)
-    met = np.ones(status.shape[:-1], dtype=bool)
-    for metric in DEFAULT_METRICS:
-        if metric in ds:
-            needed = tests_needed(ds, metric, until)
-            undefined = (needed["cases"] > 0) & (needed["tests"] == 0)
-            ok = (needed["met"] | undefined).transpose(..., *[d for d in ds["status"].dims if d != "test"]).values
-            met &= ok.reshape((-1,) + met.shape).all(axis=0)
-    tests = (status != "unused").sum(axis=-1)
+    tests, need = tests_still_needed(ds, until)
+    met = need == 0
     text = (f"estimates within +-{100 * until:g} %: {int(met.sum())} of {met.size} (cell, level)s, after "
             f"{run.batches} added batch(es); tests per level {int(tests.min())}-{int(tests.max())}")
     capped = int((~met & (tests >= ds.sizes["test"])).sum())

@@ -255,10 +255,10 @@ def _template(study, cleans, perturbation: float = 0.0, max_tests: int | None = 
     sizes = {"method": len(variants), "uncertainty": n_level, "test": n_test, "scan": n_scan,
              "property": len(properties), **dict(zip(fnames, fshape))}
 
-    def per_cell(get, fill=np.nan) -> np.ndarray:
+    def per_cell(get) -> np.ndarray:
         """A value of each cell's clean simulation over (*factor dims, ...), shorter rows padded."""
         first = np.asarray(get(clean))
-        out = np.full(fshape + ((n_scan,) if first.ndim else ()), fill)
+        out = np.full(fshape + ((n_scan,) if first.ndim else ()), np.nan)
         for (index, _, _), c in zip(cells, cleans):
             value = np.asarray(get(c), dtype=float)
             if value.ndim:
