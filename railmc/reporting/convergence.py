@@ -24,18 +24,28 @@ import xarray as xr
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
-from ..studies.convergence import DEFAULT_METRICS, RUNNING_DIM, running_statistics, tests_needed_from
+from ..studies.convergence import (
+    DEFAULT_HALF_WIDTH,
+    DEFAULT_METRICS,
+    RUNNING_DIM,
+    running_statistics,
+    tests_needed_from,
+)
+from ..studies.store import UNTIL_ATTR
 from .document import Block
 from .figures import new_figure, no_data
 from .results import level_label
 
-__all__ = ["METRIC_LABELS", "convergence_results", "convergence_table", "fig_convergence", "convergence_section"]
+__all__ = ["METRIC_LABELS", "convergence_results", "convergence_table", "fig_convergence", "fig_tests_needed",
+           "convergence_section"]
 
 #: How the report names the metrics of :data:`~railmc.studies.convergence.DEFAULT_METRICS`, with their units.
 METRIC_LABELS = {"rms_error": ("RMS error", "mm"), "D1_error_std": ("D1 error SD", "mm"),
                  "ssd_error": ("SSD error", "mm²/m")}
 #: The report's file stem of the figure and of the table.
 STEM = "convergence"
+#: The stem of :func:`fig_tests_needed`, drawn where a study has too many cells for a panel each.
+NEEDED_STEM = "tests_needed"
 #: A panel's running statistics are drawn on a log scale when its intervals span more than this factor.
 SPAN = 10.0
 
@@ -50,15 +60,18 @@ def convergence_results(ds: xr.Dataset) -> dict[str, tuple[xr.Dataset, xr.Datase
     ``ds`` is the store's Dataset with every method (or one, its ``method`` a scalar
     coordinate, which is made a dim of one); the defaults of
     :func:`~railmc.studies.convergence.running_statistics` and
-    :func:`~railmc.studies.convergence.tests_needed_from`.
+    :func:`~railmc.studies.convergence.tests_needed_from`, whose target half-width is the
+    one the store's run was told (``railmc run --until``: the store's ``until_half_width``
+    attribute), or the default where it was not.
     """
+    half_width = float(ds.attrs.get(UNTIL_ATTR, DEFAULT_HALF_WIDTH))
     if "method" not in ds.dims and "method" in ds.coords:
         ds = ds.expand_dims("method")
     out = {}
     for metric in DEFAULT_METRICS:
         if metric in ds:
             running = running_statistics(ds, metric)
-            out[metric] = (running, tests_needed_from(running))
+            out[metric] = (running, tests_needed_from(running, half_width))
     return out
 
 
@@ -200,6 +213,56 @@ def fig_convergence(running: xr.Dataset, needed: xr.Dataset, study_name: str = "
     fig.suptitle("Convergence of the Monte Carlo estimates" + (f", study {study_name}" if study_name else "")
                  + f"\nrunning {statistic} of the {name} over the first n ok tests and its {confidence:g} % bootstrap "
                    "interval")
+    return fig
+
+
+def fig_tests_needed(table: pd.DataFrame, study_name: str = "") -> Figure:
+    """The tests each (cell, level, method) needs for the target, a panel per metric: a study of many cells at a glance.
+
+    A column of points per level and method, a point per cell of the factors: filled where
+    the study's tests met the target (the tests needed, as measured), hollow where the tests
+    needed are an estimate; the tests the study ran as a dotted line. ``table`` is
+    :func:`convergence_table`.
+    """
+    metrics = list(dict.fromkeys(table["metric"]))
+    fig, axes = new_figure(1, max(1, len(metrics)), figsize=(4.6 * max(1, len(metrics)), 4.6), sharey=True)
+    methods = list(dict.fromkeys(table["method"])) if "method" in table else [""]
+    levels = list(dict.fromkeys(table["uncertainty"]))
+    width = 0.8 / len(methods)
+    for ax, metric in zip(axes[0], metrics):
+        rows = table[(table["metric"] == metric) & table["tests_needed"].notna()]
+        for m, method in enumerate(methods):
+            mine = rows[rows["method"] == method] if method else rows
+            colour = f"C{m % 10}"
+            for i, level in enumerate(levels):
+                cells = mine[mine["uncertainty"] == level]
+                if cells.empty:
+                    continue
+                # the cells spread evenly across the method's slot, in the table's order (deterministic)
+                x = i - 0.4 + width * (m + 0.5) + width * 0.7 * (np.linspace(-0.5, 0.5, len(cells))
+                                                                  if len(cells) > 1 else np.zeros(1))
+                need = cells["tests_needed"].astype(float).to_numpy()
+                met = cells["met"].to_numpy(dtype=bool)
+                ax.scatter(x[met], need[met], s=16, color=colour, label=method if i == 0 else None)
+                ax.scatter(x[~met], need[~met], s=16, facecolors="none", edgecolors=colour,
+                           label=f"{method} (estimate)" if i == 0 and method else None)
+        ran = table.loc[table["metric"] == metric, "tests"]
+        if len(ran):
+            ax.axhline(float(ran.max()), color="k", ls=":", lw=1, label=f"tests run ({int(ran.max())})")
+        ax.set_xticks(range(len(levels)), [level_label(float(v)) for v in levels])
+        ax.set_xlabel("Uncertainty level")
+        ax.set_title(f"{_label(metric)[0]}", loc="left", fontsize="medium")
+        ax.grid(alpha=0.3)
+        if rows["tests_needed"].notna().any():
+            _log_axis(ax)
+        else:
+            no_data(ax)
+    axes[0, 0].set_ylabel("Tests needed for the target")
+    if axes[0, 0].get_legend_handles_labels()[0]:
+        axes[0, 0].legend(fontsize="small", loc="best")
+    target = 100 * float(table["target"].iloc[0]) if len(table) else 100 * DEFAULT_HALF_WIDTH
+    fig.suptitle(f"Tests each estimate needs for ±{target:g} %" + (f", study {study_name}" if study_name else "")
+                 + "\na point per cell of the factors; hollow: an estimate beyond the tests run")
     return fig
 
 

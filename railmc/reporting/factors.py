@@ -123,18 +123,26 @@ def factor_report(store, sensitivity=None, roundoff=None, *,
         figures = factor_figures(small, cases)
         primary = C.primary_metric(convergence)
         panels = int(np.prod([small.sizes[d] for d in small["status"].dims if d != "test"]))
+        study_name = ds.attrs.get("study_name", "")
         if primary is not None and panels <= MAX_CONVERGENCE_PANELS:
-            figures[C.STEM] = C.fig_convergence(*convergence[primary], study_name=ds.attrs.get("study_name", ""))
+            figures[C.STEM] = C.fig_convergence(*convergence[primary], study_name=study_name)
+        elif primary is not None:
+            figures[C.NEEDED_STEM] = C.fig_tests_needed(tables[C.STEM], study_name=study_name)
         for stem, fig in figures.items():
             F.save_figure(fig, directory, stem)
         for name, table in tables.items():
             table.to_csv(directory / f"{name}.csv", index=False)
         (directory / TIMINGS_FILE).write_text(json.dumps(timings, indent=2) + "\n", encoding="utf-8")
         section = C.convergence_section(convergence, tables[C.STEM])
-        if C.STEM not in figures:  # too many cells to draw a panel each: the table says it
+        if C.STEM not in figures:  # too many cells to draw a panel each: the tests needed at a glance instead
             section = [b for b in section if not (b[0] == "figure" and b[1] == C.STEM)]
+            if C.NEEDED_STEM in figures:
+                section.insert(-2, ("figure", C.NEEDED_STEM,
+                                    "Tests each estimate needs for the target, per level and method, a point per "
+                                    "cell of the factors (hollow: an estimate beyond the tests run)"))
             section.append(("p", f"The figure of the running means is drawn for at most "
-                                 f"{MAX_CONVERGENCE_PANELS} (cell, level)s; this study has {panels}."))
+                                 f"{MAX_CONVERGENCE_PANELS} (cell, level)s; this study has {panels}: the figure "
+                                 "above gives the tests each needs instead."))
         blocks = factor_blocks(described, tables, cases, list(figures), store_text=store_text, notes=notes,
                                convergence=section)
         name = ds.attrs.get("study_name", "study")

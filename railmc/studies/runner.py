@@ -344,6 +344,8 @@ def run_study(study: Study, client=None, *, scheduler: str | None = None, worker
             if not resume:
                 _store.create_store(path, study, list(cleans.values()), overwrite=overwrite,
                                     perturbation=perturbation, max_tests=max_tests)
+            if until is not None:
+                _store.record_until(path, until)
             t_submit = time.perf_counter()
             run.startup_time = t_submit - t_cluster
             writer = _store.CaseWriter(path)

@@ -52,7 +52,10 @@ __all__ = ["STORE_VERSION", "STATUS", "METHOD_SCALARS", "METHOD_SERIES", "CASE_S
            "open_results", "check_target", "check_replaceable", "store_version", "check_store_version", "count_status",
            "method_record", "failed_method_record", "method_error_text", "recorded_channels", "solver_converged",
            "solver_note", "converged_counts", "READABLE_VERSIONS", "store_schema", "schema_of",
-           "cell_view", "add_cases"]
+           "cell_view", "add_cases", "UNTIL_ATTR", "record_until"]
+
+#: The store attribute holding the relative half-width a run was told to add tests until (``railmc run --until``).
+UNTIL_ATTR = "until_half_width"
 
 #: The study store's layout version (see :data:`railmc.studies.schema.STUDY`).
 STORE_VERSION = STUDY.version
@@ -409,6 +412,18 @@ def add_cases(path, cases) -> None:
         status[tuple(case)] = "pending"
     values = np.asarray(status[...]).astype(str)
     n_tests[...] = (values != "unused").sum(axis=-1)
+
+
+def record_until(path, until: float) -> None:
+    """Record in a store the relative half-width its run adds tests until (:data:`UNTIL_ATTR`).
+
+    The report's convergence section reads it as its target. The caller holds the store's
+    lock; a resumed run with another ``until`` records the new one.
+    """
+    import zarr
+
+    group = zarr.open_group(str(path), mode="r+", zarr_format=ZARR_FORMAT)
+    group.attrs[UNTIL_ATTR] = float(until)
 
 
 def _method_first(da: xr.DataArray) -> xr.DataArray:

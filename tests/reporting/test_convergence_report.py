@@ -42,6 +42,22 @@ def test_table_has_a_row_per_metric_and_cell_factors_first():
     assert table["tests_needed"].dtype == pd.Int64Dtype()
 
 
+def test_the_target_is_the_half_width_the_run_was_told():
+    from railmc.studies.convergence import tests_needed_from
+
+    ds = made_up()
+    assert RC.convergence_results(ds)["rms_error"][1].attrs["half_width"] == 0.1  # no run target: the default
+    ds.attrs["until_half_width"] = 0.2
+    running, needed = RC.convergence_results(ds)["rms_error"]
+    assert needed.attrs["half_width"] == 0.2
+    # the same verdicts as asked for directly at +-20 %, which differ from those at +-10 %
+    direct = tests_needed_from(running, 0.2)
+    np.testing.assert_array_equal(needed["met"].values, direct["met"].values)
+    assert not np.array_equal(needed["tests_needed"].values, tests_needed_from(running, 0.1)["tests_needed"].values)
+    table = RC.convergence_table(RC.convergence_results(ds))
+    assert (table["target"] == 0.2).all()
+
+
 def test_figure_has_a_panel_per_level_and_factor_and_a_line_per_method():
     ds = made_up()
     running, needed = RC.convergence_results(ds)["rms_error"]
@@ -60,6 +76,29 @@ def test_figure_has_a_panel_per_level_and_factor_and_a_line_per_method():
     empty = panels[2]  # noise 0.01 at 10 %: no ok case
     assert not empty.get_lines() and any(t.get_text() == "no ok case" for t in empty.texts)
     assert "study made-up" in fig.get_suptitle()
+
+
+def test_tests_needed_figure_has_a_point_per_cell_filled_where_met():
+    table = RC.convergence_table(RC.convergence_results(made_up()))
+    fig = RC.fig_tests_needed(table, study_name="made-up")
+    assert [ax.get_title(loc="left") for ax in fig.axes] == ["RMS error", "SSD error"]
+    for ax, metric in zip(fig.axes, ("rms_error", "ssd_error")):
+        rows = table[(table["metric"] == metric) & table["tests_needed"].notna()]
+        filled = hollow = 0
+        drawn = []
+        for points in ax.collections:
+            offsets = points.get_offsets()
+            if not len(offsets):
+                continue
+            drawn.extend(np.asarray(offsets)[:, 1])
+            if len(points.get_facecolors()) and points.get_facecolors()[0][3] > 0:
+                filled += len(offsets)
+            else:
+                hollow += len(offsets)
+        assert filled == int(rows["met"].sum()) and hollow == int((~rows["met"]).sum())
+        np.testing.assert_allclose(sorted(drawn), sorted(rows["tests_needed"].astype(float)))
+        assert ax.get_yscale() == "log"
+    assert "±10 %" in fig.get_suptitle()
 
 
 def test_section_names_the_estimates_and_the_worst_cell():

@@ -287,3 +287,14 @@ def test_the_figures_facet_the_factors_and_draw_the_same_bytes(crossed_store, tm
     again = F.save_figure(factor_figures(ds, factor_cases(ds))["rms_noise_speed_kmh"], tmp_path, "b")
     for one, two in zip(first, again):
         assert one.read_bytes() == two.read_bytes()
+
+
+def test_many_cells_draw_the_tests_needed_instead_of_a_panel_each(crossed_store, tmp_path, monkeypatch,
+                                                                   figures_not_drawn):
+    from railmc.reporting import factors as RF
+
+    monkeypatch.setattr(RF, "MAX_CONVERGENCE_PANELS", 1)
+    out = write_report(crossed_store, tmp_path / "many").parent
+    md = (out / "report.md").read_text(encoding="utf-8")
+    assert "](tests_needed.png)" in md and "](convergence.png)" not in md and (out / "tests_needed.svg").exists()
+    assert "the figure above gives the tests each needs instead" in md

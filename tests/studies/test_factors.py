@@ -200,6 +200,7 @@ def test_a_run_until_a_half_width_adds_batches_until_each_level_meets_it_or_the_
         needed = tests_needed(ds, metric, 0.3)
         for i in range(2):  # each level either met the target or stopped at the cap
             assert bool(needed["met"].values[0, i]) or present[i] == 7
+    assert ds.attrs[study_store.UNTIL_ATTR] == 0.3  # the report's convergence target
     # resumed with the same target: nothing left to add, nothing run again
     again = run_study(study, dask_client, out=path, resume=True, until=0.3, max_tests=7)
     assert again.ran == []
