@@ -36,7 +36,7 @@ _LAYERS = {
     "inference": {
         "infer": "inference.entry", "add_noise": "inference.measurement", "perturb": "inference.uncertainty",
         "ssd_error": "inference.metrics", "profile_errors": "inference.metrics",
-        "double_integration": "inference.double_integration",
+        "double_integration": "inference.double_integration", "observability": "inference.observability",
     },
     "quality": {
         "track_quality": "quality.profile", "quality_limits": "quality.limits",

@@ -46,6 +46,7 @@ from .inference.metrics import (
     profile_errors as profile_errors,
 )
 from .inference.double_integration import double_integration as double_integration
+from .inference.observability import observability as observability
 # quality
 from .quality.profile import track_quality as track_quality
 from .quality.limits import (

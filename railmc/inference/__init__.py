@@ -14,13 +14,16 @@
 - :mod:`.metrics`: :func:`ssd_error` (paper Eq. 2) and :func:`profile_errors`;
 - :mod:`.quality`: :func:`track_quality`, :func:`quality_limits` and :func:`limit_class`,
   passed on from their home :mod:`railmc.quality`;
-- :mod:`.double_integration`: :func:`double_integration`, the naive baseline.
+- :mod:`.double_integration`: :func:`double_integration`, the naive baseline;
+- :mod:`.observability`: :func:`observability`, what a set of channels sees of each
+  wavelength (the axle comb's notches, the posterior std relative to the prior).
 """
 from .ce import EVALUATORS, cross_entropy, phase_windows
 from .double_integration import double_integration
 from .entry import METHODS, InferenceProblem, infer
 from .measurement import add_noise
 from .metrics import profile_errors, ssd_error
+from .observability import observability
 from .quality import QualityLimits, limit_class, quality_limits, track_quality
 from .uncertainty import (
     DEFAULT_PROPERTIES,
@@ -43,4 +46,4 @@ __all__ = ["EVALUATORS", "cross_entropy", "phase_windows", "METHODS", "Inference
            "profile_errors", "ssd_error", "DEFAULT_PROPERTIES", "PROPERTY_OWNER", "check_properties", "perturb",
            "property_units", "DISTRIBUTIONS", "DESIGNS", "PropertyDistribution", "correlation_matrix", "design_points",
            "design_row", "draw_properties", "apply_properties", "AffineWindowResponse", "Window", "WindowSimulator",
-           "double_integration", "QualityLimits", "limit_class", "quality_limits", "track_quality"]
+           "double_integration", "observability", "QualityLimits", "limit_class", "quality_limits", "track_quality"]

@@ -31,7 +31,7 @@ from ..numerics import whole_intervals
 from ..resources import check_memory
 from ..seeding import check_seed, describe_seed
 
-__all__ = ["FRA_CLASSES", "FRA_K", "fra_psd", "fra_profile", "profile_std"]
+__all__ = ["FRA_CLASSES", "FRA_K", "PROFILE_BAND", "fra_psd", "fra_profile", "profile_std"]
 
 #: Scale factor k of the FRA PSD (dimensionless).
 FRA_K = 0.25
@@ -45,6 +45,9 @@ FRA_CLASSES: Mapping[int, tuple[float, float]] = types.MappingProxyType({
     5: (0.2095, 0.8245),
     6: (0.0339, 0.8245),
 })
+
+#: Default band (min_wavelength, max_wavelength) in m of a generated profile.
+PROFILE_BAND = (1.0, 50.0)
 
 #: cm^2 -> m^2.
 _CM2_TO_M2 = 1.0e-4
@@ -129,7 +132,7 @@ def fra_psd(wavenumber, track_class: int = 4):
     return out[()] if out.ndim == 0 else out
 
 
-def profile_std(track_class: int = 4, band=(1.0, 50.0)) -> float:
+def profile_std(track_class: int = 4, band=PROFILE_BAND) -> float:
     """Theoretical standard deviation of the FRA profile over a wavelength band.
 
     Parameters
@@ -164,7 +167,7 @@ def _spectral_sum(step: float, n_points: int, omega: np.ndarray, amp: np.ndarray
     return out
 
 
-def fra_profile(length: float, *, track_class: int = 4, seed=0, band=(1.0, 50.0),
+def fra_profile(length: float, *, track_class: int = 4, seed=0, band=PROFILE_BAND,
                 spacing: float | None = None, n_frequencies: int | None = None) -> xr.DataArray:
     """Random rail vertical profile with the FRA PSD, by the spectral representation.
 

@@ -34,7 +34,9 @@ Modules:
   or, on a long line, as its envelope per bin;
 - :mod:`~railmc.reporting.survey_limits`: the limits a survey classifies by and the line
   speed they are looked up for;
-- :mod:`~railmc.reporting.survey_files`: the names of the files a survey writes.
+- :mod:`~railmc.reporting.survey_files`: the names of the files a survey writes;
+- :mod:`~railmc.reporting.observability`: the figure of what the usual sensor sets see of
+  each wavelength (:func:`railmc.observability`).
 
 The survey's public functions are also importable from here (loaded on first use, so that
 importing a light module of the package does not load matplotlib).

@@ -12,14 +12,18 @@ railmc's defaults (the paper's car and track) and, where not, which fields diffe
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import fields
 
+import numpy as np
 import pandas as pd
 
-from ..params import TrackParams, VehicleParams
+from ..inference.observability import DEFAULT_NOISE, SEEN_RATIO, barely_seen, format_spans, observability
+from ..inference.problem import LS_CHANNEL
+from ..params import SimulationParams, TrackParams, VehicleParams
 from .document import Block
 
-__all__ = ["MODEL_SETS", "assumed_model", "model_blocks"]
+__all__ = ["MODEL_SETS", "assumed_model", "model_blocks", "line_channels", "observability_text"]
 
 #: The parameter sets the section names: the line's attr, the class, what its defaults are and the flag that
 #: gives it.
@@ -39,6 +43,47 @@ def assumed_model(line) -> dict | None:
         raise ValueError(f"line's vehicle or track attr is not a railmc parameter set: {exc}") from None
 
 
+def line_channels(line) -> tuple[str, ...]:
+    """The channels a line was inferred from: its ``channels`` attr (comma-separated), else the leading bogie's
+    bounce (the only channel a line store's segments are inferred from without it)."""
+    names = str(getattr(line, "attrs", {}).get("channels", "") or "")
+    return tuple(n.strip() for n in names.split(",") if n.strip()) or (LS_CHANNEL,)
+
+
+def _median_speed(line, model_sim: SimulationParams) -> float:
+    """The line's median speed (m/s), else its model's (lowest) speed."""
+    if "speed" in getattr(line, "variables", {}):
+        speed = np.asarray(line["speed"].values, dtype=float)
+        speed = speed[np.isfinite(speed) & (speed > 0)]
+        if speed.size:
+            return float(np.median(speed))
+    return float(model_sim.reference_speed)
+
+
+def observability_text(line) -> str:
+    """One sentence: the wavelengths the line's channels barely see (posterior std above half the prior's).
+
+    :func:`railmc.observability` with the line's vehicle and track, its channels
+    (:func:`line_channels`), its median speed and the noise its segments estimated (the
+    ``noise_level_estimate`` attr; 3 % without it). A line without its vehicle and track
+    gets a sentence saying so.
+    """
+    model = assumed_model(line)
+    if model is None:
+        return ("Wavelengths the channels barely see: unknown (the line holds no vehicle and track to compute them "
+                "with, railmc.observability).")
+    attrs = line.attrs
+    sim = SimulationParams.from_dict(json.loads(attrs["sim"])) if "sim" in attrs else SimulationParams()
+    channels = line_channels(line)
+    speed = _median_speed(line, sim)
+    noise = float(attrs.get("noise_level_estimate", DEFAULT_NOISE))
+    noise = noise if math.isfinite(noise) and 0 < noise <= 1 else DEFAULT_NOISE
+    ds = observability(channels, model["vehicle"], model["track"], sim=sim, speed=speed, noise=noise)
+    return (f"Wavelengths the channels barely see (posterior std above {SEEN_RATIO:g} of the prior's, "
+            f"railmc.observability of {', '.join(channels)} at {3.6 * speed:.0f} km/h, the line's median speed, "
+            f"noise {100 * noise:.3g} % of the signal's std): {format_spans(barely_seen(ds))}.")
+
+
 def _number(value) -> str:
     return f"{value:.6g}"
 
@@ -51,7 +96,8 @@ def model_blocks(line) -> list[Block]:
     list of blocks
         A heading, a paragraph naming each set's source (railmc's defaults, or given, with
         the fields that differ from the defaults) and a table of every field: its set, name,
-        meaning, value, unit and, where it differs, railmc's default.
+        meaning, value, unit and, where it differs, railmc's default; then
+        :func:`observability_text`.
     """
     blocks: list[Block] = [("h2", "Assumed vehicle and track")]
     model = assumed_model(line)
@@ -75,4 +121,5 @@ def model_blocks(line) -> list[Block]:
     text = ("Each segment was inferred as the response of this car on this track, taken as exact: a car or "
             "track that differs from them moves the inferred profile. The line records the values, not the files "
             "they were read from.")
-    return blocks + [("p", text), ("list", sources), ("table", pd.DataFrame(rows), False)]
+    return blocks + [("p", text), ("list", sources), ("table", pd.DataFrame(rows), False),
+                     ("p", observability_text(line))]

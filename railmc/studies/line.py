@@ -413,7 +413,9 @@ def line_profile(store) -> xr.Dataset:
     gives the scans ``keep_first_scan .. keep_last_scan``, but for the first
     :data:`BLEND_SHARE` of the overlap there, where the previous segment's estimate is
     blended into it by a raised cosine (both segments are past their settling and short of
-    their end there); a segment not ok leaves its scans NaN.
+    their end there); a segment not ok leaves its scans NaN. The attr
+    ``noise_level_estimate`` is the median of the ok segments' (a fraction of the signal's
+    std), which the survey's observability line assumes.
     """
     ds = open_line(store) if not isinstance(store, xr.Dataset) else store
     n_scans = ds.sizes["scan"]
@@ -459,6 +461,10 @@ def line_profile(store) -> xr.Dataset:
         out.attrs["git_commit"] = str(json.loads(ds.attrs.get("provenance", "{}")).get("git_commit") or "")
     except ValueError:
         out.attrs["git_commit"] = ""
+    if "noise_level_estimate" in ds and (status == "ok").any():  # the survey's noise of its observability
+        noise = np.asarray(ds["noise_level_estimate"].values, dtype=float)[status == "ok"]
+        if np.isfinite(noise).any():
+            out.attrs["noise_level_estimate"] = float(np.nanmedian(noise))
     out.attrs["segments_ok"] = int((status == "ok").sum())
     out.attrs["segments"] = int(status.size)
     out.attrs.update(_convergence_attrs(ds, status))

@@ -451,3 +451,30 @@ def test_the_survey_repeats_the_recording_s_plausibility_findings(tmp_path):
     assert "- Error, inferred all the same (--accept-implausible): looks like g read as m s-2." in report
     line.attrs.update(plausibility_attrs(PlausibilityReport("rec.csv"), "check"))  # clean: nothing to say
     assert "Plausibility" not in S.write_survey(line, tmp_path / "b")["report"].read_text(encoding="utf-8")
+
+
+def test_the_survey_names_the_wavelengths_its_channels_barely_see(tmp_path):
+    import re
+
+    from railmc.params import params_attrs
+
+    line = synthetic_line(600.0)
+    del line.attrs["defects"]  # they lie past its 600 m
+    line.attrs.update(params_attrs(railmc.VehicleParams(), railmc.TrackParams(), railmc.ContactParams(),
+                                   railmc.SimulationParams()), noise_level_estimate=0.05)
+    report = S.write_survey(line, tmp_path / "bounce")["report"].read_text(encoding="utf-8")
+    found = [row for row in report.splitlines() if row.startswith("Wavelengths the channels barely see")]
+    assert len(found) == 1, found
+    assert ("(posterior std above 0.5 of the prior's, railmc.observability of bogie_acceleration at 140 km/h, the "
+            "line's median speed, noise 5 % of the signal's std): ") in found[0]
+    spans = [(float(a), float(b)) for a, b in re.findall(r"([\d.]+)-([\d.]+) m", found[0].split("): ")[1])]
+    # the axle comb of a bounce sensor, 2 Lb / (2 k + 1) for the car's Lb = 3 m: 6 and 2 m among them
+    for wave in (6.0, 2.0):
+        assert any(lo <= wave <= hi for lo, hi in spans), spans
+    from railmc.reporting.survey_model import observability_text
+
+    assert observability_text(line) == found[0]
+    line.attrs["channels"] = "bogie_acceleration,bogie_pitch_acceleration"  # the pitch sees the comb
+    text = observability_text(line)
+    assert "of bogie_acceleration, bogie_pitch_acceleration at 140 km/h" in text
+    assert text.endswith("noise 5 % of the signal's std): none.")
