@@ -46,7 +46,8 @@ from ..quality.filters import LEVEL_BANDS
 from ..resources import blas_threads_for
 from .response import STATIONARY_LAGS, RecordResponse
 
-__all__ = ["observability", "channel_kernels", "comb_wavelengths", "barely_seen", "format_spans", "WAVELENGTH_RANGE",
+__all__ = ["observability", "channel_kernels", "comb_wavelengths", "default_range", "barely_seen", "format_spans",
+           "WAVELENGTH_RANGE",
            "N_WAVELENGTHS", "SEEN_RATIO", "DEFAULT_NOISE", "SPECTRUM_SIZE"]
 
 #: Wavelengths (m) the Dataset covers by default: from the shortest railmc's model resolves well to past D3.
@@ -154,9 +155,15 @@ def comb_wavelengths(axle_spacing: float, lo: float = WAVELENGTH_RANGE[0], hi: f
     return np.array(sorted(w for w in waves if lo <= w <= hi))
 
 
+def default_range(dx: float) -> tuple[float, float]:
+    """:data:`WAVELENGTH_RANGE`, its shortest raised to three scans (``dx`` m apart) where the speed needs it."""
+    return max(WAVELENGTH_RANGE[0], 3.0 * dx), WAVELENGTH_RANGE[1]
+
+
 def _check_wavelengths(wavelengths, dx: float, axle_spacing: float) -> np.ndarray:
     if wavelengths is None:  # log-spaced, with the comb's wavelengths themselves: the notches are narrower than a step
-        wavelengths = np.union1d(np.geomspace(*WAVELENGTH_RANGE, N_WAVELENGTHS), comb_wavelengths(axle_spacing))
+        lo, hi = default_range(dx)
+        wavelengths = np.union1d(np.geomspace(lo, hi, N_WAVELENGTHS), comb_wavelengths(axle_spacing, lo, hi))
     lam = np.asarray(wavelengths, dtype=float)
     if lam.ndim != 1 or lam.size < 1 or not np.all(np.isfinite(lam) & (lam > 0)):
         raise ValueError("wavelengths must be a 1-D array of finite positive wavelengths (m)")
@@ -199,7 +206,8 @@ def observability(channels=("bogie_acceleration",), vehicle=None, track=None, *,
         depend on it; the band standard deviations (m) do.
     wavelengths : array_like, optional
         Wavelengths (m) of the Dataset; default :data:`N_WAVELENGTHS` log-spaced over
-        :data:`WAVELENGTH_RANGE` (0.5-200 m) and the axle comb's own wavelengths within it
+        :data:`WAVELENGTH_RANGE` (0.5-200 m; from three scans at a speed where 0.5 m is
+        shorter: above 225 km/h at 2 ms) and the axle comb's own wavelengths within it
         (:func:`comb_wavelengths`: the notches are narrower than a step of the grid). Each
         must exceed two scans.
     seen_ratio : float
@@ -228,7 +236,7 @@ def observability(channels=("bogie_acceleration",), vehicle=None, track=None, *,
         (JSON: the fraction per channel), ``track_class``, ``signal_band``, ``seen_ratio``,
         ``barely_seen`` (JSON list of [shortest, longest] wavelength spans, m, longest
         first, where ``posterior_ratio`` exceeds ``seen_ratio``, read on the
-        :data:`SPECTRUM_SIZE`-point FFT of the kernels within :data:`WAVELENGTH_RANGE`),
+        :data:`SPECTRUM_SIZE`-point FFT of the kernels over the default grid's range),
         ``channels``, ``kernel_lags``, ``prior``, and the parameter sets as JSON (``vehicle``,
         ``track``, ``contact``, ``sim``).
     """
@@ -266,7 +274,8 @@ def observability(channels=("bogie_acceleration",), vehicle=None, track=None, *,
         sel = (big_omega >= 2.0 * math.pi / b_hi) & (big_omega <= 2.0 * math.pi / b_lo)
         band_prior.append(math.sqrt(float(np.sum(prior[sel])) * d_omega))
         band_post.append(math.sqrt(float(np.sum(fine_posterior[sel])) * d_omega))
-    in_range = (big_omega >= 2.0 * math.pi / WAVELENGTH_RANGE[1]) & (big_omega <= 2.0 * math.pi / WAVELENGTH_RANGE[0])
+    shortest, longest = default_range(dx)
+    in_range = (big_omega >= 2.0 * math.pi / longest) & (big_omega <= 2.0 * math.pi / shortest)
     spans = _spans(2.0 * math.pi / big_omega[in_range], fine_ratio[in_range] > seen_ratio)
 
     # the Dataset's own wavelengths, exactly (the DTFT at each)

@@ -7,7 +7,14 @@ import pytest
 from scipy import signal
 
 import railmc
-from railmc.inference.observability import barely_seen, channel_kernels, format_spans, observability
+from railmc.inference.observability import (
+    barely_seen,
+    channel_kernels,
+    comb_wavelengths,
+    default_range,
+    format_spans,
+    observability,
+)
 
 SPEED = 150 / 3.6
 FOUR = ("bogie_acceleration", "bogie_pitch_acceleration", "trailing_bogie_acceleration", "body_acceleration")
@@ -176,3 +183,9 @@ def test_bad_options_are_refused_by_name(kwargs, message):
     kwargs = {"channels": "bogie_acceleration", "speed": SPEED, **kwargs}
     with pytest.raises(ValueError, match=message):
         railmc.observability(**kwargs)
+
+
+def test_the_default_range_and_the_comb():
+    assert default_range(SPEED * 0.002) == (0.5, 200.0)
+    assert default_range(0.25) == (0.75, 200.0)  # 450 km/h at 2 ms: three scans, above the Nyquist wavelength
+    np.testing.assert_allclose(comb_wavelengths(3.0, 0.9, 10.0), [1.0, 1.2, 1.5, 2.0, 3.0, 6.0])

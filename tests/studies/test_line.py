@@ -264,6 +264,8 @@ def test_line_profile_is_the_serial_segments_stitched(line_store, serial, plan, 
     assert np.isnan(profile).sum() == np.isnan(serial[0]["profile"]).sum() > 0
     assert np.isnan(profile[:int(np.isnan(profile).sum())]).all()
     assert line.attrs["segments_ok"] == line.attrs["segments"] == plan.n_segments
+    # the noise the survey's observability line assumes: the median of the segments' own estimates
+    assert line.attrs["noise_level_estimate"] == np.median([r["noise_level_estimate"] for r in serial])
     np.testing.assert_array_equal(line["actual_profile"].values, truth)
     assert line["speed"].dims == ("x",)
 
