@@ -31,7 +31,7 @@ from ..kernels.normal import phase_matvec, phase_normal_band, phase_rmatvec
 from .response import RecordResponse
 
 __all__ = ["band_matvec", "BandedFactor", "DenseFactor", "SearchProblem", "DenseProblem", "StationaryModel",
-           "SolveInfo"]
+           "WheelModel", "SolveInfo"]
 
 
 def band_matvec(band: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -355,6 +355,136 @@ class StationaryModel:
         """
         n_ch = self.spectra.shape[0]
         e1 = rng.standard_normal((n_samples, n_ch, self.n_data))
+        e2 = rng.standard_normal((n_samples, self.n))
+        rhs = self.adjoint(e1) + math.sqrt(self._weight()) * _upper_banded_t_matvec(self.U, e2)
+        return self.solve(rhs, tolerance=tolerance, full_output=full_output)
+
+
+class WheelModel(StationaryModel):
+    """``G_w^T W^2 G_w + lam Q`` with ``G_w = sum_q H_q P_q``: the per-wheel model of a record at a varying speed.
+
+    Each term q is one wheel (at one tabled speed): ``P_q`` reads the unknowns where the
+    wheel stands at every scan (sparse, the run's own linear reading, weighted by the
+    interpolation between tabled speeds) and ``H_q`` is the Toeplitz matrix of that wheel's
+    kernel (:meth:`~.response.RecordResponse.wheel_terms`). Unlike one stationary kernel, it
+    follows the trailing wheels' fractional offsets and the speed as they change along the
+    record. Applied by FFT; up to ``dense_limit`` unknowns held as a factored matrix, beyond
+    solved by conjugate gradients preconditioned by its own banded part (``columns``), or
+    without it by the circulant matrix of its column at the record's middle.
+
+    Parameters
+    ----------
+    kernels : (n_terms, n_channels, L) array
+        Each term's kernel: output at data row t of an input at scan row i is ``kernel[t + 1 - i]``.
+    reads : list of n_terms sparse (n_steps + 1, n_unknowns) matrices
+    weights, n_unknowns, n_data, Q, dense_limit, row_weight
+        As for :class:`StationaryModel` (``n_data`` = ``n_steps``, data rows from the first unknown's scan).
+    columns : (n_channels, n_unknowns, L) array, optional
+        The model's columns cut to L lags (:meth:`~.response.RecordResponse.wheel_search_table`).
+        Beyond ``dense_limit`` unknowns the banded matrix they make, factored, preconditions
+        the model's own conjugate gradients instead of the circulant, which misses the
+        wheels' changing offsets: the band holds them, the long lags it leaves out are the
+        car's slow modes (at 480 lags, 0.96 s at 2 ms a scan: about 9 iterations to 1e-4 on
+        400 m at 110-150 km/h, against more than 500 with the circulant).
+    """
+
+    def __init__(self, kernels: np.ndarray, reads, weights: np.ndarray, n_unknowns: int, n_data: int, Q: np.ndarray,
+                 dense_limit: int = 0, row_weight=None, columns=None):
+        weights = np.asarray(weights, dtype=float)
+        self.band = None
+        self._band_factor: BandedFactor | None = None
+        if columns is not None and n_unknowns > dense_limit:
+            columns = np.asarray(columns, dtype=float)
+            if row_weight is not None:  # each column's rows weighted as the data are
+                rows = np.arange(columns.shape[1])[:, None] + np.arange(columns.shape[2])[None, :]
+                inside = rows < n_data
+                rw = np.asarray(row_weight, dtype=float)[np.where(inside, rows, 0)]
+                columns = columns * np.where(inside, rw, 0.0)[None]
+            self.band = phase_normal_band(np.ascontiguousarray(columns), np.arange(columns.shape[1], dtype=np.int64),
+                                          np.zeros(columns.shape[1]), weights, int(n_data))
+        self.terms = weights[None, :, None] * np.asarray(kernels, dtype=float)  # (n_terms, n_ch, L)
+        self.reads = [r.tocsr() for r in reads]
+        self.reads_t = [r.T.tocsr() for r in self.reads]
+        self.n_inputs = self.reads[0].shape[0]
+        self.term_size = 1 << int(math.ceil(math.log2(max(self.n_inputs, n_data + 1) + self.terms.shape[-1] + 1)))
+        self.term_spectra = fft.rfft(self.terms, self.term_size, axis=-1)  # (n_terms, n_ch, F)
+        self.n, self.n_data = int(n_unknowns), int(n_data)
+        self.row_weight = None if row_weight is None or np.all(np.asarray(row_weight) == 1.0) else (
+            np.asarray(row_weight, dtype=float))
+        # the circulant's kernel: the model's own column at the middle unknown, from its row on
+        middle = self.n // 2
+        unit = np.zeros(self.n)
+        unit[middle] = 1.0
+        column = self._forward_terms(unit)[:, middle:]
+        super().__init__(column / weights[:, None], weights, n_unknowns, n_data, Q, dense_limit=dense_limit,
+                         row_weight=row_weight)
+
+    def _forward_terms(self, x: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(x)
+        Y = 0.0
+        for spectrum, P in zip(self.term_spectra, self.reads):
+            u = (P @ X.T).T  # (batch, n_inputs)
+            Y = Y + spectrum[None] * fft.rfft(u, self.term_size, axis=-1)[:, None, :]
+        out = fft.irfft(Y, self.term_size, axis=-1)[..., 1:self.n_data + 1]
+        return out[0] if np.ndim(x) == 1 else out
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """``W G_w x``: (n_channels, n_data) for x (n,), or (batch, n_channels, n_data) for x (batch, n)."""
+        out = self._forward_terms(x)
+        return out if self.row_weight is None else out * self.row_weight
+
+    def adjoint(self, y: np.ndarray) -> np.ndarray:
+        """``G_w^T W y`` for y (n_channels, n_data) or (batch, n_channels, n_data)."""
+        single = np.ndim(y) == 2
+        Y = np.asarray(y, dtype=float)[None] if single else np.asarray(y, dtype=float)
+        if self.row_weight is not None:
+            Y = Y * self.row_weight
+        shifted = np.zeros(Y.shape[:-1] + (self.n_data + 1,))
+        shifted[..., 1:] = Y
+        Z = fft.rfft(shifted, self.term_size, axis=-1)  # (batch, n_ch, F)
+        out = np.zeros((Y.shape[0], self.n))
+        for spectrum, Pt in zip(self.term_spectra, self.reads_t):
+            v = fft.irfft(np.sum(np.conj(spectrum)[None] * Z, axis=1), self.term_size, axis=-1)[:, :self.n_inputs]
+            out += (Pt @ v.T).T
+        return out[0] if single else out
+
+    def _circulant_solve(self, r: np.ndarray) -> np.ndarray:
+        if self._band_factor is None:
+            return super()._circulant_solve(r)
+        return self._band_factor.solve(np.atleast_2d(r).T).T
+
+    def set_weight(self, lam: float) -> None:
+        self.lam = float(lam)
+        self.symbol = np.sum(np.abs(self.spectra) ** 2, axis=0) + lam * self.prior_symbol
+        self._dense = None
+        self._band_factor = None
+        if self.n > self.dense_limit and self.band is not None:
+            self._band_factor = BandedFactor(self.band, self.Q, self.lam)
+        if self.n <= self.dense_limit:
+            normal = np.zeros((self.n, self.n))
+            for c in range(self.terms.shape[1]):
+                G = np.zeros((self.n_data, self.n))
+                for kernel, Pt in zip(self.terms[:, c], self.reads_t):
+                    column = np.zeros(self.n_data)
+                    m = min(kernel.size - 1, self.n_data)
+                    column[:m] = kernel[1:m + 1]
+                    row = np.zeros(self.n_inputs)
+                    row[:2] = kernel[1::-1][:2] if kernel.size > 1 else kernel[:1]
+                    T = sla.toeplitz(column, row)  # T[t, i] = kernel[t + 1 - i]
+                    G += (Pt @ T.T).T
+                if self.row_weight is not None:
+                    G *= self.row_weight[:, None]
+                normal += G.T @ G
+            normal += self.lam * _dense_from_band(self.Q)
+            self._dense = sla.cho_factor(normal, lower=False, check_finite=False)
+
+    def posterior_samples(self, n_samples: int, rng: np.random.Generator, tolerance: float = 1e-2,
+                          full_output: bool = False):
+        """Draws from ``N(0, (G_w^T W^2 G_w + lam Q)^-1)`` (n_samples, n): perturb, then solve.
+
+        As :meth:`StationaryModel.posterior_samples`, with the per-wheel model's adjoint.
+        """
+        e1 = rng.standard_normal((n_samples, self.terms.shape[1], self.n_data))
         e2 = rng.standard_normal((n_samples, self.n))
         rhs = self.adjoint(e1) + math.sqrt(self._weight()) * _upper_banded_t_matvec(self.U, e2)
         return self.solve(rhs, tolerance=tolerance, full_output=full_output)

@@ -63,11 +63,11 @@ from ..errors import ConvergenceWarning
 from ..model.irregularity import FRA_CLASSES
 from ..params import LS_SOLVERS, LSParams
 from ..resources import blas_threads_for
-from .approximations import DenseProblem, SearchProblem, StationaryModel, band_matvec
+from .approximations import DenseProblem, SearchProblem, StationaryModel, WheelModel, band_matvec
 from .response import RecordResponse, fra_prior_band, second_difference_band
 
 __all__ = ["LeastSquaresResult", "least_squares", "check_regularisation", "prior_precision", "search_problem",
-           "largest_matrix"]
+           "largest_matrix", "uses_wheel_model"]
 
 
 @dataclass
@@ -102,6 +102,19 @@ def prior_precision(settings: LSParams, n: int, dx: float, anchored: bool, end: 
         return Q, n if (anchored or end == "known") else n - 2
     corner = FRA_CLASSES[4][1]  # the FRA corner wavenumber, the same for every class
     return fra_prior_band(n, anchored, dx, corner, settings.prior_length, end), n
+
+
+#: Lags (scans) of the per-wheel model's band that preconditions its own solve beyond ``LSParams.dense_unknowns``.
+WHEEL_BAND_LAGS = 480
+
+
+def uses_wheel_model(response: RecordResponse) -> bool:
+    """Whether conjugate gradients lean on the per-wheel model (:class:`~.approximations.WheelModel`).
+
+    At a speed that changes along the record (:meth:`RecordResponse.speed_varies`), one step
+    per scan: the stationary model's one kernel misses the trailing wheels' offsets there.
+    """
+    return response.model.sim.substeps == 1 and response.speed_varies()
 
 
 def largest_matrix(n_unknowns: int, solver: str, settings: LSParams) -> int:
@@ -377,16 +390,29 @@ def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.nd
     n, n_data = response.n_unknowns, residual.shape[1]
     weights = _channel_weights(channel_std, assumed_noise)
     passes = _channel_passes(settings, residual.shape[0], assumed_noise)
-    # the weight is searched where the record's kernels are tabled; at a varying speed the record is
-    # not stationary, and the preconditioner's one kernel is the middle's, nearest to most of it
-    table = response.phase_table(settings.kernel_length, settings.kernel_phases, pool_start=search_skip)
-    long_kernels = response.stationary_kernels(pool_start=n // 2 if response.model.layout.varies else 0)
+    per_wheel = uses_wheel_model(response)
+    if per_wheel:
+        # at a varying speed no one kernel fits the record: the per-wheel model follows the wheels
+        tables = response.wheel_tables(max(settings.kernel_length, WHEEL_BAND_LAGS), settings.kernel_phases)
+        columns, lo, w = response.wheel_columns(tables)
+        table = (np.ascontiguousarray(columns[:, :, :settings.kernel_length]), lo, w)
+        wheel_terms = response.wheel_terms(tables)
+    else:
+        # the weight is searched where the record's kernels are tabled; a recording's preconditioner's
+        # one kernel is the middle's
+        table = response.phase_table(settings.kernel_length, settings.kernel_phases, pool_start=search_skip)
+        long_kernels = response.stationary_kernels(pool_start=n // 2 if response.model.layout.varies else 0)
     notes = []
     for done in range(1, passes + 1):
         problem = search_problem(response, residual, weights, settings, anchored, end, table, search_skip)
         lam, search, found = _weight(problem, regularisation, weights, channel_std, settings)
-        stationary = StationaryModel(long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
-                                     row_weight=response.row_weight)
+        stationary: StationaryModel
+        if per_wheel:
+            stationary = WheelModel(*wheel_terms, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
+                                    row_weight=response.row_weight, columns=columns)
+        else:
+            stationary = StationaryModel(long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
+                                         row_weight=response.row_weight)
         stationary.set_weight(lam)
         c = response.rmatvec((weights**2)[:, None] * residual)
         x, iterations, capped = _pcg(response, c, weights, Q, lam, settings, stationary)

@@ -19,9 +19,11 @@ Rows of the data are laid out channel by channel: ``(n_channels, n_data_scans)``
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg as sla
@@ -29,12 +31,26 @@ import scipy.linalg as sla
 from ..model.coupled import VTIModel
 from ..model.vehicle import CHANNELS, RECORDED_DOFS
 
-__all__ = ["RecordResponse", "channel_columns", "second_difference_band", "fra_prior_band", "KERNEL_PHASES"]
+__all__ = ["RecordResponse", "channel_columns", "second_difference_band", "fra_prior_band", "KERNEL_PHASES",
+           "SPEED_STEP", "STEADY_SPEED", "WheelTables"]
 
 #: Phases between two sleepers at which the unit response is tabled (interpolated between).
 KERNEL_PHASES = 16
+#: Speeds (m/s) at most this far apart are tabled for the per-wheel model of a record at a varying speed
+#: (:meth:`RecordResponse.wheel_tables`).
+SPEED_STEP = 3.0
+#: A record whose advance per scan changes by less than this fraction of its mean is at a steady speed.
+STEADY_SPEED = 1e-6
 #: Lags of the stationary kernel at most: by then the response has decayed to 1e-7 of its peak.
 STATIONARY_LAGS = 6000
+
+
+class WheelTables(NamedTuple):
+    """The kernels of :meth:`RecordResponse.wheel_tables`."""
+
+    speeds: np.ndarray  #: (M,) the speeds tabled (m/s), increasing
+    short: np.ndarray  #: (M, 4, n_channels, n_phases, L_short) each wheel's kernel by speed and place
+    long: np.ndarray  #: (4, n_channels, L_long) each wheel's kernel at the middle speed, places averaged
 
 
 def channel_columns(channels) -> np.ndarray:
@@ -214,6 +230,223 @@ class RecordResponse:
         position = phases * n_phases
         lo = np.floor(position).astype(np.int64) % n_phases
         return np.ascontiguousarray(table), lo, position - np.floor(position)
+
+
+    # -- the per-wheel model of a record at a varying speed --
+    def wheel_reads(self):
+        """Where each wheel reads the unknowns at every scan from ``start`` to ``data_last``: the matrices P_j.
+
+        The run gives each wheel the profile linearly between grid points (the kernel's
+        reading, :meth:`RunLayout.wheel_grid_table`): row ``i`` (scan ``start + i``) of
+        ``P_j`` holds the weights of the two unknowns around wheel j's grid point there
+        (none for the known elevations). Returns a list of four sparse
+        ``(n_steps + 1, n_unknowns)`` matrices. One scan per step only (``sim.substeps = 1``).
+        """
+        import scipy.sparse as sparse
+
+        lay = self.model.layout
+        if self.model.sim.substeps != 1:
+            raise ValueError("the per-wheel model reads the wheels at the scans: it needs "
+                             "SimulationParams.substeps = 1")
+        table = lay.wheel_grid_table(1)[self.start:self.data_last + 1]  # (n_steps + 1, 4) grid points
+        rows = np.arange(table.shape[0])
+        out = []
+        for j in range(4):
+            g = table[:, j] - self.first  # in unknowns
+            lo = np.floor(g)
+            frac = g - lo
+            lo = lo.astype(np.int64)
+            r = np.concatenate([rows, rows])
+            c = np.concatenate([lo, lo + 1])
+            w = np.concatenate([1.0 - frac, frac])
+            keep = (c >= 0) & (c < self.n_unknowns) & (w != 0.0)
+            out.append(sparse.csr_matrix((w[keep], (r[keep], c[keep])), shape=(table.shape[0], self.n_unknowns)))
+        return out
+
+    def wheel_kernels(self, length: int, n_phases: int = 4, pool: int = 64, pool_start: int = 0,
+                      speed: float | None = None) -> np.ndarray:
+        """Each wheel's response to a unit elevation under it alone, at one scan, tabled by its place between sleepers.
+
+        The run of the believed model with wheel j alone reading a profile that holds one
+        unit at one scan (the others read level track): the response, lag by lag from that
+        scan, of the recorded channels to the elevation under wheel j there. With linear
+        contact a record's G is ``sum_j H_j P_j`` (:meth:`wheel_reads`), H_j lower
+        triangular and, but for where the wheels stand among the sleepers and for the
+        speed, Toeplitz: its column is this kernel. Wheel j's kernel of phase ``b / n_phases``
+        starts at the scan of the ``pool`` from ``pool_start`` (or from the first datum of
+        full weight) where the wheel's place between sleepers is nearest. All four wheels in
+        one run: wheel j reads its own stretch of the profile grid.
+
+        ``speed`` (m/s): the kernels of the same track and car at that constant speed (the
+        record's layout moved uniformly from its first scan), not at the record's own motion.
+
+        Returns
+        -------
+        (4, n_channels, n_phases, L) array, L = ``length`` or as many lags as the record allows.
+        """
+        lay = self.model.layout
+        offset = min(max(self.table_start, int(pool_start)), max(0, self.n_unknowns - pool))
+        pool = max(1, min(pool, self.n_unknowns - offset))
+        model = self.model
+        if speed is None:
+            room = lay.n_scans - 1 - self.start - offset  # steps the record allows from the pool
+            length = max(1, min(length, room - pool + 1))
+        else:
+            model = self._constant_speed_model(float(speed), offset + pool + length + 2)
+            lay = model.layout
+        s0 = self.first + offset + np.arange(pool)  # candidate scans of the impulse (>= start + 1)
+        lead = lay.scan_x[s0] + lay.lead_in
+        centres = np.arange(n_phases) / n_phases
+        n_steps = int(s0[-1] - self.start) - 1 + length
+        stretch = n_steps + 2  # each wheel's stretch of the grid
+        chosen = np.empty((4, n_phases), dtype=np.int64)
+        for j, off in enumerate(lay.wheel_offsets):
+            phase = np.mod((lead - off) / lay.element_length, 1.0)
+            gap = np.abs(phase[:, None] - centres[None, :])
+            chosen[j] = s0[np.argmin(np.minimum(gap, 1.0 - gap), axis=0)]
+        grid = np.zeros((4 * n_phases, 4 * stretch))
+        for j in range(4):
+            for b in range(n_phases):
+                grid[j * n_phases + b, j * stretch + chosen[j, b] - self.start] = 1.0
+        acc = model.isolated_wheel_response(grid, self.start, n_steps, stretch)
+        out = np.empty((4, len(self.columns), n_phases, length))
+        for j in range(4):
+            for b in range(n_phases):
+                a0 = chosen[j, b] - self.start - 1  # acc[i] is scan start + 1 + i
+                out[j, :, b] = acc[j * n_phases + b, a0:a0 + length][:, self.columns].T
+        return out
+
+    def speed_varies(self) -> bool:
+        """Whether the leading wheel's advance per scan changes along the record (by more than :data:`STEADY_SPEED`)."""
+        lay = self.model.layout
+        if not lay.varies:
+            return False
+        advance = np.diff(lay.scan_x[self.start:self.data_last + 1])
+        return bool(advance.size > 1 and np.ptp(advance) > STEADY_SPEED * float(np.mean(advance)))
+
+    def scan_speeds(self) -> np.ndarray:
+        """The leading wheel's speed (m/s) at every scan from ``start`` to ``data_last`` (central differences)."""
+        lay, dt = self.model.layout, self.model.sim.dt
+        x = lay.scan_x[self.start:self.data_last + 1]
+        return np.gradient(x, dt) if x.size > 1 else np.full(x.size, self.model.sim.speed)
+
+    def wheel_tables(self, short_length: int, n_phases: int, long_length: int = STATIONARY_LAGS,
+                     speed_step: float = SPEED_STEP, long_phases: int = 4) -> WheelTables:
+        """The per-wheel kernels a record at a varying speed is modelled by (:meth:`wheel_kernels`).
+
+        At speeds ``speed_step`` m/s apart at most over the record's range (at least two, its
+        lowest and highest), ``short_length`` lags at ``n_phases`` places between sleepers,
+        where the response depends on the speed (the wheel on a rail still ringing from the
+        elevation: at 10-100 lags, 20 % of the kernel's norm changes between 110 and 150 km/h);
+        and at the middle of the range, ``long_length`` lags averaged over ``long_phases``
+        places, the car's slow modes, the same at every speed (1e-4 beyond 300 lags).
+        Lags past the record's end are left out (they never count).
+        """
+        long_length = max(1, min(int(long_length), self.n_steps + 1))
+        short_length = max(1, min(int(short_length), long_length))
+        v = self.scan_speeds()
+        lo, hi = float(v.min()), float(v.max())
+        n_speeds = max(2, int(math.ceil((hi - lo) / speed_step)) + 1)
+        speeds = np.linspace(lo, hi, n_speeds)
+        short = np.stack([self.wheel_kernels(short_length, n_phases, speed=s) for s in speeds])
+        middle = self.wheel_kernels(long_length, long_phases, speed=0.5 * (lo + hi)).mean(axis=2)
+        return WheelTables(speeds, short, middle)
+
+    def wheel_terms(self, tables: WheelTables, phases: bool = False) -> tuple[np.ndarray, list]:
+        """The per-wheel model of G at the record's own speeds: ``G ~ sum_q H_q P_q``.
+
+        Each term q is one wheel at one of the speeds tabled (and with ``phases`` one of its
+        places between sleepers): its kernel is the table's (without ``phases`` averaged
+        over the places, and continued by the long kernel past the short one's lags), and
+        its read ``P_q`` is the wheel's :meth:`wheel_reads` weighted, scan by scan, by the
+        linear interpolation between the tabled speeds at the scan's speed (and between the
+        tabled places at the wheel's place there, periodic). Its output at data row t is
+        ``sum_i kernel[t + 1 - i] (P_q x)[i]``.
+
+        Returns
+        -------
+        kernels : (n_terms, n_channels, L) array
+        reads : list of n_terms sparse (n_steps + 1, n_unknowns) matrices
+        """
+        import scipy.sparse as sparse
+
+        speeds, short, long = tables
+        n_phases, n_short = short.shape[3], short.shape[4]
+        by_speed = self._interpolation(self.scan_speeds(), speeds, periodic=False)
+        reads = self.wheel_reads()
+        lay = self.model.layout
+        x = lay.scan_x[self.start:self.data_last + 1] + lay.lead_in
+        kernels, out = [], []
+        for m in range(speeds.size):
+            for j in range(4):
+                base = sparse.diags(by_speed[m]) @ reads[j]
+                if not phases:
+                    kernel = long[j].copy()
+                    kernel[:, :n_short] = short[m, j].mean(axis=1)
+                    kernels.append(kernel)
+                    out.append(base.tocsr())
+                    continue
+                phase = np.mod((x - lay.wheel_offsets[j]) / lay.element_length, 1.0) * n_phases
+                by_phase = self._interpolation(phase, np.arange(n_phases + 1.0), periodic=True)
+                for b in range(n_phases):
+                    kernels.append(short[m, j, :, b])
+                    out.append((sparse.diags(by_phase[b]) @ base).tocsr())
+        return np.ascontiguousarray(np.stack(kernels)), out
+
+    @staticmethod
+    def _interpolation(values: np.ndarray, nodes: np.ndarray, periodic: bool) -> np.ndarray:
+        """Weights (n_nodes, n_values) of linear interpolation at ``values`` between ``nodes`` (periodic: the last
+        node is the first again)."""
+        n_out = nodes.size - 1 if periodic else nodes.size
+        position = np.clip(np.interp(values, nodes, np.arange(nodes.size, dtype=float)), 0, nodes.size - 1)
+        lo = np.minimum(np.floor(position).astype(np.int64), nodes.size - 2)
+        w = position - lo
+        out = np.zeros((n_out, values.size))
+        cols = np.arange(values.size)
+        np.add.at(out, (lo % n_out, cols), 1.0 - w)
+        np.add.at(out, ((lo + 1) % n_out, cols), w)
+        return out
+
+    def wheel_columns(self, tables: WheelTables):
+        """The per-wheel model's columns cut to the short table's lags from each unknown's scan, as a phase table.
+
+        ``(columns (n_channels, N, L), arange(N), zeros(N))``: the form of
+        :meth:`phase_table` with one "phase" per unknown, for
+        :func:`railmc.kernels.normal.phase_normal_band` and the weight's search problem.
+        """
+        from ..kernels.normal import term_columns
+
+        kernels, reads = self.wheel_terms(tables, phases=True)
+        rows, cols, terms, weights = [], [], [], []
+        for q, P in enumerate(reads):
+            coo = P.tocoo()
+            rows.append(coo.row)
+            cols.append(coo.col)
+            terms.append(np.full(coo.nnz, q, dtype=np.int64))
+            weights.append(coo.data)
+        columns = term_columns(kernels, np.concatenate(terms), np.concatenate(rows).astype(np.int64),
+                               np.concatenate(cols).astype(np.int64), np.concatenate(weights), self.n_unknowns,
+                               int(kernels.shape[-1]))
+        n = self.n_unknowns
+        return columns, np.arange(n, dtype=np.int64), np.zeros(n)
+
+    def _constant_speed_model(self, speed: float, n_steps: int) -> VTIModel:
+        """The believed model on the record's track, moving at ``speed`` (m/s) from its first scan for ``n_steps``."""
+        model = self.model
+        lay = model.layout
+        dx = speed * model.sim.dt
+        n_scans = self.start + n_steps + 1
+        room = (lay.n_full_elements * lay.element_length - lay.lead_in - lay.first_x) / dx
+        if n_scans > room:  # the record's track is too short: make it longer at its far end
+            extra = int(math.ceil((n_scans - room) * dx / lay.element_length)) + 1
+            lay = dataclasses.replace(lay, n_full_elements=lay.n_full_elements + extra,
+                                      profile_length=lay.profile_length + extra * lay.element_length)
+            if not lay.windowed:
+                lay = dataclasses.replace(lay, n_elements=lay.n_full_elements,
+                                          window_ahead=float(lay.n_full_elements * lay.element_length))
+        lay = dataclasses.replace(lay, dx=dx, n_scans=int(n_scans), lead_x=None, grid=None)
+        lay._check_fits()
+        return VTIModel(lay, model.vehicle, model.track, model.contact, model.sim)
 
 
 def _difference_gram(n: int, weights, anchored: bool, anchored_end: bool = False) -> np.ndarray:

@@ -12,7 +12,7 @@ import numpy as np
 
 from .decorators import kernel
 
-__all__ = ["phase_normal_band", "phase_rmatvec", "phase_matvec"]
+__all__ = ["phase_normal_band", "phase_rmatvec", "phase_matvec", "term_columns"]
 
 
 @kernel
@@ -90,4 +90,26 @@ def phase_matvec(table, phase_lo, phase_w, x, n_data):
             xk = x[k]
             for j in range(min(L, n_data - k)):
                 out[c, k + j] += g[j] * xk
+    return out
+
+
+@kernel
+def term_columns(kernels, term, row, col, weight, n, length):
+    """Columns of ``sum_q H_q P_q`` cut to ``length`` lags from each column's own row: (n_channels, n, length).
+
+    ``P_q`` given by its entries (``term``, ``row``, ``col``, ``weight``); ``H_q`` Toeplitz with
+    ``H_q[t, i] = kernels[q, c, t + 1 - i]``. Entry ``[c, k, l]`` is row ``k + l`` of column k.
+    """
+    n_terms, n_ch, lk = kernels.shape
+    out = np.zeros((n_ch, n, length))
+    for e in range(term.shape[0]):
+        q, i, k, w = term[e], row[e], col[e], weight[e]
+        for ell in range(length):
+            lag = k + ell + 1 - i
+            if lag < 0:
+                continue
+            if lag >= lk:
+                break
+            for c in range(n_ch):
+                out[c, k, ell] += w * kernels[q, c, lag]
     return out

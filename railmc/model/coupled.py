@@ -239,6 +239,32 @@ class VTIModel:
                           n_steps, grid_offset, homogeneous=True)
         return acc
 
+    def isolated_wheel_response(self, elevations, start_scan: int, n_steps: int, stretch: int) -> np.ndarray:
+        """:meth:`linear_response` with each wheel reading a stretch of the grid of its own.
+
+        At scan ``s`` wheel j reads grid point ``start_scan + j * stretch + (s - start_scan)``
+        (column 0 of ``elevations`` is grid point ``start_scan``), wherever it stands on the
+        track: an elevation in wheel j's stretch is met by wheel j alone, at the scan its
+        column says, while the track and the car move as the layout has them. Linear
+        contact, one step per scan (``sim.substeps = 1``). Returns (n_cand, n_steps, 6).
+        """
+        self._refuse_nonlinear("isolated_wheel_response")
+        if self.sim.substeps != 1:
+            raise ValueError("isolated_wheel_response reads the wheels at the scans: it needs substeps = 1")
+        elevations = np.ascontiguousarray(np.atleast_2d(elevations), dtype=np.float64)
+        if elevations.shape[1] < 4 * stretch or stretch < n_steps + 2:
+            raise ValueError(f"elevations must hold four stretches of at least {n_steps + 2} grid points")
+        self._check_run(elevations.shape[1], start_scan, n_steps, start_scan)
+        inputs = self._homogeneous_inputs
+        edges = np.arange(self.layout.n_scans, dtype=np.float64) - start_scan
+        table = start_scan + edges[:, None] + float(stretch) * np.arange(4.0)[None, :]
+        motion = inputs.motion._replace(wheel_grid=np.ascontiguousarray(table))
+        nc = elevations.shape[0]
+        U = np.zeros((nc, self.n_dof))
+        acc, _ = vti_run(U, np.zeros_like(U), np.zeros_like(U), np.zeros((nc, 4)), elevations, int(start_scan),
+                         int(start_scan), int(n_steps), motion, *inputs[1:])
+        return acc
+
     def adjoint_response(self, weights, start_scan: int, n_steps: int, grid_offset: int, n_grid: int) -> np.ndarray:
         """``G^T y``: the transpose of :meth:`linear_response` (see :func:`railmc.kernels.vti_adjoint`).
 

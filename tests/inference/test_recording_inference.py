@@ -170,10 +170,11 @@ def test_a_varying_speed_recording_infers_as_well_as_a_constant_speed_one(varyin
     for name, v, c in zip(("total", "D1", "D2"), measured["varying"], measured["constant"]):
         assert v < 1.5 * c, (name, v, c)
     assert measured["varying"][1] < 7e-4  # D1 below 0.7 mm (13 % of the truth's 5.5 mm)
-    # 7.5-25 m, the well observed part of D1: 0.086-0.101 mm (1.22-1.31x the constant speed's, which is
-    # mostly the weight: the varying record's search picks one about 7x the constant one's, and with the
-    # constant run's weight the ratio is 1.06). Bound 0.15 mm; data read one step late give 0.19 mm.
+    # 7.5-25 m, the well observed part of D1: 0.081 mm at seed 1, 1.03x the constant speed's (1.22-1.31x over
+    # seeds 7, 1, 2 when one stationary kernel stood for the record: its search picked a weight about 7x the
+    # constant one's). Bound 0.15 mm and 1.15x; data read one step late give 0.19 mm.
     assert measured["varying"][3] < 1.5e-4, measured
+    assert measured["varying"][3] < 1.15 * measured["constant"][3], measured
 
 
 @pytest.fixture(scope="module")
