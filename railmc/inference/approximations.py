@@ -26,7 +26,7 @@ import numpy as np
 import scipy.fft as fft
 import scipy.linalg as sla
 
-from ..kernels.banded import banded_inverse_band
+from ..kernels.banded import band_cholesky_solve, banded_inverse_band
 from ..kernels.normal import phase_matvec, phase_normal_band, phase_rmatvec
 from .response import RecordResponse
 
@@ -451,7 +451,13 @@ class WheelModel(StationaryModel):
     def _circulant_solve(self, r: np.ndarray) -> np.ndarray:
         if self._band_factor is None:
             return super()._circulant_solve(r)
-        return self._band_factor.solve(np.atleast_2d(r).T).T
+        r = np.atleast_2d(r)
+        if r.shape[0] == 1:
+            return self._band_factor.solve(r.T).T
+        # many right sides (the posterior samples): the kernel's loop over them beats LAPACK's one by one
+        x = np.ascontiguousarray(r.T)
+        band_cholesky_solve(self._band_factor.U, 1.0 / self._band_factor.U[-1], x)
+        return x.T
 
     def set_weight(self, lam: float) -> None:
         self.lam = float(lam)

@@ -37,8 +37,10 @@ __all__ = ["RecordResponse", "channel_columns", "second_difference_band", "fra_p
 #: Phases between two sleepers at which the unit response is tabled (interpolated between).
 KERNEL_PHASES = 16
 #: Speeds (m/s) at most this far apart are tabled for the per-wheel model of a record at a varying speed
-#: (:meth:`RecordResponse.wheel_tables`).
-SPEED_STEP = 3.0
+#: (:meth:`RecordResponse.wheel_tables`): 110-150 km/h in two. Measured on 600 m at 110-150 km/h, 5 m/s
+#: (four speeds) saved one of three iterations and cost 40 % more time; on 80 m at 110-150 km/h the ML
+#: weight moved by 0.1 % from 12 to 5 m/s, by 4 % to 2 m/s.
+SPEED_STEP = 12.0
 #: A record whose advance per scan changes by less than this fraction of its mean is at a steady speed.
 STEADY_SPEED = 1e-6
 #: Lags of the stationary kernel at most: by then the response has decayed to 1e-7 of its peak.
@@ -331,7 +333,7 @@ class RecordResponse:
         return np.gradient(x, dt) if x.size > 1 else np.full(x.size, self.model.sim.speed)
 
     def wheel_tables(self, short_length: int, n_phases: int, long_length: int = STATIONARY_LAGS,
-                     speed_step: float = SPEED_STEP, long_phases: int = 4) -> WheelTables:
+                     speed_step: float = SPEED_STEP, long_phases: int = 1) -> WheelTables:
         """The per-wheel kernels a record at a varying speed is modelled by (:meth:`wheel_kernels`).
 
         At speeds ``speed_step`` m/s apart at most over the record's range (at least two, its
