@@ -455,9 +455,10 @@ class LSParams(_Params):
                                 integer=True, low=1)
     tolerance: float = _param(1e-11, "-", "conjugate gradients stop at this residual, relative to the right side",
                               **_POS)
-    varying_tolerance: float = _param(1e-5, "-", "the same at a varying speed (a recording): no one stationary model "
-                                      "fits the record, conjugate gradients converge slowly, and 1e-5 leaves the "
-                                      "estimate within 0.01 mm of 1e-7's", **_POS)
+    varying_tolerance: float = _param(1e-5, "-", "the same for a recording: 1e-5 leaves the estimate within 0.01 mm "
+                                      "of 1e-7's (set when one stationary model stood for a record at a varying "
+                                      "speed; with the per-wheel model 1e-11 takes 7 iterations on 200 m at "
+                                      "110-150 km/h)", **_POS)
     inner_tolerance: float = _param(1e-4, "-", "relative residual of the preconditioner's own solve", **_POS)
     posterior_samples: int = _param(128, "-", "draws whose spread gives the posterior standard deviations",
                                     integer=True, low=2)

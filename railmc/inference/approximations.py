@@ -14,6 +14,10 @@ factor; two approximations of ``G^T W^2 G`` stand in for it where an exact one i
   the same wherever an elevation lies) and the short to about 2e-4. Solved by conjugate
   gradients preconditioned by its circulant twin (no simulation at all), it preconditions
   the exact solve and draws the samples whose spread gives the posterior variances.
+- :class:`WheelModel`: at a varying speed, in the stationary model's place, the sum over the
+  wheels of each one's response at the record's own speeds to the elevations where it
+  stands at every scan (within 1 % of the exact response where one kernel misses 80 %),
+  solved through its own band.
 
 :class:`DenseProblem` holds the exact matrix of a short record (the oracle).
 """

@@ -28,7 +28,13 @@ How it is solved (``solver``):
   ``(G^T W^2 G + lam Q) x = G^T W^2 (b - a0)``, ``G x`` and ``G^T y`` by a forward and an
   adjoint (transposed) run each, exact and linear in the record's length; preconditioned by
   a solve of the :class:`~.approximations.StationaryModel`, which needs no simulation, so
-  that about six iterations converge whatever the length. Why this way: a dense G is N^2
+  that about six iterations converge whatever the length. At a speed that changes along
+  the record (:func:`uses_wheel_model`) one kernel no longer fits it (the trailing wheels'
+  offsets in scans and the response change with the speed: 30-200 iterations, and a weight
+  up to 100 times the dense oracle's), and the :class:`~.approximations.WheelModel` of
+  each wheel's response at the record's speeds takes the stationary model's place in the
+  preconditioner, the samples and the weight's search: 2-3 iterations on 200-600 m at
+  110-150 km/h, 7 to a relative residual of 1e-11. Why this way: a dense G is N^2
   in memory and N^3 to factor; overlapping blocks change the answer (each fixes what came
   before it, and the long waves depend on far data); a Kalman smoother of the state-space
   form carries the whole track window's state, cubic in its size at every scan.
@@ -40,9 +46,10 @@ noise variance profiled out, ``"gcv"`` minimises generalised cross-validation,
 of the noise variance, to ``n - tr(H)``, what a fit of ``tr(H)`` degrees of freedom leaves:
 the plain ``n`` over-smooths a square system by decades); or a number. With ``"cg"`` the
 criteria are evaluated on the :class:`~.approximations.SearchProblem` of the first
-``search_unknowns`` unknowns. The posterior standard deviations: exact with ``"dense"``;
-with ``"cg"`` the spread of ``posterior_samples`` draws from the stationary model's
-posterior (its error is that of the sample, about 1 / sqrt(2 n) relative).
+``search_unknowns`` unknowns (at a varying speed, of the per-wheel model's columns). The
+posterior standard deviations: exact with ``"dense"``; with ``"cg"`` the spread of
+``posterior_samples`` draws from the stationary (or per-wheel) model's posterior (its error
+is that of the sample, about 1 / sqrt(2 n) relative).
 
 No stage stops short silently: conjugate gradients at ``max_iterations``, the stationary
 model's solves (the preconditioner's and the samples') at their cap, a weight search whose

@@ -14,6 +14,12 @@ whose unknowns are the elevations at scans ``first .. last`` and whose data are 
   bays, so the system repeats with them); the basis of the banded approximation of
   ``G^T G`` (:func:`railmc.kernels.normal.phase_normal_band`) that preconditions the exact
   solve and approximates the determinant, the trace and the inverse it would cost N^3 to get.
+- at a varying speed, where the trailing wheels' offsets in scans and the response itself
+  change along the record and no one table fits it, the per-wheel model ``G ~ sum_j H_j P_j``:
+  ``wheel_reads()`` (where each wheel reads the unknowns at every scan, exactly as the run
+  does), ``wheel_tables()`` (each wheel's response to an elevation under it alone, by speed
+  and place between sleepers), ``wheel_terms()`` and ``wheel_columns()`` (the model's terms
+  and its columns cut short, for :class:`~.approximations.WheelModel` and the weight's search).
 
 Rows of the data are laid out channel by channel: ``(n_channels, n_data_scans)``.
 """
