@@ -1,9 +1,9 @@
 """A whole line surveyed on Dask: a recording inferred in segments on 1 and on 2 workers, at three speeds.
 
 Run: ``python benchmarks/line.py [--repeat 1] [--length 10000] [--speed constant varying odometer]
-[--workers 1 2]``, or ``python benchmarks/line.py --quick`` (0.8 km on 2 workers: 12 min on 2 cores busy
-with other jobs, nearly all of it the varying speeds' segments, whose conjugate gradients run 100-200
-iterations against the constant speed's 2).
+[--workers 1 2]``, or ``python benchmarks/line.py --quick`` (0.8 km on 2 workers: 1 min 52 s on 2 cores,
+the segments' conjugate gradients 2 iterations at each speed; 12 min with 100-200 iterations at the
+varying speeds when one stationary model stood for their records).
 A FRA class-4 line is simulated with 3 % noise, written as a recording and read back, at
 each speed asked for:
 
