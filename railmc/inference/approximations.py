@@ -388,8 +388,9 @@ class WheelModel(StationaryModel):
         Beyond ``dense_limit`` unknowns the banded matrix they make, factored, preconditions
         the model's own conjugate gradients instead of the circulant, which misses the
         wheels' changing offsets: the band holds them, the long lags it leaves out are the
-        car's slow modes (at 480 lags, 0.96 s at 2 ms a scan: about 9 iterations to 1e-4 on
-        400 m at 110-150 km/h, against more than 500 with the circulant).
+        car's slow modes (at 360 lags, 0.72 s at 2 ms a scan: 27 iterations to 1e-4 on 400 m
+        at 110-150 km/h, 19 at 480 lags; on 100 m the circulant left a relative residual of
+        0.11 after 500).
     """
 
     def __init__(self, kernels: np.ndarray, reads, weights: np.ndarray, n_unknowns: int, n_data: int, Q: np.ndarray,

@@ -74,7 +74,7 @@ from .approximations import DenseProblem, SearchProblem, StationaryModel, WheelM
 from .response import RecordResponse, fra_prior_band, second_difference_band
 
 __all__ = ["LeastSquaresResult", "least_squares", "check_regularisation", "prior_precision", "search_problem",
-           "largest_matrix", "uses_wheel_model"]
+           "largest_matrix", "uses_wheel_model", "WHEEL_BAND_LAGS"]
 
 
 @dataclass
@@ -111,8 +111,9 @@ def prior_precision(settings: LSParams, n: int, dx: float, anchored: bool, end: 
     return fra_prior_band(n, anchored, dx, corner, settings.prior_length, end), n
 
 
-#: Lags (scans) of the per-wheel model's band that preconditions its own solve beyond ``LSParams.dense_unknowns``.
-WHEEL_BAND_LAGS = 480
+#: Lags (scans) of the per-wheel model's band that preconditions its own solve beyond ``LSParams.dense_unknowns``:
+#: 600 m at 110-150 km/h solved in 6.3 s with 360, 7.0 s with 300, 8.3 s with 480 (3 iterations each).
+WHEEL_BAND_LAGS = 360
 
 
 def uses_wheel_model(response: RecordResponse) -> bool:

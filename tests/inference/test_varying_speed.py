@@ -12,7 +12,7 @@ import pytest
 import railmc
 from railmc.inference import InferenceProblem
 from railmc.inference.approximations import StationaryModel, WheelModel
-from railmc.inference.least_squares import least_squares, prior_precision, uses_wheel_model
+from railmc.inference.least_squares import WHEEL_BAND_LAGS, least_squares, prior_precision, uses_wheel_model
 from railmc.inference.recording_problem import recording_problem
 from railmc.params import LSParams, SimulationParams, SpeedProfile
 
@@ -72,7 +72,7 @@ def test_the_ml_weight_lands_within_a_decade_of_the_dense_oracles(varying, dense
 def per_wheel_model(response):
     n = response.n_unknowns
     Q, _ = prior_precision(LSParams(), n, response.model.layout.dx, False, "open")
-    tables = response.wheel_tables(480, 7)
+    tables = response.wheel_tables(WHEEL_BAND_LAGS, 7)
     return WheelModel(*response.wheel_terms(tables), np.ones(1), n, response.n_steps, Q,
                       row_weight=response.row_weight), Q
 
