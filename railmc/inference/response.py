@@ -452,8 +452,7 @@ class RecordResponse:
             if not lay.windowed:
                 lay = dataclasses.replace(lay, n_elements=lay.n_full_elements,
                                           window_ahead=float(lay.n_full_elements * lay.element_length))
-        lay = dataclasses.replace(lay, dx=dx, n_scans=int(n_scans), lead_x=None, grid=None)
-        lay._check_fits()
+        lay = dataclasses.replace(lay, dx=dx, lead_x=None, grid=None).with_grid(lay.first_x, int(n_scans))
         return VTIModel(lay, model.vehicle, model.track, model.contact, model.sim)
 
 
