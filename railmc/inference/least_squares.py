@@ -28,7 +28,13 @@ How it is solved (``solver``):
   ``(G^T W^2 G + lam Q) x = G^T W^2 (b - a0)``, ``G x`` and ``G^T y`` by a forward and an
   adjoint (transposed) run each, exact and linear in the record's length; preconditioned by
   a solve of the :class:`~.approximations.StationaryModel`, which needs no simulation, so
-  that about six iterations converge whatever the length. Why this way: a dense G is N^2
+  that about six iterations converge whatever the length. At a speed that changes along
+  the record (:func:`uses_wheel_model`) one kernel no longer fits it (the trailing wheels'
+  offsets in scans and the response change with the speed: 30-200 iterations, and a weight
+  up to 100 times the dense oracle's), and the :class:`~.approximations.WheelModel` of
+  each wheel's response at the record's speeds takes the stationary model's place in the
+  preconditioner, the samples and the weight's search: 2-3 iterations on 200-600 m at
+  110-150 km/h, 7 to a relative residual of 1e-11. Why this way: a dense G is N^2
   in memory and N^3 to factor; overlapping blocks change the answer (each fixes what came
   before it, and the long waves depend on far data); a Kalman smoother of the state-space
   form carries the whole track window's state, cubic in its size at every scan.
@@ -40,9 +46,10 @@ noise variance profiled out, ``"gcv"`` minimises generalised cross-validation,
 of the noise variance, to ``n - tr(H)``, what a fit of ``tr(H)`` degrees of freedom leaves:
 the plain ``n`` over-smooths a square system by decades); or a number. With ``"cg"`` the
 criteria are evaluated on the :class:`~.approximations.SearchProblem` of the first
-``search_unknowns`` unknowns. The posterior standard deviations: exact with ``"dense"``;
-with ``"cg"`` the spread of ``posterior_samples`` draws from the stationary model's
-posterior (its error is that of the sample, about 1 / sqrt(2 n) relative).
+``search_unknowns`` unknowns (at a varying speed, of the per-wheel model's columns). The
+posterior standard deviations: exact with ``"dense"``; with ``"cg"`` the spread of
+``posterior_samples`` draws from the stationary (or per-wheel) model's posterior (its error
+is that of the sample, about 1 / sqrt(2 n) relative).
 
 No stage stops short silently: conjugate gradients at ``max_iterations``, the stationary
 model's solves (the preconditioner's and the samples') at their cap, a weight search whose
@@ -63,11 +70,11 @@ from ..errors import ConvergenceWarning
 from ..model.irregularity import FRA_CLASSES
 from ..params import LS_SOLVERS, LSParams
 from ..resources import blas_threads_for
-from .approximations import DenseProblem, SearchProblem, StationaryModel, band_matvec
+from .approximations import DenseProblem, SearchProblem, StationaryModel, WheelModel, band_matvec
 from .response import RecordResponse, fra_prior_band, second_difference_band
 
 __all__ = ["LeastSquaresResult", "least_squares", "check_regularisation", "prior_precision", "search_problem",
-           "largest_matrix"]
+           "largest_matrix", "uses_wheel_model", "WHEEL_BAND_LAGS"]
 
 
 @dataclass
@@ -102,6 +109,20 @@ def prior_precision(settings: LSParams, n: int, dx: float, anchored: bool, end: 
         return Q, n if (anchored or end == "known") else n - 2
     corner = FRA_CLASSES[4][1]  # the FRA corner wavenumber, the same for every class
     return fra_prior_band(n, anchored, dx, corner, settings.prior_length, end), n
+
+
+#: Lags (scans) of the per-wheel model's band that preconditions its own solve beyond ``LSParams.dense_unknowns``:
+#: 600 m at 110-150 km/h solved in 6.3 s with 360, 7.0 s with 300, 8.3 s with 480 (3 iterations each).
+WHEEL_BAND_LAGS = 360
+
+
+def uses_wheel_model(response: RecordResponse) -> bool:
+    """Whether conjugate gradients lean on the per-wheel model (:class:`~.approximations.WheelModel`).
+
+    At a speed that changes along the record (:meth:`RecordResponse.speed_varies`), one step
+    per scan: the stationary model's one kernel misses the trailing wheels' offsets there.
+    """
+    return response.model.sim.substeps == 1 and response.speed_varies()
 
 
 def largest_matrix(n_unknowns: int, solver: str, settings: LSParams) -> int:
@@ -377,16 +398,29 @@ def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.nd
     n, n_data = response.n_unknowns, residual.shape[1]
     weights = _channel_weights(channel_std, assumed_noise)
     passes = _channel_passes(settings, residual.shape[0], assumed_noise)
-    # the weight is searched where the record's kernels are tabled; at a varying speed the record is
-    # not stationary, and the preconditioner's one kernel is the middle's, nearest to most of it
-    table = response.phase_table(settings.kernel_length, settings.kernel_phases, pool_start=search_skip)
-    long_kernels = response.stationary_kernels(pool_start=n // 2 if response.model.layout.varies else 0)
+    per_wheel = uses_wheel_model(response)
+    if per_wheel:
+        # at a varying speed no one kernel fits the record: the per-wheel model follows the wheels
+        tables = response.wheel_tables(max(settings.kernel_length, WHEEL_BAND_LAGS), settings.kernel_phases)
+        columns, lo, w = response.wheel_columns(tables)
+        table = (np.ascontiguousarray(columns[:, :, :settings.kernel_length]), lo, w)
+        wheel_terms = response.wheel_terms(tables)
+    else:
+        # the weight is searched where the record's kernels are tabled; a recording's preconditioner's
+        # one kernel is the middle's
+        table = response.phase_table(settings.kernel_length, settings.kernel_phases, pool_start=search_skip)
+        long_kernels = response.stationary_kernels(pool_start=n // 2 if response.model.layout.varies else 0)
     notes = []
     for done in range(1, passes + 1):
         problem = search_problem(response, residual, weights, settings, anchored, end, table, search_skip)
         lam, search, found = _weight(problem, regularisation, weights, channel_std, settings)
-        stationary = StationaryModel(long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
-                                     row_weight=response.row_weight)
+        stationary: StationaryModel
+        if per_wheel:
+            stationary = WheelModel(*wheel_terms, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
+                                    row_weight=response.row_weight, columns=columns)
+        else:
+            stationary = StationaryModel(long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
+                                         row_weight=response.row_weight)
         stationary.set_weight(lam)
         c = response.rmatvec((weights**2)[:, None] * residual)
         x, iterations, capped = _pcg(response, c, weights, Q, lam, settings, stationary)
