@@ -11,6 +11,7 @@ inferred there equalled the workers' bit for bit (tests/studies/test_line.py).
 import logging
 import os
 import sys
+import warnings
 from pathlib import Path
 
 # before numpy loads its BLAS (read when the library loads), and for the processes the tests start
@@ -40,6 +41,26 @@ SMALL = {"name": "small", "seed": 5, "profile": {"length": 10.0, "seed": 2},
 FAILING = {"name": "failing", "seed": 3, "properties": ["Lv", "kpw"], "profile": {"length": 6.0},
            "simulation": {"lead_in": 20.0}, "levels": {"0.0": 1, "0.1": 4}}
 TINY = {"name": "tiny", "seed": 11, "profile": {"length": 10.0, "seed": 2}, "levels": {"0.0": 3, "0.1": 5}}
+
+
+def pytest_configure(config):
+    """Compile every kernel once, in the process that starts the test processes, before they start.
+
+    The kernels are cached on disk (railmc.kernels.decorators); on a fresh clone each test
+    process and each worker of their clusters would otherwise compile the same kernels at the
+    same time, each paying some 20 s of CPU, then load what one of them wrote. Here one process
+    compiles them (a tiny simulation and a least-squares inference reach every kernel) and
+    every later process loads them. An xdist test process (``workerinput``) does nothing.
+    """
+    if hasattr(config, "workerinput"):
+        return
+    from railmc import fra_profile, infer, simulate
+    from railmc.studies.cluster import warm_up
+
+    warm_up()
+    with warnings.catch_warnings():  # 3 m: its weight search may end at its grid's edge
+        warnings.simplefilter("ignore")
+        infer(simulate(fra_profile(3.0, seed=1)), method="least_squares")
 
 
 @pytest.fixture(scope="session")
