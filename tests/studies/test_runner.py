@@ -36,11 +36,15 @@ def tiny_study(tiny_spec):
     return study_from_dict(tiny_spec)
 
 
+@pytest.mark.slow
 def test_one_and_two_workers_agree(tiny_study, tiny_store, tmp_path):
-    for workers in (1, 2):
-        run = run_study(tiny_study, workers=workers, out=tmp_path / f"w{workers}.zarr")
-        assert run.ok and len(run.ran) == 8
-        assert_same_results(open_results(tiny_store), open_results(tmp_path / f"w{workers}.zarr"))
+    """The study on a local cluster of one worker of its own; tiny_store ran on the session's two workers.
+
+    In CI, test_kill_and_resume compares the cases its run stored on a local cluster of one worker with tiny_store.
+    """
+    run = run_study(tiny_study, workers=1, out=tmp_path / "w1.zarr")
+    assert run.ok and len(run.ran) == 8
+    assert_same_results(open_results(tiny_store), open_results(tmp_path / "w1.zarr"))
 
 
 def test_store_layout(tiny_store, tiny_study):
@@ -168,6 +172,8 @@ def run_in_subprocess(study_file, out, *extra):
 
 
 def test_kill_and_resume(tiny_study, tiny_store, tmp_path, study_toml, tiny_spec, dask_client):
+    """Killed on one worker of its own local cluster, resumed on the session's two: the same results as tiny_store
+    (so one and two workers agree too)."""
     out = tmp_path / "killed.zarr"
     with run_in_subprocess(study_toml(tiny_spec), out) as proc:
         ok_before = kill_once_ok(proc, open_results, out, 2)
@@ -311,7 +317,18 @@ def free_port():
         return s.getsockname()[1]
 
 
+def test_an_existing_scheduler(tiny_store, tmp_path, study_toml, tiny_spec, dask_client):
+    """The command line's run on a scheduler it did not start (the session cluster's): the same results.
+
+    test_existing_scheduler (slow) does the same on a scheduler and workers of their own processes."""
+    out, address = tmp_path / "remote.zarr", dask_client.scheduler.address
+    assert main(["run", "--scheduler", address, "--out", str(out), str(study_toml(tiny_spec))]) == 0
+    assert_same_results(open_results(out), open_results(tiny_store))
+
+
+@pytest.mark.slow
 def test_existing_scheduler(tiny_store, tmp_path, study_toml, tiny_spec):
+    """A scheduler and two workers started from distributed's command line, as on a cluster of machines."""
     from distributed import Client
 
     port = free_port()
