@@ -268,9 +268,13 @@ def test_line_profile_is_the_serial_segments_stitched(line_store, serial, plan, 
     assert line["speed"].dims == ("x",)
 
 
+@pytest.mark.slow
 def test_one_and_two_workers_agree(line_store, recording, tmp_path):
     """The first and the last segment of the two-worker store inferred again, one after the other, on a local cluster
-    of one worker of its own (the first with the line's settling, the last the short one)."""
+    of one worker of its own (the first with the line's settling, the last the short one).
+
+    In CI, test_kill_and_resume compares the segment its killed run stored on one worker of its own bit for bit with
+    the two-worker store, and test_stored_segments_equal_serial_inference every segment inferred in this process."""
     path = with_segments_to_run(shutil.copytree(line_store, tmp_path / "one_worker.zarr"), [0, 3])
     t0 = time.perf_counter()
     run = infer_line(recording, path, settings=SETTINGS, workers=1, resume=True)
