@@ -140,19 +140,22 @@ def test_a_zip_groups_other_factor_selects_too(tmp_path, dask_client):
     assert ds["rms_error"].dims[0] == "noise"
 
 
-def test_a_factored_store_resumes_only_its_unfinished_cases(tmp_path, dask_client):
-    study = study_from_dict({**BASE, "levels": {"0.0": 2}, "factors": FACTORS})
-    path = tmp_path / "resume.zarr"
-    run_study(study, dask_client, out=path)
+def test_a_factored_store_resumes_only_its_unfinished_cases(factored_store, tmp_path, dask_client):
+    """A copy of the factored store with one case made pending: only it runs again, to the same values."""
+    import shutil
+
     import zarr
 
+    path = shutil.copytree(factored_store, tmp_path / "resume.zarr")
     group = zarr.open_group(str(path), mode="r+")
-    group["status"][1, 0, 0, 1] = "pending"
-    before = study_store.open_results(path)["rms_error"].values.copy()
-    run = run_study(study, dask_client, out=path, resume=True)
-    assert run.ran == [(1, 0, 0, 1)]
+    group["status"][1, 0, 1, 1] = "pending"  # noise 0.1, 100 km/h, 10 %, its second test
+    before = study_store.open_results(path)
+    used = before["status"].values != "unused"  # 0 %: one test of the two slots
+    before = before["rms_error"].values.copy()
+    run = run_study(factored(), dask_client, out=path, resume=True)
+    assert run.ran == [(1, 0, 1, 1)]
     after = study_store.open_results(path)
-    assert (after["status"].values == "ok").all()
+    assert (after["status"].values[used] == "ok").all()
     np.testing.assert_array_equal(after["rms_error"].values, before)
 
 
