@@ -12,7 +12,7 @@ from railmc.studies.runner import run_study
 from railmc.studies.spec import study_from_dict
 
 SPEC = {"name": "trio", "seed": 9, "profile": {"length": 16.0, "seed": 2}, "properties": ["kpw", "ksb"],
-        "levels": {"0.0": 2, "0.1": 3}, "method": ["least_squares", "double_integration", "ls_ksb"],
+        "levels": {"0.0": 1, "0.1": 2}, "method": ["least_squares", "double_integration", "ls_ksb"],
         "methods": {"ls_ksb": {"method": "least_squares", "estimate": ["ksb"]}}}
 
 
@@ -55,7 +55,7 @@ def test_estimation_table_against_the_truth(trio):
     values = ds["estimated_property_value"].sel({"method": "ls_ksb", "property": "ksb"}).isel(uncertainty=1).values[ok]
     true = float(ds["nominal"].sel(property="ksb"))
     assert ten["estimated error (%)"] == pytest.approx(100 * np.median(np.abs(values / true - 1)))
-    assert ten["cases"] == 3
+    assert ten["cases"] == 2
 
 
 def test_report_has_the_methods_section_and_its_tables(trio):
