@@ -63,6 +63,28 @@ def pytest_configure(config):
         infer(simulate(fra_profile(3.0, seed=1)), method="least_squares")
 
 
+#: The test files that take longest, in the order they start (paths below tests/): the rest follow in their order.
+#: With ``--dist loadfile`` each file runs whole in one process, taken from the queue as the process frees up;
+#: started first, the long files run beside the many short ones instead of one of them ending the run alone.
+LONGEST_FIRST = ("studies/test_line.py", "studies/test_runner.py", "reporting/test_report.py",
+                 "inference/test_least_squares.py", "test_cli_reading.py", "studies/test_factors.py",
+                 "reporting/test_factor_report.py", "reporting/test_reproducible.py", "reporting/test_survey.py",
+                 "test_simulation_speed.py", "test_simulation_ivp.py", "test_cli.py",
+                 "inference/test_recording_inference.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Put the files of :data:`LONGEST_FIRST` first, each file's tests in their order."""
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+
+    def key(item):
+        path = Path(str(item.path)).resolve()
+        name = path.relative_to(ROOT / "tests").as_posix() if path.is_relative_to(ROOT / "tests") else ""
+        return rank.get(name, len(rank))
+
+    items.sort(key=key)  # stable: the other files, and the tests within a file, keep their order
+
+
 @pytest.fixture(scope="session")
 def repo_root() -> Path:
     return ROOT
