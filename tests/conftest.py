@@ -11,6 +11,7 @@ inferred there equalled the workers' bit for bit (tests/studies/test_line.py).
 import logging
 import os
 import sys
+import warnings
 from pathlib import Path
 
 # before numpy loads its BLAS (read when the library loads), and for the processes the tests start
@@ -40,6 +41,48 @@ SMALL = {"name": "small", "seed": 5, "profile": {"length": 10.0, "seed": 2},
 FAILING = {"name": "failing", "seed": 3, "properties": ["Lv", "kpw"], "profile": {"length": 6.0},
            "simulation": {"lead_in": 20.0}, "levels": {"0.0": 1, "0.1": 4}}
 TINY = {"name": "tiny", "seed": 11, "profile": {"length": 10.0, "seed": 2}, "levels": {"0.0": 3, "0.1": 5}}
+
+
+def pytest_configure(config):
+    """Compile every kernel once, in the process that starts the test processes, before they start.
+
+    The kernels are cached on disk (railmc.kernels.decorators); on a fresh clone each test
+    process and each worker of their clusters would otherwise compile the same kernels at the
+    same time, each paying some 20 s of CPU, then load what one of them wrote. Here one process
+    compiles them (a tiny simulation and a least-squares inference reach every kernel) and
+    every later process loads them. An xdist test process (``workerinput``) does nothing.
+    """
+    if hasattr(config, "workerinput"):
+        return
+    from railmc import fra_profile, infer, simulate
+    from railmc.studies.cluster import warm_up
+
+    warm_up()
+    with warnings.catch_warnings():  # 3 m: its weight search may end at its grid's edge
+        warnings.simplefilter("ignore")
+        infer(simulate(fra_profile(3.0, seed=1)), method="least_squares")
+
+
+#: The test files that take longest, in the order they start (paths below tests/): the rest follow in their order.
+#: With ``--dist loadfile`` each file runs whole in one process, taken from the queue as the process frees up;
+#: started first, the long files run beside the many short ones instead of one of them ending the run alone.
+LONGEST_FIRST = ("studies/test_line.py", "studies/test_runner.py", "reporting/test_report.py",
+                 "inference/test_least_squares.py", "test_cli_reading.py", "studies/test_factors.py",
+                 "reporting/test_factor_report.py", "reporting/test_reproducible.py", "reporting/test_survey.py",
+                 "test_simulation_speed.py", "test_simulation_ivp.py", "test_cli.py",
+                 "inference/test_recording_inference.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Put the files of :data:`LONGEST_FIRST` first, each file's tests in their order."""
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+
+    def key(item):
+        path = Path(str(item.path)).resolve()
+        name = path.relative_to(ROOT / "tests").as_posix() if path.is_relative_to(ROOT / "tests") else ""
+        return rank.get(name, len(rank))
+
+    items.sort(key=key)  # stable: the other files, and the tests within a file, keep their order
 
 
 @pytest.fixture(scope="session")
