@@ -85,11 +85,12 @@ SEGMENT_LENGTH = 600.0
 BLEND_SHARE = 1.0 / 3.0
 #: Length (m) of the trial that :func:`estimate_line_time` times (at most a segment's): a few seconds of work.
 TRIAL_LENGTH = 200.0
-#: A segment's time taken as the trial's times (segment scans / trial scans) ** TIME_EXPONENT: each conjugate-gradient
-#: iteration costs time in proportion to the scans, and the iterations grow with the scans too (on studies/line.toml:
-#: 8 to 11 on 100 m, 14 to 26 on 200 m, 26 to 28 on 300 m, 86 to 106 on 600 m). Measured there, segments 0 and 4 alone
-#: in one process: 2.0 and 1.9 s on their first 200 m, 21.5 and 27.7 s on 600 m, exponents 2.16 and 2.42.
-TIME_EXPONENT = 2.3
+#: A segment's time taken as the trial's times (segment scans / trial scans) ** TIME_EXPONENT. Conjugate gradients take
+#: 2 to 8 iterations at any speed, and a segment's fixed costs (the weight search's band, the per-wheel runs at a
+#: varying speed) are a large share of a short one, so the time grows less than the scans. Measured on
+#: studies/line.toml, segments 0 and 4 alone in one process (one BLAS thread, medians of 2): 2.6 and 1.7 s on their
+#: first 200 m, 4.8 and 4.6 s on 600 m, exponents 0.54 and 0.88.
+TIME_EXPONENT = 0.8
 #: No trial when the segments to run hold fewer than this many times the trial's scans: it would be a large share.
 _TRIAL_SHARE = 4
 #: A last segment shorter than this share of the segment length is merged into the one before.
@@ -259,10 +260,10 @@ def estimate_line_time(recording: xr.Dataset, settings: LineSettings | None = No
     segments side by side cost each other (on 2 cores, about 1.3 times a trial alone). Each
     segment's time is the trial's times ``(segment scans / trial scans) **``
     :data:`TIME_EXPONENT`; the segments are dealt in order to whichever of ``workers`` is
-    free first, and the estimate is the time the last one ends. The conjugate-gradient
-    iterations vary along a line (on ``studies/line.toml``'s 600 m segments from 31 to
-    200), which one trial does not see: the estimate gives the scale of the run (measured:
-    within a factor 2), not its minute.
+    free first, and the estimate is the time the last one ends. A segment's cost varies
+    along a line (the profile, the speed), which one trial does not see, nor the kernels a
+    first run compiles during the trial: the estimate gives the scale of the run, not its
+    minute.
 
     Parameters
     ----------

@@ -587,8 +587,8 @@ def test_a_segment_that_stops_short_is_stored_and_named_by_the_survey(line_store
 
 def test_infer_line_stores_each_segments_convergence(recording, tmp_path, dask_client):
     """The recording's first 300 m in segments of 100 m (settling 10 m), each solve capped at one conjugate-gradient
-    iteration: one step cannot solve the normal equations of a segment's some 700 to 1200 unknowns (100 m took 8 to
-    11 iterations on studies/line.toml, railmc.studies.line.TIME_EXPONENT's note), so every segment stops short."""
+    iteration: one step cannot solve the normal equations of a segment's some 700 to 1200 unknowns (a segment takes 2 to
+    8 at the default tolerance), so every segment stops short."""
     capped = LineSettings(segment_length=100.0, settling=10.0, ls=LSParams(max_iterations=1))
     assert infer_line(head(recording, 300.0), tmp_path / "capped.zarr", settings=capped, client=dask_client).ok
     ds = open_line(tmp_path / "capped.zarr")
