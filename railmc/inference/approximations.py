@@ -266,17 +266,21 @@ class StationaryModel:
         self._dense = None
         if self.n <= self.dense_limit:
             # few enough unknowns that the matrix itself is cheaper than iterating on it
-            normal = np.zeros((self.n, self.n))
-            for g in self.kernels:
-                column = np.zeros(self.n_data)
-                m = min(g.size, self.n_data)
-                column[:m] = g[:m]
-                G = sla.toeplitz(column, np.zeros(self.n))
-                if self.row_weight is not None:
-                    G *= self.row_weight[:, None]
-                normal += G.T @ G
-            normal += self.lam * _dense_from_band(self.Q)
+            normal = self._data_normal() + self.lam * _dense_from_band(self.Q)
             self._dense = sla.cho_factor(normal, lower=False, check_finite=False)
+
+    def _data_normal(self) -> np.ndarray:
+        """``G_s^T W^2 G_s`` as a dense (n, n) matrix (for the dense model)."""
+        normal = np.zeros((self.n, self.n))
+        for g in self.kernels:
+            column = np.zeros(self.n_data)
+            m = min(g.size, self.n_data)
+            column[:m] = g[:m]
+            G = sla.toeplitz(column, np.zeros(self.n))
+            if self.row_weight is not None:
+                G *= self.row_weight[:, None]
+            normal += G.T @ G
+        return normal
 
     @property
     def is_dense(self) -> bool:
@@ -465,40 +469,28 @@ class WheelModel(StationaryModel):
         return x.T
 
     def set_weight(self, lam: float) -> None:
-        self.lam = float(lam)
-        self.symbol = np.sum(np.abs(self.spectra) ** 2, axis=0) + lam * self.prior_symbol
-        self._dense = None
+        super().set_weight(lam)
         self._band_factor = None
         if self.n > self.dense_limit and self.band is not None:
-            self._band_factor = BandedFactor(self.band, self.Q, self.lam)
-        if self.n <= self.dense_limit:
-            normal = np.zeros((self.n, self.n))
-            for c in range(self.terms.shape[1]):
-                G = np.zeros((self.n_data, self.n))
-                for kernel, Pt in zip(self.terms[:, c], self.reads_t):
-                    column = np.zeros(self.n_data)
-                    m = min(kernel.size - 1, self.n_data)
-                    column[:m] = kernel[1:m + 1]
-                    row = np.zeros(self.n_inputs)
-                    row[:2] = kernel[1::-1][:2] if kernel.size > 1 else kernel[:1]
-                    T = sla.toeplitz(column, row)  # T[t, i] = kernel[t + 1 - i]
-                    G += (Pt @ T.T).T
-                if self.row_weight is not None:
-                    G *= self.row_weight[:, None]
-                normal += G.T @ G
-            normal += self.lam * _dense_from_band(self.Q)
-            self._dense = sla.cho_factor(normal, lower=False, check_finite=False)
+            self._band_factor = BandedFactor(self.band, self.Q, self._weight())
 
-    def posterior_samples(self, n_samples: int, rng: np.random.Generator, tolerance: float = 1e-2,
-                          full_output: bool = False):
-        """Draws from ``N(0, (G_w^T W^2 G_w + lam Q)^-1)`` (n_samples, n): perturb, then solve.
-
-        As :meth:`StationaryModel.posterior_samples`, with the per-wheel model's adjoint.
-        """
-        e1 = rng.standard_normal((n_samples, self.terms.shape[1], self.n_data))
-        e2 = rng.standard_normal((n_samples, self.n))
-        rhs = self.adjoint(e1) + math.sqrt(self._weight()) * _upper_banded_t_matvec(self.U, e2)
-        return self.solve(rhs, tolerance=tolerance, full_output=full_output)
+    def _data_normal(self) -> np.ndarray:
+        """``G_w^T W^2 G_w`` as a dense (n, n) matrix (for the dense model)."""
+        normal = np.zeros((self.n, self.n))
+        for c in range(self.terms.shape[1]):
+            G = np.zeros((self.n_data, self.n))
+            for kernel, Pt in zip(self.terms[:, c], self.reads_t):
+                column = np.zeros(self.n_data)
+                m = min(kernel.size - 1, self.n_data)
+                column[:m] = kernel[1:m + 1]
+                row = np.zeros(self.n_inputs)
+                row[:2] = kernel[1::-1][:2] if kernel.size > 1 else kernel[:1]
+                T = sla.toeplitz(column, row)  # T[t, i] = kernel[t + 1 - i]
+                G += (Pt @ T.T).T
+            if self.row_weight is not None:
+                G *= self.row_weight[:, None]
+            normal += G.T @ G
+        return normal
 
 
 def _upper_banded_t_matvec(U: np.ndarray, x: np.ndarray) -> np.ndarray:
