@@ -30,13 +30,14 @@ READING_OPTIONS = ("format", "time_units", "acceleration_units", "speed_units", 
                    "min_speed", "max_acceleration", "split_at_gaps", "start_chainage", "speed_smoothing")
 #: The options of a recording and of its line; refused for a simulation.
 RECORDING_OPTIONS = ("vehicle", "track", "time_column", "acceleration_column", "speed_column", "position_column",
-                     *READING_OPTIONS, "segment_length", "overlap", "settling", "resume", "scheduler", "workers",
-                     "connect_timeout")
+                     *READING_OPTIONS, "segment_length", "overlap", "settling", "segment_start", "resume", "scheduler",
+                     "workers", "connect_timeout")
 #: The options of ``railmc infer`` for a simulation alone: a recording is measured, inferred with the given model.
 SIMULATION_OPTIONS = ("noise", "uncertainty", "properties")
 
 
 def add_recording_args(p) -> None:
+    from ..inference.recording_problem import REST_SETTLING_LENGTH, SETTLING_LENGTH, STARTS
     from ..recording import (
         GAP_FACTOR,
         MAX_ACCELERATION,
@@ -86,7 +87,11 @@ def add_recording_args(p) -> None:
     p.add_argument("--segment-length", type=number, default=None, help="line: segment length (m, default 600)")
     p.add_argument("--overlap", type=number, default=None, help="line: overlap of segments (m, default 2 x settling)")
     p.add_argument("--settling", type=number, default=None,
-                   help="line: each segment's first metres, not inferred (default 60)")
+                   help=f"line: each segment's first metres, not inferred (default {SETTLING_LENGTH:g})")
+    p.add_argument("--segment-start", choices=STARTS, default=None,
+                   help="line: what each segment's inference takes at its start: 'open' (default: the track behind "
+                        "it and the vehicle's state there unknown) or 'rest' (at rest on level track; give "
+                        f"--settling {REST_SETTLING_LENGTH:g})")
     p.add_argument("--resume", action="store_true", help="line: run only the segments of the store not yet ok")
     add_cluster_args(p)
 
@@ -209,6 +214,8 @@ def line_settings(args, method_options: dict | None = None):
         track = read_params(args.track, TrackParams) if args.track else TrackParams()
         options = {name: getattr(args, name) for name in ("segment_length", "overlap", "settling")
                    if getattr(args, name) is not None}
+        if args.segment_start is not None:
+            options["start"] = args.segment_start
         options.update(method_options or {})
         return LineSettings(vehicle=vehicle, track=track, seed=args.seed, **options)
     except (DataFileError, ValueError, TypeError, FileNotFoundError) as exc:

@@ -192,7 +192,8 @@ class DenseProblem(_Criteria):
     def __init__(self, response: RecordResponse, residual: np.ndarray, weights: np.ndarray, Q: np.ndarray,
                  rank_Q: int):
         self.weights = np.asarray(weights, dtype=float)
-        self.n, self.n_data = response.n_unknowns, residual.size
+        self.n = response.n_unknowns
+        self.n_data = residual.shape[0] * int(np.count_nonzero(response.observed))  # the scans with data
         self.Q, self.rank_Q = Q, rank_Q
         G = response.dense().reshape(len(self.weights), -1, self.n) * self.weights[:, None, None]
         self.G = G.reshape(-1, self.n)

@@ -42,20 +42,23 @@ from .recording_problem import (
     MIN_INFERRED_LENGTH,
     RECORDING_LEAD_IN,
     SETTLING_LENGTH,
+    STARTS,
     check_recording,
+    check_start,
     is_recording,
     recording_problem,
     samples_at_steps,
+    settling_length,
 )
 from .uncertainty import PROPERTY_OWNER, with_properties
 
 __all__ = ["METHODS", "METHOD_OPTIONS", "LS_CHANNEL", "SETTLING_LENGTH", "RECORDING_LEAD_IN", "MIN_INFERRED_LENGTH",
-           "InferenceProblem", "samples_at_steps", "is_recording", "check_method_options", "infer"]
+           "STARTS", "InferenceProblem", "samples_at_steps", "is_recording", "check_method_options", "infer"]
 
 
-def _problem(measured, vehicle, track, contact, sim) -> InferenceProblem:
+def _problem(measured, vehicle, track, contact, sim, start: str = STARTS[0]) -> InferenceProblem:
     if is_recording(measured):
-        return recording_problem(measured, vehicle, track, contact, sim)
+        return recording_problem(measured, vehicle, track, contact, sim, start=start)
     return simulation_problem(measured, vehicle, track, contact, sim)
 
 
@@ -157,7 +160,8 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
         from .properties import estimate_properties
 
         found = estimate_properties(problem_for, model.vehicle, model.track, estimate, estimate_uncertainty,
-                                    data_for, channels=channels, ends=ends, settings=settings, weight=result.weight)
+                                    data_for, channels=channels, ends=ends, settings=settings, weight=result.weight,
+                                    anchored=not recording, search_skip=max(skip, 0))
         problem = problem_for(*with_properties(model.vehicle, model.track, found.names, found.estimate))
         result = solve(problem)
     section = slice(0, problem.last - problem.first + 1)
@@ -217,7 +221,7 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
           ce: CEParams | None = None, evaluator: str | None = None, history: bool = False,
           channels=None, regularisation="ml", assumed_noise: float | None = None, ends: str = "open",
           solver: str = "cg", ls: LSParams | None = None, estimate=None, estimate_uncertainty: float | None = None,
-          band=(1.0, 50.0), settling: float | None = None) -> xr.Dataset:
+          band=(1.0, 50.0), settling: float | None = None, start: str | None = None) -> xr.Dataset:
     """Infer the rail profile from a measured train's accelerations.
 
     The options of a method are declared in its parameter class (:func:`railmc.params.method_options`),
@@ -229,8 +233,8 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         A :func:`railmc.simulate` output, usually through :func:`railmc.add_noise`; or a
         recording (:func:`railmc.read_recording`: scans on a uniform position grid, with
         their times), which starts anywhere, in motion, and is inferred by least squares
-        alone: the believed model runs in steps of ``sim.dt`` as the recording moves, from
-        rest on level track at its first scan.
+        alone: the believed model runs in steps of ``sim.dt`` as the recording moves (see
+        ``start``).
     method : {"ce", "least_squares", "double_integration"}
         ``"ce"``: the paper's phased Cross Entropy; ``"least_squares"``: regularised least
         squares over the whole record (:mod:`railmc.inference.least_squares`);
@@ -280,9 +284,16 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     band : (float, float)
         Double integration: the wavelengths (m) kept.
     settling : float, optional
-        A recording's first stretch (m) reported as not inferred (NaN): the believed start
-        (at rest on level track) is wrong there, and the error it causes settles out over it.
-        Default :data:`SETTLING_LENGTH` for a recording; a simulation's start is known (0).
+        A recording's first stretch (m) reported as not inferred (NaN), where its unknown
+        start still shows in the error. Default :data:`SETTLING_LENGTH` (30 m) for a
+        recording with an open start, ``REST_SETTLING_LENGTH`` (60 m) with a start at rest;
+        a simulation's start is known (0).
+    start : {"open", "rest"}, optional
+        A recording's start (:mod:`railmc.inference.recording_problem`): ``"open"`` (the
+        default) takes the track behind the first sample and the vehicle's state there as
+        unknowns, as the open end does after the last; ``"rest"`` assumes the train stood at
+        rest on level track at the first sample (railmc's former start). A simulation's
+        start is known (its flat lead-in): not given for one.
 
     Returns
     -------
@@ -310,9 +321,14 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         if method != "least_squares":
             raise ValueError(f"a recording is inferred by method 'least_squares' only, got {method!r}: the "
                              "others need a railmc simulation's scans (constant speed, a known flat lead-in)")
-        settling = SETTLING_LENGTH if settling is None else settling
+        start = check_start(STARTS[0] if start is None else start)
+        settling = settling_length(start) if settling is None else settling
     else:
         check_measurement(measured)
+        if start is not None:
+            raise ValueError(f"start is for recordings (one of {list(STARTS)}): a simulation starts at rest on its "
+                             "known flat lead-in")
+        start = STARTS[0]
         settling = 0.0 if settling is None else settling
     if isinstance(settling, bool) or not isinstance(settling, (int, float)) or not (
             math.isfinite(settling) and settling >= 0):
@@ -320,7 +336,7 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     if settling and not recording:
         raise ValueError("settling is for recordings: a simulation starts at rest on its known flat lead-in")
     settling = float(settling)
-    problem = _problem(measured, vehicle, track, contact, sim)
+    problem = _problem(measured, vehicle, track, contact, sim, start)
     if recording:
         lead_x = problem.model.layout.lead_x
         assert lead_x is not None, "a recording's layout carries its motion (RunLayout.with_motion)"
@@ -337,7 +353,7 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         settings = options.pop("ls")
         estimate, data, method_attrs = _solve_least_squares(
             problem, measured=measured, **options, settings=settings, seed=seed,
-            problem_for=lambda v, t: _problem(measured, v, t, contact, sim), settling=settling)
+            problem_for=lambda v, t: _problem(measured, v, t, contact, sim, start), settling=settling)
     else:
         estimate, data, method_attrs = _solve_double_integration(problem, band=options["band"])
     wall = time.perf_counter() - t_start
@@ -386,9 +402,10 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     ds.attrs.update(method=method, **method_attrs, wall_time=wall, first_profile_scan=first,
                     last_profile_scan=last, noise=measured_noise(measured))
     if recording:
-        ds.attrs.update(start="unknown", settling_length=settling,
-                        start_note="the believed model starts at rest on level track at the first scan; the first "
-                                   f"{settling:g} m are reported as not inferred")
+        believed = ("the track behind the first scan and the vehicle's state there are unknowns (an open start)"
+                    if start == "open" else "the believed model starts at rest on level track at the first scan")
+        ds.attrs.update(start="unknown", recording_start=start, settling_length=settling,
+                        start_note=f"{believed}; the first {settling:g} m are reported as not inferred")
         if "speed" in measured:
             ds["speed"] = measured["speed"]
     return ds

@@ -339,13 +339,15 @@ def _weight(problem, regularisation, weights: np.ndarray, channel_std: np.ndarra
 
 
 def _noise(weighted_residual: np.ndarray, trace_h: float, weights: np.ndarray,
-           assumed_noise) -> tuple[float, np.ndarray]:
+           assumed_noise, observed: np.ndarray) -> tuple[float, np.ndarray]:
     """The noise variance s2 (weighted units) and each channel's noise std (its units) from a fit's residual.
 
     s2 over the degrees of freedom the fit leaves (1 when ``assumed_noise`` gave the weights);
-    each channel's noise is its share of the residual, scaled to s2.
+    each channel's noise is its share of the residual, scaled to s2. Only the ``observed``
+    scans count as data (:attr:`RecordResponse.observed`).
     """
-    size, n_data = weighted_residual.size, weighted_residual.shape[1]
+    n_data = int(np.count_nonzero(observed))
+    size = weighted_residual.shape[0] * n_data
     rss_c = np.sum(weighted_residual**2, axis=1)
     rss = float(rss_c.sum())
     s2 = rss / max(size - trace_h, 1.0)
@@ -383,7 +385,8 @@ def _solve_dense(response: RecordResponse, residual: np.ndarray, channel_std: np
         factor = problem.factor(lam)
         x = factor.solve(problem.c)
         weighted_residual = (weights[:, None] * residual) - (problem.G @ x).reshape(residual.shape)
-        s2, noise_std = _noise(weighted_residual, n - lam * factor.trace_Q_inverse(Q), weights, assumed_noise)
+        s2, noise_std = _noise(weighted_residual, n - lam * factor.trace_Q_inverse(Q), weights, assumed_noise,
+                               response.observed)
         if done < passes:
             weights = 1.0 / noise_std
     return _result(x, factor.diag_inverse(), s2, lam, weights, channel_std, noise_std, 0, search, notes)
@@ -396,6 +399,7 @@ def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.nd
     from ..seeding import as_generator
 
     n, n_data = response.n_unknowns, residual.shape[1]
+    n_observed = int(np.count_nonzero(response.observed))
     weights = _channel_weights(channel_std, assumed_noise)
     passes = _channel_passes(settings, residual.shape[0], assumed_noise)
     per_wheel = uses_wheel_model(response)
@@ -426,8 +430,9 @@ def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.nd
         x, iterations, capped = _pcg(response, c, weights, Q, lam, settings, stationary)
         notes += _in_pass(found + capped, done, passes)
         weighted_residual = weights[:, None] * (residual - response.matvec(x))
-        trace_h = problem.evaluate(lam)["trace_h"] * n / problem.n
-        s2, noise_std = _noise(weighted_residual, trace_h, weights, assumed_noise)
+        # the searched stretch's degrees of freedom per unknown, over the unknowns the data see
+        trace_h = problem.evaluate(lam)["trace_h"] * min(n, n_observed) / problem.n
+        s2, noise_std = _noise(weighted_residual, trace_h, weights, assumed_noise, response.observed)
         if done < passes:
             weights = 1.0 / noise_std
     if stationary.is_dense:
@@ -503,7 +508,7 @@ def least_squares(response: RecordResponse, measured: np.ndarray, *, regularisat
                          "the signal's std)")
     measured = np.atleast_2d(np.asarray(measured, dtype=float))
     residual = measured - response.offset()
-    channel_std = measured.std(axis=1)
+    channel_std = measured[:, response.observed].std(axis=1)
     flat = np.flatnonzero(~(channel_std > 0))
     if flat.size:
         raise ValueError(f"measured channel {int(flat[0])} is constant ({measured[flat[0], 0]:.6g} at every step): "

@@ -48,7 +48,8 @@ class PropertyEstimate:
 
 
 def estimate_properties(problem_for, vehicle, track, names, uncertainty: float, data_for, *, channels, ends: str,
-                        settings: LSParams, weight: float) -> PropertyEstimate:
+                        settings: LSParams, weight: float, anchored: bool = True,
+                        search_skip: int = 0) -> PropertyEstimate:
     """The named properties that maximise the marginal likelihood under a Gaussian prior.
 
     Parameters
@@ -66,6 +67,10 @@ def estimate_properties(problem_for, vehicle, track, names, uncertainty: float, 
     settings : LSParams
     weight : float
         Least squares' weight, on the scale of the channels divided by their std.
+    anchored, search_skip
+        As :func:`railmc.inference.least_squares.least_squares` takes them: whether the
+        track before the first unknown is known (a simulation's), and the unknowns at the
+        start left out of the criterion's stretch (a recording's settling).
 
     Warns
     -----
@@ -91,7 +96,8 @@ def estimate_properties(problem_for, vehicle, track, names, uncertainty: float, 
         measured = data_for(response)
         residual = measured - response.offset()
         with blas_threads_for(min(response.n_unknowns, settings.search_unknowns)):  # a banded factorisation
-            search = search_problem(response, residual, 1.0 / measured.std(axis=1), settings, True, ends)
+            search = search_problem(response, residual, 1.0 / measured[:, response.observed].std(axis=1), settings,
+                                    anchored, ends, skip=search_skip)
             ml = float(search.evaluate(weight, trace=False)["ml"])
         return ml + float(np.dot(z, z))
 

@@ -123,6 +123,14 @@ class RecordResponse:
                 full = np.flatnonzero(self.row_weight >= 1.0)
                 self.table_start = int(full[0]) if full.size else 0
 
+    @property
+    def observed(self) -> np.ndarray:
+        """Whether each data scan holds data: its row weight is not 0 (an open start's steps before the first
+        sample have none)."""
+        if self.row_weight is None:
+            return np.ones(self.n_steps, dtype=bool)
+        return self.row_weight > 0.0
+
     def weigh(self, data: np.ndarray) -> np.ndarray:
         """The measurement's data (n_channels, n_data) weighted row by row as the response is."""
         return self._weighted(np.asarray(data, dtype=float))

@@ -59,7 +59,7 @@ import xarray as xr
 from ..errors import PlausibilityWarning, StoreError
 from ..inference.entry import infer
 from ..inference.least_squares import check_regularisation
-from ..inference.recording_problem import SETTLING_LENGTH, is_recording
+from ..inference.recording_problem import SETTLING_LENGTH, STARTS, check_start, is_recording
 from ..io import ZARR_FORMAT, atomic_output
 from ..numerics import POSITION_TOLERANCE, whole_intervals
 from ..params import ContactParams, LSParams, SimulationParams, TrackParams, VehicleParams, params_attrs, resolve_params
@@ -113,6 +113,9 @@ class LineSettings:
     seed: int = 0
     #: how least squares chooses each segment's prior weight (see railmc.infer), or the weight
     regularisation: str | float = "ml"
+    #: what each segment's inference takes at its start (railmc.infer's ``start``): the track behind it and the
+    #: vehicle's state there unknown ("open"), or at rest on level track ("rest", with a settling of 60 m)
+    start: str = STARTS[0]
 
     def __post_init__(self):
         for name in ("segment_length", "settling"):
@@ -135,6 +138,7 @@ class LineSettings:
                              f"({self.overlap + self.settling:g} m)")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        check_start(self.start)
         resolve_params(self.vehicle, self.track, self.contact, self.sim)
         if not isinstance(self.ls, LSParams):
             raise TypeError(f"ls must be an LSParams, got {type(self.ls).__name__}")
@@ -148,7 +152,7 @@ class LineSettings:
         return {**params_attrs(self.vehicle, self.track, self.contact, self.sim), "ls": json.dumps(self.ls.to_dict()),
                 "segment_length": float(self.segment_length), "overlap": float(self.overlap),
                 "settling_length": float(self.settling), "seed": int(self.seed),
-                "regularisation": self.regularisation}
+                "regularisation": self.regularisation, "segment_start": self.start}
 
 
 @dataclass(frozen=True)
@@ -237,6 +241,7 @@ def _infer_part(part: xr.Dataset, settings: LineSettings, k: int) -> xr.Dataset:
         warnings.simplefilter("ignore", category=RuntimeWarning)
         return infer(part, method="least_squares", vehicle=settings.vehicle, track=settings.track,
                      contact=settings.contact, sim=settings.sim, ls=settings.ls, settling=settings.settling,
+                     start=settings.start,
                      regularisation=settings.regularisation, seed=child_seed(settings.seed, LINE_SEGMENT_KEY + int(k)))
 
 

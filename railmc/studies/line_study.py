@@ -21,6 +21,7 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ..errors import StudyError
+from ..inference.recording_problem import SETTLING_LENGTH
 from ..io import read_utf8
 
 if sys.version_info >= (3, 11):
@@ -78,8 +79,10 @@ class LineSpec(_Strict):
 
 class SurveySpec(_Strict):
     segment_length: float = Field(600.0, gt=0, description="segment length (m)")
-    settling: float = Field(60.0, ge=0, description="each segment's first metres, not inferred")
+    settling: float = Field(SETTLING_LENGTH, ge=0, description="each segment's first metres, not inferred")
     overlap: float | None = Field(None, ge=0, description="overlap of segments (m), default 2 x settling")
+    start: Literal["open", "rest"] = Field("open", description="what each segment's inference takes at its start: "
+                                           "the track behind it unknown (open) or at rest on level track (rest)")
 
 
 class LineStudy(_Strict):
@@ -192,7 +195,8 @@ def run_line_study(study: LineStudy, *, scheduler=None, workers=None, resume: bo
     truth = np.interp(recording["x"].values + float(sim["x"].values[0]), sim["x"].values, sim["profile"].values)
     frame = [dict(d, start=d["start"] - float(sim["x"].values[0])) for d in defects]
     s = study.survey
-    settings = LineSettings(segment_length=s.segment_length, settling=s.settling, overlap=s.overlap, seed=study.seed)
+    settings = LineSettings(segment_length=s.segment_length, settling=s.settling, overlap=s.overlap, seed=study.seed,
+                            start=s.start)
     out.parent.mkdir(parents=True, exist_ok=True)
     return infer_line(recording, out, settings=settings, scheduler=scheduler, workers=workers, resume=resume,
                       overwrite=overwrite, progress=progress, on_start=on_start, connect_timeout=connect_timeout,

@@ -113,9 +113,9 @@ def test_a_recording_that_starts_mid_profile_settles_to_the_known_start_estimate
     recording = railmc.read_recording(path, spacing=spacing)
     assert recording.attrs["resampling"] == "none: the grid coincides with the samples"
     assert recording.sizes["scan"] == keep.size
-    assert SETTLING_LENGTH == SETTLING
-    result = railmc.infer(recording)  # the default settling, 60 m
-    check_settling(result, SETTLING)
+    result = railmc.infer(recording)  # the default: an open start, settling SETTLING_LENGTH
+    check_settling(result, SETTLING_LENGTH)
+    assert result.attrs["recording_start"] == "open"
 
     truth = sim["profile"].values[keep]
     stretch = (x[keep] - x[keep][0] >= SETTLING) & (x[keep] <= 300.0)  # 160-300 m in the profile's frame
@@ -250,3 +250,85 @@ def test_a_faster_logger_is_read_at_the_steps_and_filtered_above_their_nyquist_r
     # few steps keep up to 30 % of it (the zero-phase filter's odd padding keeps a record's end values),
     # so the bound holds from the 10th step from either end
     assert np.abs(high[10:-10]).max() < 0.01
+
+
+# -- the open start: the track behind the first sample and the car's state there are unknowns -----------------
+
+def cut(sim, noise, at, length, folder, name):
+    """A recording of ``sim`` (with ``noise``) from its scan at ``at`` m for ``length`` m: a start on rough track."""
+    x = sim["x"].values
+    keep = np.flatnonzero((x >= at) & (x <= at + length))
+    measured = railmc.add_noise(sim, noise, seed=NOISE_SEED) if noise else sim
+    path = railmc.write_recording(measured.isel(scan=keep), folder / f"{name}.csv")
+    return railmc.read_recording(path, spacing=float(np.mean(np.diff(x)))), keep
+
+
+def test_an_open_start_explains_the_first_samples_that_a_start_at_rest_cannot(tmp_path):
+    """The truth itself fits a noise-free recording that starts on rough track only if the start is open.
+
+    The oracle is the simulation's own profile, laid on each problem's unknowns (the leading wheel's
+    positions at the model's steps, the track behind the first sample among them for an open start):
+    the residual ``data - (a0 + G truth)`` over the first 10 m of data is what the model's start gets
+    wrong. Measured: 0.9 % of the data's RMS with an open start, 90 % at rest.
+    """
+    from railmc.inference.recording_problem import OPEN_START_RUN, recording_problem
+
+    sim = railmc.simulate(railmc.fra_profile(160.0, track_class=4, seed=3))
+    recording, keep = cut(sim, 0.0, 100.0, 50.0, tmp_path, "noise_free")
+    x0 = float(sim["x"].values[keep[0]])
+    share = {}
+    for start in ("open", "rest"):
+        problem = recording_problem(recording, None, None, None, None, start=start)
+        response = problem.record_response()
+        lead = problem.model.layout.lead_x
+        unknowns = lead[response.first:response.last + 1]
+        if start == "open":
+            assert unknowns[0] < -(problem.model.vehicle.length + OPEN_START_RUN) + 0.1  # the track behind is unknown
+            assert np.count_nonzero(~response.observed) == np.count_nonzero(unknowns < 0.0)
+        else:
+            assert response.observed.all() and unknowns[0] > 0.0
+        truth = np.interp(unknowns + x0, sim["x"].values, sim["profile"].values)
+        data = problem.acceleration[response.first:response.data_last + 1]
+        fit = response.offset()[0] + response.matvec(truth)[0]
+        first = response.observed & (unknowns >= 0.0) & (unknowns < 10.0)
+        share[start] = rms((data - fit)[first]) / rms(data[first])
+    print(f"\nresidual of the truth over the first 10 m: open {100 * share['open']:.2f} %, rest {100 * share['rest']:.1f} %")
+    assert share["open"] < 0.02 and share["rest"] > 0.2, share
+
+
+def test_an_open_start_reads_the_d1_band_better_than_a_start_at_rest(tmp_path):
+    """300 m recordings starting 200 m into FRA profiles (150 km/h, 3 % noise), past 30 m.
+
+    Measured over profile seeds 10-17 (classes 4 and 5 alternately): the open start's D1 error
+    0.30-0.93 of the start at rest's (median 0.60; 0.07-0.63 mm against 0.18-0.98 mm). The test
+    takes the first two, shorter (150 m from 100 m of 300 m: measured 0.42 and 0.24 mm open, 0.94 and
+    0.53 mm at rest); bound: the open start's error at most 0.8 times the rest's summed over both, and
+    under the rest's on each.
+    """
+    errors_by_start = {"open": [], "rest": []}
+    for seed, track_class in ((10, 4), (11, 5)):
+        sim = railmc.simulate(railmc.fra_profile(300.0, track_class=track_class, seed=seed))
+        recording, keep = cut(sim, NOISE, 100.0, 150.0, tmp_path, f"seed{seed}")
+        truth = sim["profile"].values[keep]
+        along = recording["x"].values - recording["x"].values[0]
+        spacing = float(recording.attrs["scan_spacing"])
+        for start in errors_by_start:
+            result = railmc.infer(recording, start=start, settling=SETTLING_LENGTH)
+            error = band_pass(np.nan_to_num(result["inferred_profile"].values - truth), spacing, D1)
+            errors_by_start[start].append(rms(error[(along >= SETTLING_LENGTH) & (along < along[-1] - 20.0)]))
+    o, r = (np.array(errors_by_start[s]) for s in ("open", "rest"))
+    print(f"\nD1 error, open start {np.round(1e3 * o, 3)} mm, at rest {np.round(1e3 * r, 3)} mm")
+    assert o.sum() < 0.8 * r.sum() and np.all(o < r), (o, r)
+
+
+def test_a_simulation_has_no_start_to_choose():
+    sim = railmc.simulate(railmc.fra_profile(40.0, track_class=4, seed=1))
+    with pytest.raises(ValueError, match="start is for recordings"):
+        railmc.infer(sim, start="open")
+
+
+def test_an_unknown_start_is_refused_naming_the_allowed(tmp_path):
+    sim = railmc.simulate(railmc.fra_profile(120.0, track_class=4, seed=1))
+    recording, _ = cut(sim, 0.0, 0.0, 100.0, tmp_path, "any")
+    with pytest.raises(ValueError, match=r"start must be one of \['open', 'rest'\], got 'flat'"):
+        railmc.infer(recording, start="flat")
