@@ -19,7 +19,7 @@ from railmc.params import (
 from railmc.studies.methods import MethodSpec
 
 #: infer()'s keywords that every method takes.
-COMMON = {"measured", "method", "vehicle", "track", "contact", "sim", "seed", "progress", "settling"}
+COMMON = {"measured", "method", "vehicle", "track", "contact", "sim", "seed", "progress", "settling", "start"}
 
 
 def test_every_method_has_one_parameter_class_declaring_its_options():
