@@ -36,9 +36,9 @@ from ..numerics import RELATIVE_TOLERANCE, WHOLE_NUMBER_TOLERANCE, whole_steps
 from ..params import SimulationParams, resolve_params
 from .problem import InferenceProblem
 
-__all__ = ["STARTS", "SETTLING_LENGTH", "REST_SETTLING_LENGTH", "OPEN_START_RUN", "MIN_INFERRED_LENGTH",
-           "START_TAPER", "RECORDING_LEAD_IN", "is_recording", "check_recording", "samples_at_steps",
-           "recording_problem", "settling_length", "check_start"]
+__all__ = ["STARTS", "SETTLING_LENGTH", "REST_SETTLING_LENGTH", "OPEN_START_RUN", "START_SPEED_TIME",
+           "MIN_INFERRED_LENGTH", "START_TAPER", "RECORDING_LEAD_IN", "is_recording", "check_recording",
+           "samples_at_steps", "recording_problem", "settling_length", "check_start"]
 
 _REQUIRED = ("bogie_acceleration",)
 #: What a recording's inference takes of the track and the vehicle at its first sample (see the module's docs).
@@ -51,6 +51,9 @@ REST_SETTLING_LENGTH = 60.0
 #: Unknown track (m) an open start's model runs over before its rear wheel reaches the first sample: from rest,
 #: the car's response has settled to the track it meets.
 OPEN_START_RUN = 20.0
+#: An open start's model runs at the recording's mean speed over its first this many seconds: short enough that
+#: the speed does not jump where the data begin (a step in the wheels' advance per step slows conjugate gradients).
+START_SPEED_TIME = 0.1
 #: A recording must run on this far (m) past its settling: D1's longest wave, and room for the weight's search.
 MIN_INFERRED_LENGTH = 25.0
 #: With a start at rest, the data of a recording's first metres are brought in over this length (m, a raised
@@ -127,7 +130,7 @@ def recording_problem(measured, vehicle, track, contact, sim, sleeper_phase: flo
     positions at them (m, 0 at the first sample); the data are the logger's samples read at
     the steps (:func:`samples_at_steps`). With ``start="open"`` the steps begin
     ``vehicle.length + OPEN_START_RUN`` m before the first sample, at the speed of the
-    recording's first second, with no data there (row weight 0); with ``"rest"`` at the
+    recording's first :data:`START_SPEED_TIME` s, with no data there (row weight 0); with ``"rest"`` at the
     first sample. ``sleeper_phase`` (m, in ``[0, Ls)``) is where the first sleeper lies
     after the recording's first sample.
     """
@@ -155,8 +158,8 @@ def recording_problem(measured, vehicle, track, contact, sim, sleeper_phase: flo
                          "(railmc.read_recording(..., split_at_gaps=True))")
     mean_speed = float(lead[-1] / (steps[-1] - steps[0]))
     n_before = 0
-    if start == "open":  # the steps before the first sample, over unknown track at the first second's speed
-        k = min(max(1, int(round(1.0 / sim.dt))), lead.size - 1)
+    if start == "open":  # the steps before the first sample, over unknown track at the speed the recording starts at
+        k = min(max(1, int(round(START_SPEED_TIME / sim.dt))), lead.size - 1)
         first_speed = float(lead[k] / (steps[k] - steps[0]))
         n_before = int(math.ceil((vehicle.length + OPEN_START_RUN) / (first_speed * sim.dt)))
         lead = np.concatenate([-first_speed * sim.dt * np.arange(n_before, 0, -1), lead])

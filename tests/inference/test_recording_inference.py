@@ -292,7 +292,8 @@ def test_an_open_start_explains_the_first_samples_that_a_start_at_rest_cannot(tm
         fit = response.offset()[0] + response.matvec(truth)[0]
         first = response.observed & (unknowns >= 0.0) & (unknowns < 10.0)
         share[start] = rms((data - fit)[first]) / rms(data[first])
-    print(f"\nresidual of the truth over the first 10 m: open {100 * share['open']:.2f} %, rest {100 * share['rest']:.1f} %")
+    print(f"\nresidual of the truth over the first 10 m: open {100 * share['open']:.2f} %, "
+          f"rest {100 * share['rest']:.1f} %")
     assert share["open"] < 0.02 and share["rest"] > 0.2, share
 
 

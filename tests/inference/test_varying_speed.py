@@ -5,6 +5,8 @@ and the dense solve (G itself, factored). The record: 10 m of FRA class 4 inside
 run at 110 km/h rising to 150 km/h, written as a recording and read back (607 unknowns), so that
 the trailing wheels' offsets in scans change by a third along it. On it, before the per-wheel
 model, conjugate gradients took 63 iterations and the ML weight came out 61x the dense one's.
+Its start is taken at rest (``start="rest"``), so that the unknowns are the ones the data cover;
+the last tests infer it with the default open start, whose unknowns also run 40 m behind it.
 """
 import numpy as np
 import pytest
@@ -19,12 +21,12 @@ from railmc.params import LSParams, SimulationParams, SpeedProfile
 LENGTH = 10.0
 
 
-def recorded(tmp_path_factory, kmh):
+def recorded(tmp_path_factory, kmh, start="rest"):
     """The recording's response and its weighted data, at ``kmh`` (a pair: the speed from the first to the last)."""
     speed = SpeedProfile.from_kmh("position", [-10.0, LENGTH + 10.0], list(kmh))
     sim = railmc.simulate(railmc.fra_profile(LENGTH, track_class=4, seed=2), sim=SimulationParams(speed=speed))
     path = railmc.write_recording(railmc.add_noise(sim, 0.03, seed=1), tmp_path_factory.mktemp("vspeed") / "r.nc")
-    problem = recording_problem(railmc.read_recording(path), None, None, None, None)
+    problem = recording_problem(railmc.read_recording(path), None, None, None, None, start=start)
     response = problem.record_response()
     return response, response.weigh(problem.acceleration[None, response.first:response.data_last + 1])
 
@@ -119,3 +121,26 @@ def test_a_steady_speed_keeps_the_stationary_model(tmp_path_factory):
     assert response.model.layout.varies and not response.speed_varies() and not uses_wheel_model(response)
     simulation = InferenceProblem.from_measurement(railmc.simulate(railmc.fra_profile(5.0, seed=2)))
     assert not uses_wheel_model(simulation.record_response())
+
+
+@pytest.fixture(scope="module")
+def varying_open(tmp_path_factory):
+    return recorded(tmp_path_factory, (110.0, 150.0), start="open")
+
+
+def test_an_open_start_at_a_varying_speed_converges_and_weighs_as_the_dense_oracle(varying_open):
+    """The same record with its default open start: 1164 unknowns, the first 557 behind its first sample.
+
+    Measured: 5 iterations at the ML weight, the weight 0.86 of the dense oracle's; at a given weight
+    of 1e5 (a sixteenth of the ML one) 12 iterations (6 at rest), 1.5e-3 from the dense estimate.
+    """
+    response, data = varying_open
+    assert not response.observed.all()
+    ml, dense_ml = (least_squares(response, data, anchored=False, solver=s) for s in ("cg", "dense"))
+    assert ml.converged and ml.iterations <= 10, ml.iterations
+    assert 0.1 < ml.weight / dense_ml.weight < 10.0, ml.weight / dense_ml.weight
+    cg, dense = (least_squares(response, data, anchored=False, solver=s, regularisation=1e5) for s in ("cg", "dense"))
+    difference = np.sqrt(np.mean((cg.estimate - dense.estimate) ** 2)) / np.sqrt(np.mean(dense.estimate**2))
+    print(f"\nopen start: {ml.iterations} iterations at the ML weight ({ml.weight / dense_ml.weight:.3g} of the "
+          f"dense one's), {cg.iterations} at 1e5, {difference:.2g} from the dense estimate")
+    assert cg.converged and difference < 1e-2, difference
