@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from railmc import StudyError
+from railmc.inference.recording_problem import SETTLING_LENGTH
 from railmc.studies.line_study import is_line_study, line_profile_with_defects, line_study_from_dict, load_line_study
 
 LINE = {"kind": "line", "name": "t", "output": "out/line.zarr", "recording": "out/rec.csv",
@@ -37,7 +38,8 @@ def test_kind_tells_a_line_study_apart(tmp_path):
     other.write_text('name = "s"\n')
     assert is_line_study(line) and not is_line_study(other) and not is_line_study(tmp_path / "missing.toml")
     study = load_line_study(line)
-    assert study.survey.settling == 60.0 and study.line.noise == 0.03 and study.line.defects == []
+    assert study.survey.settling == SETTLING_LENGTH and study.survey.start == "open"
+    assert study.line.noise == 0.03 and study.line.defects == []
 
 
 def test_defects_are_raised_cosines_of_their_depth():
