@@ -16,9 +16,12 @@
   passed on from their home :mod:`railmc.quality`;
 - :mod:`.double_integration`: :func:`double_integration`, the naive baseline;
 - :mod:`.observability`: :func:`observability`, what a set of channels sees of each
-  wavelength (the axle comb's notches, the posterior std relative to the prior).
+  wavelength (the axle comb's notches, the posterior std relative to the prior);
+- :mod:`.comb`: :func:`comb_corrections`, the axle comb's error of segments inferred apart,
+  aligned through their overlaps (a line's stitching applies it).
 """
 from .ce import EVALUATORS, cross_entropy, phase_windows
+from .comb import comb_corrections
 from .double_integration import double_integration
 from .entry import METHODS, InferenceProblem, infer
 from .measurement import add_noise
@@ -46,4 +49,5 @@ __all__ = ["EVALUATORS", "cross_entropy", "phase_windows", "METHODS", "Inference
            "profile_errors", "ssd_error", "DEFAULT_PROPERTIES", "PROPERTY_OWNER", "check_properties", "perturb",
            "property_units", "DISTRIBUTIONS", "DESIGNS", "PropertyDistribution", "correlation_matrix", "design_points",
            "design_row", "draw_properties", "apply_properties", "AffineWindowResponse", "Window", "WindowSimulator",
-           "double_integration", "observability", "QualityLimits", "limit_class", "quality_limits", "track_quality"]
+           "double_integration", "observability", "comb_corrections",
+           "QualityLimits", "limit_class", "quality_limits", "track_quality"]
