@@ -30,8 +30,8 @@ READING_OPTIONS = ("format", "time_units", "acceleration_units", "speed_units", 
                    "min_speed", "max_acceleration", "split_at_gaps", "start_chainage", "speed_smoothing")
 #: The options of a recording and of its line; refused for a simulation.
 RECORDING_OPTIONS = ("vehicle", "track", "time_column", "acceleration_column", "speed_column", "position_column",
-                     *READING_OPTIONS, "segment_length", "overlap", "settling", "resume", "scheduler", "workers",
-                     "connect_timeout")
+                     *READING_OPTIONS, "segment_length", "overlap", "settling", "no_comb_alignment", "resume",
+                     "scheduler", "workers", "connect_timeout")
 #: The options of ``railmc infer`` for a simulation alone: a recording is measured, inferred with the given model.
 SIMULATION_OPTIONS = ("noise", "uncertainty", "properties")
 
@@ -87,6 +87,9 @@ def add_recording_args(p) -> None:
     p.add_argument("--overlap", type=number, default=None, help="line: overlap of segments (m, default 2 x settling)")
     p.add_argument("--settling", type=number, default=None,
                    help="line: each segment's first metres, not inferred (default 60)")
+    p.add_argument("--no-comb-alignment", action="store_true",
+                   help="line: stitch the segments as inferred, their errors at the axle comb's wavelengths (6, 2, "
+                        "1.2 m for a 3 m axle spacing) not aligned through their overlaps")
     p.add_argument("--resume", action="store_true", help="line: run only the segments of the store not yet ok")
     add_cluster_args(p)
 
@@ -209,6 +212,8 @@ def line_settings(args, method_options: dict | None = None):
         track = read_params(args.track, TrackParams) if args.track else TrackParams()
         options = {name: getattr(args, name) for name in ("segment_length", "overlap", "settling")
                    if getattr(args, name) is not None}
+        if args.no_comb_alignment:
+            options["align_comb"] = False
         options.update(method_options or {})
         return LineSettings(vehicle=vehicle, track=track, seed=args.seed, **options)
     except (DataFileError, ValueError, TypeError, FileNotFoundError) as exc:

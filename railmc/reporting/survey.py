@@ -50,7 +50,8 @@ from .survey_limits import DEFAULT_SPEED_KMH, limits_speed_kmh, segments_limits,
 
 __all__ = ["CSV_COLUMNS", "DETECTION_CLASSES", "DEFAULT_SPEED_KMH", "MM_PER_M", "NOT_INFERRED", "check_line",
            "line_quality", "segments_limits", "class_rank", "check_new_files", "survey_segments", "segments_frame",
-           "write_segments_csv", "detection_table", "survey_limits", "limits_speed_kmh", "convergence_text"]
+           "write_segments_csv", "detection_table", "survey_limits", "limits_speed_kmh", "convergence_text",
+           "comb_text"]
 
 #: First columns of ``segments.csv``, in this order (positions in m, lengths in mm).
 CSV_COLUMNS = ("segment_start", "segment_end", "D1_std", "D2_std", "D1_max", "D2_max", "limit_class")
@@ -330,3 +331,22 @@ def convergence_text(line) -> str:
     if unknown:
         text += f" Not recorded for segment(s) {unknown}."
     return text
+
+
+def comb_text(line) -> str | None:
+    """Whether the stitched line aligned its segments' axle comb, and the sigmas it found, from the line's attrs (see
+    :func:`railmc.line_profile`); None for a line not read from a line store."""
+    attrs = line.attrs
+    if "comb_alignment" not in attrs:
+        return None
+    if attrs["comb_alignment"] == "map":
+        return (f"The inference segments' errors at the axle comb's wavelengths (2 Lb / (2k+1), which the bogie's "
+                f"bounce does not see) were aligned across {int(attrs['comb_overlaps'])} overlaps of consecutive "
+                f"segments; estimated per coefficient, a segment's comb error "
+                f"{1e3 * float(attrs['comb_sigma_segment']):.3g} mm (sigma_c) and an overlap's noise "
+                f"{1e3 * float(attrs['comb_sigma_difference']):.3g} mm (sigma_d).")
+    if not attrs.get("align_comb", True):
+        return ("The inference segments' errors at the axle comb's wavelengths were not aligned across segments "
+                "(turned off).")
+    return ("The inference segments' errors at the axle comb's wavelengths were not aligned across segments: no "
+            "overlap of two inferred segments was long enough.")

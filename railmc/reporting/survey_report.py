@@ -24,6 +24,7 @@ from .survey import (
     check_line,
     check_new_files,
     class_rank,
+    comb_text,
     convergence_text,
     detection_table,
     segments_frame,
@@ -226,6 +227,8 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
         text.append(f"Inferred by railmc at commit `{line.attrs['git_commit']}`.")
     blocks: list[Block] = [("h1", "railmc survey: track quality of the line"), ("p", " ".join(text)),
                            ("p", convergence_text(line))]
+    if comb_text(line):
+        blocks.append(("p", comb_text(line)))
     blocks += [("p", n) for n in notes]
     if survey_lines(line.attrs):  # what the recording's plausibility checks found, before the grades
         blocks += [("h2", "Plausibility"), ("list", survey_lines(line.attrs))]

@@ -11,7 +11,11 @@ segment's estimate passes into the next's by a raised cosine. The open end of a 
 still reaches further back in one band: waves near 6 m (twice the axle spacing), which a
 bogie-bounce sensor barely sees, are held by the prior over the whole segment, so a short
 segment's error there exceeds a long record's (measured: 600 m segments 1.2-1.5 times the
-D1 error of one inference of the whole record, 300 m segments about 2.5 times).
+D1 error of one inference of the whole record, 300 m segments about 2.5 times). The
+segments see the same track in their overlaps, so the stitched line first aligns each
+segment's error at the axle comb's wavelengths (2 Lb / (2 k + 1): 6, 2, 1.2 m) with its
+neighbours' (:func:`railmc.inference.comb.comb_corrections`; ``LineSettings.align_comb``,
+on by default, a setting of the stitching alone: a store is resumed whatever it is).
 
 Before the cluster starts, the recording's plausibility is checked against the believed
 vehicle and track (:func:`railmc.check_plausibility`: its speed, logger rate, grid spacing,
@@ -57,6 +61,7 @@ import numpy as np
 import xarray as xr
 
 from ..errors import PlausibilityWarning, StoreError
+from ..inference.comb import CombAlignment, comb_corrections
 from ..inference.entry import infer
 from ..inference.least_squares import check_regularisation
 from ..inference.recording_problem import SETTLING_LENGTH, is_recording
@@ -95,6 +100,9 @@ TIME_EXPONENT = 0.8
 _TRIAL_SHARE = 4
 #: A last segment shorter than this share of the segment length is merged into the one before.
 _SHORTEST_LAST = 0.5
+#: Settings of the stitching alone, left out of a store's fingerprint: the segments do not depend on them, so that a
+#: store is resumed whatever they are (a resumed run sets them in the store).
+_STITCHING_SETTINGS = ("align_comb",)
 
 
 @dataclass(frozen=True)
@@ -113,6 +121,9 @@ class LineSettings:
     seed: int = 0
     #: how least squares chooses each segment's prior weight (see railmc.infer), or the weight
     regularisation: str | float = "ml"
+    #: whether the stitched line aligns the segments' axle comb through their overlaps (see line_profile); the
+    #: segments' inference does not depend on it
+    align_comb: bool = True
 
     def __post_init__(self):
         for name in ("segment_length", "settling"):
@@ -135,6 +146,9 @@ class LineSettings:
                              f"({self.overlap + self.settling:g} m)")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if not isinstance(self.align_comb, (bool, np.bool_)):
+            raise ValueError(f"align_comb must be True or False, got {self.align_comb!r}")
+        object.__setattr__(self, "align_comb", bool(self.align_comb))
         resolve_params(self.vehicle, self.track, self.contact, self.sim)
         if not isinstance(self.ls, LSParams):
             raise TypeError(f"ls must be an LSParams, got {type(self.ls).__name__}")
@@ -148,7 +162,7 @@ class LineSettings:
         return {**params_attrs(self.vehicle, self.track, self.contact, self.sim), "ls": json.dumps(self.ls.to_dict()),
                 "segment_length": float(self.segment_length), "overlap": float(self.overlap),
                 "settling_length": float(self.settling), "seed": int(self.seed),
-                "regularisation": self.regularisation}
+                "regularisation": self.regularisation, "align_comb": bool(self.align_comb)}
 
 
 @dataclass(frozen=True)
@@ -342,7 +356,8 @@ def _fingerprint(recording: xr.Dataset, settings: LineSettings) -> str:
     h = hashlib.sha256()
     for name in ("x", "time", "bogie_acceleration"):
         h.update(np.ascontiguousarray(recording[name].values, dtype=np.float64).tobytes())
-    h.update(json.dumps(settings.to_attrs(), sort_keys=True).encode())
+    inference = {k: v for k, v in settings.to_attrs().items() if k not in _STITCHING_SETTINGS}
+    h.update(json.dumps(inference, sort_keys=True).encode())
     return h.hexdigest()[:16]
 
 
@@ -390,6 +405,15 @@ def _create(path: Path, template: xr.Dataset, overwrite: bool) -> None:
             template.to_zarr(target, encoding=encoding, consolidated=False, zarr_format=ZARR_FORMAT)
 
 
+def _set_stitching(path: Path, existing: xr.Dataset, template: xr.Dataset) -> None:
+    """A resumed store's stitching settings set to the run's (they are not in its fingerprint)."""
+    changed = {k: template.attrs[k] for k in _STITCHING_SETTINGS if existing.attrs.get(k) != template.attrs[k]}
+    if changed:
+        import zarr
+
+        zarr.open_group(str(path), mode="r+").attrs.update(changed)
+
+
 def _texts(values) -> np.ndarray:
     return np.array([str(v) for v in np.asarray(values).ravel()], dtype=object)
 
@@ -417,6 +441,16 @@ def line_profile(store) -> xr.Dataset:
     their end there); a segment not ok leaves its scans NaN. The attr
     ``noise_level_estimate`` is the median of the ok segments' (a fraction of the signal's
     std), which the survey's observability line assumes.
+
+    When the store's ``align_comb`` attr is true (a store without it: true), each segment's
+    estimate is first moved by its error at the axle comb's wavelengths, which the bogie's
+    bounce does not see and each segment's prior fills on its own, as the differences of
+    consecutive ok segments in their overlaps (past the later one's settling) give it
+    (:func:`railmc.inference.comb.comb_corrections`, with the store's vehicle's axle spacing).
+    The attrs ``comb_alignment`` (``"map"``, or ``"none"`` when not aligned or no overlap
+    could be used), ``comb_sigma_difference`` and ``comb_sigma_segment`` (m; NaN when none)
+    and ``comb_overlaps`` say what was done. ``inferred_profile_std`` is the segments' as they
+    give it: it does not count the alignment.
     """
     ds = open_line(store) if not isinstance(store, xr.Dataset) else store
     n_scans = ds.sizes["scan"]
@@ -425,9 +459,15 @@ def line_profile(store) -> xr.Dataset:
     status = _texts(ds["status"].values)
     first, last, keep_first, keep_last = (ds[v].values for v in ("segment_first_scan", "segment_last_scan",
                                                                  "keep_first_scan", "keep_last_scan"))
-    rows = ds["segment_profile"].values
+    rows = np.asarray(ds["segment_profile"].values, dtype=float)
     rows_std = ds["segment_profile_std"].values
     x = ds["x"].values
+    alignment = _comb_alignment(ds, x, rows, status)
+    if alignment is not None and alignment.overlaps:
+        rows = rows.copy()
+        for j in map(int, np.flatnonzero(status == "ok")):
+            n = int(last[j] - first[j]) + 1
+            rows[j, :n] -= alignment.correction(j, x[int(first[j]):int(last[j]) + 1])
     blend = float(ds.attrs.get("overlap", 0.0)) * BLEND_SHARE
     for k in range(ds.sizes["segment"]):
         if status[k] != "ok":
@@ -468,8 +508,30 @@ def line_profile(store) -> xr.Dataset:
             out.attrs["noise_level_estimate"] = float(np.nanmedian(noise))
     out.attrs["segments_ok"] = int((status == "ok").sum())
     out.attrs["segments"] = int(status.size)
+    out.attrs["align_comb"] = _align_comb(ds)
+    out.attrs.update(comb_alignment=alignment.method if alignment is not None else "none",
+                     comb_sigma_difference=alignment.sigma_difference if alignment is not None else math.nan,
+                     comb_sigma_segment=alignment.sigma_segment if alignment is not None else math.nan,
+                     comb_overlaps=alignment.overlaps if alignment is not None else 0)
     out.attrs.update(_convergence_attrs(ds, status))
     return out
+
+
+def _align_comb(ds: xr.Dataset) -> bool:
+    """Whether a line store's stitching aligns the axle comb (a store made before the setting: yes)."""
+    return bool(ds.attrs.get("align_comb", True))
+
+
+def _comb_alignment(ds: xr.Dataset, x: np.ndarray, rows: np.ndarray, status: np.ndarray) -> CombAlignment | None:
+    """The segments' comb errors (:func:`~railmc.inference.comb.comb_corrections`), or None when not aligned."""
+    ok = status == "ok"
+    if not _align_comb(ds) or not ok.any():
+        return None
+    first, last = (np.asarray(ds[v].values, dtype=np.int64) for v in ("segment_first_scan", "segment_last_scan"))
+    settling = float(ds.attrs.get("settling_length", 0.0))
+    usable = np.searchsorted(x, x[first] + settling - POSITION_TOLERANCE).astype(np.int64)
+    vehicle = VehicleParams.from_dict(json.loads(ds.attrs["vehicle"])) if "vehicle" in ds.attrs else VehicleParams()
+    return comb_corrections(x, rows, first, last, usable, vehicle.Lb, ok=ok)
 
 
 def _convergence_attrs(ds: xr.Dataset, status: np.ndarray) -> dict:
@@ -576,6 +638,8 @@ def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = No
                 run.notes.append(f"took over the stale lock of {stale.describe()}")
             if not resume:
                 _create(path, template, overwrite)
+            else:
+                _set_stitching(path, existing, template)
             if not todo:
                 run.wall_time = time.perf_counter() - t0
                 return run

@@ -318,6 +318,7 @@ LINE = StoreSchema(
         "ls": "least squares' settings (JSON)", "segment_length": "segment length (m)",
         "overlap": "overlap of consecutive segments (m)", "settling_length": "length not inferred at a start (m)",
         "seed": "the line's root seed", "regularisation": "how each segment's prior weight is chosen, or the weight",
+        "align_comb": "whether the stitched line aligns the segments' axle comb through their overlaps (absent: yes)",
         "recording_*": "the recording's own attributes, prefixed",
         "line_store_version": "the layout's version",
         "fingerprint": "hash of the recording and the settings (a store is resumed only by them)",

@@ -18,6 +18,7 @@ from interrupted_runs import cli_in_subprocess, kill_once_ok
 import railmc
 from railmc import StoreError
 from railmc.cli import main
+from railmc.inference import comb_corrections
 from railmc.inference.quality import band_pass
 from railmc.params import LSParams
 from railmc.studies.line import (
@@ -240,26 +241,52 @@ def test_stored_segments_equal_serial_inference(line_store, serial, plan, record
             assert_bitwise(ds[name].values[k], record[name], f"segment {k} {name}")
 
 
-def test_line_profile_is_the_serial_segments_stitched(line_store, serial, plan, truth, recording):
+def stitch(profiles, stds, plan, x):
     """Each segment's kept part, the previous segment passing into it by a raised cosine over a third of the overlap."""
     profile, std = np.full(plan.keep_last[-1] + 1, np.nan), np.full(plan.keep_last[-1] + 1, np.nan)
-    x = recording["x"].values
-    for k, record in enumerate(serial):
+    for k in range(len(profiles)):
         a, b, f = int(plan.keep_first[k]), int(plan.keep_last[k]), int(plan.first[k])
-        profile[a:b + 1] = record["profile"][a - f:b - f + 1]
-        std[a:b + 1] = record["profile_std"][a - f:b - f + 1]
+        profile[a:b + 1] = profiles[k][a - f:b - f + 1]
+        std[a:b + 1] = stds[k][a - f:b - f + 1]
         if k == 0:
             continue
         end = int(np.flatnonzero(x <= x[a] + SETTINGS.overlap / 3.0)[-1])
         assert end < plan.last[k - 1]  # the previous segment reaches over the whole blend
         w = 0.5 * (1.0 - np.cos(np.pi * (x[a:end + 1] - x[a]) / (x[end] - x[a])))
         fp = int(plan.first[k - 1])
-        previous = serial[k - 1]
-        profile[a:end + 1] = (1.0 - w) * previous["profile"][a - fp:end - fp + 1] + w * profile[a:end + 1]
-        std[a:end + 1] = (1.0 - w) * previous["profile_std"][a - fp:end - fp + 1] + w * std[a:end + 1]
+        profile[a:end + 1] = (1.0 - w) * profiles[k - 1][a - fp:end - fp + 1] + w * profile[a:end + 1]
+        std[a:end + 1] = (1.0 - w) * stds[k - 1][a - fp:end - fp + 1] + w * std[a:end + 1]
+    return profile, std
+
+
+def test_line_profile_is_the_serial_segments_stitched(line_store, serial, plan, truth, recording):
+    """The serial segments stitched, their axle comb aligned by railmc.inference.comb_corrections first (and not when
+    the store says so)."""
+    x = recording["x"].values
+    profiles, stds = [r["profile"] for r in serial], [r["profile_std"] for r in serial]
+    rows = np.full((plan.n_segments, plan.max_scans), np.nan)
+    for k, p in enumerate(profiles):
+        rows[k, :p.size] = p
+    usable = np.searchsorted(x, x[plan.first] + SETTLING - 1e-9)
+    alignment = comb_corrections(x, rows, plan.first, plan.last, usable, railmc.VehicleParams().Lb)
+    assert alignment.overlaps == plan.n_segments - 1
+    aligned = [p - alignment.correction(k, x[plan.first[k]:plan.last[k] + 1]) for k, p in enumerate(profiles)]
+    profile, std = stitch(aligned, stds, plan, x)
     line = line_profile(line_store)
     assert_bitwise(line["inferred_profile"].values, profile, "inferred_profile")
-    assert_bitwise(line["inferred_profile_std"].values, std, "inferred_profile_std")
+    assert_bitwise(line["inferred_profile_std"].values, std, "inferred_profile_std")  # the segments', as they are
+    assert line.attrs["comb_alignment"] == "map" and line.attrs["comb_overlaps"] == plan.n_segments - 1
+    assert line.attrs["comb_sigma_segment"] == alignment.sigma_segment > 0
+    assert line.attrs["comb_sigma_difference"] == alignment.sigma_difference > 0
+    print(f"\ncomb: sigma_d {1e3 * alignment.sigma_difference:.4f} mm, sigma_c {1e3 * alignment.sigma_segment:.4f} "
+          f"mm; corrections {np.round(1e3 * np.abs(alignment.coefficients).max(axis=1), 4)} mm")
+    unaligned = open_line(line_store)
+    unaligned.attrs["align_comb"] = False
+    plain = line_profile(unaligned)
+    assert plain.attrs["comb_alignment"] == "none" and plain.attrs["comb_overlaps"] == 0
+    profile, std = stitch(profiles, stds, plan, x)
+    assert_bitwise(plain["inferred_profile"].values, profile, "inferred_profile")
+    assert_bitwise(plain["inferred_profile_std"].values, std, "inferred_profile_std")
     # only the line's own settling is left NaN: every later segment's settling lies outside its kept part
     assert np.isnan(profile).sum() == np.isnan(serial[0]["profile"]).sum() > 0
     assert np.isnan(profile[:int(np.isnan(profile).sum())]).all()
@@ -396,6 +423,8 @@ def test_a_simulation_or_a_bad_path_is_refused(simulation, recording, tmp_path, 
     ({"segment_length": float("nan")}, "segment_length"),
     ({"overlap": float("inf")}, "overlap"),
     ({"seed": -1}, "seed"),
+    ({"align_comb": 1}, "align_comb"),
+    ({"align_comb": "no"}, "align_comb"),
 ])
 def test_line_settings_refused(kwargs, field):
     with pytest.raises(ValueError, match=rf"^{field}\b"):
