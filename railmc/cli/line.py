@@ -30,8 +30,8 @@ READING_OPTIONS = ("format", "time_units", "acceleration_units", "speed_units", 
                    "min_speed", "max_acceleration", "split_at_gaps", "start_chainage", "speed_smoothing")
 #: The options of a recording and of its line; refused for a simulation.
 RECORDING_OPTIONS = ("vehicle", "track", "time_column", "acceleration_column", "speed_column", "position_column",
-                     *READING_OPTIONS, "segment_length", "overlap", "settling", "segment_start", "resume", "scheduler",
-                     "workers", "connect_timeout")
+                     *READING_OPTIONS, "segment_length", "overlap", "settling", "segment_start",
+                     "no_comb_alignment", "resume", "scheduler", "workers", "connect_timeout")
 #: The options of ``railmc infer`` for a simulation alone: a recording is measured, inferred with the given model.
 SIMULATION_OPTIONS = ("noise", "uncertainty", "properties")
 
@@ -92,6 +92,9 @@ def add_recording_args(p) -> None:
                    help="line: what each segment's inference takes at its start: 'open' (default: the track behind "
                         "it and the vehicle's state there unknown) or 'rest' (at rest on level track; give "
                         f"--settling {REST_SETTLING_LENGTH:g})")
+    p.add_argument("--no-comb-alignment", action="store_true",
+                   help="line: stitch the segments as inferred, their errors at the axle comb's wavelengths (6, 2, "
+                        "1.2 m for a 3 m axle spacing) not aligned through their overlaps")
     p.add_argument("--resume", action="store_true", help="line: run only the segments of the store not yet ok")
     add_cluster_args(p)
 
@@ -216,6 +219,8 @@ def line_settings(args, method_options: dict | None = None):
                    if getattr(args, name) is not None}
         if args.segment_start is not None:
             options["start"] = args.segment_start
+        if args.no_comb_alignment:
+            options["align_comb"] = False
         options.update(method_options or {})
         return LineSettings(vehicle=vehicle, track=track, seed=args.seed, **options)
     except (DataFileError, ValueError, TypeError, FileNotFoundError) as exc:

@@ -319,6 +319,7 @@ LINE = StoreSchema(
         "overlap": "overlap of consecutive segments (m)", "settling_length": "length not inferred at a start (m)",
         "seed": "the line's root seed", "regularisation": "how each segment's prior weight is chosen, or the weight",
         "segment_start": "what each segment's inference takes at its start: open or rest (see railmc.infer's start)",
+        "align_comb": "whether the stitched line aligns the segments' axle comb through their overlaps (absent: yes)",
         "recording_*": "the recording's own attributes, prefixed",
         "line_store_version": "the layout's version",
         "fingerprint": "hash of the recording and the settings (a store is resumed only by them)",
