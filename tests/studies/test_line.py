@@ -446,19 +446,21 @@ def test_line_settings_at_the_limits():
 #: chooses its own prior weight and noise level from 300 m instead of 935 m; that moves the D1 error by a few
 #: per cent (the whole record inferred with the first segment's weight, 2.42e5 instead of 2.06e5: 0.098 against
 #: 0.095 mm over 60..240 m). 30 % leaves room for that and for the sampling of a 4-segment line, and no more;
-#: a stitch off by a scan or a kept transient costs far more. Today the bound fails (ACCURACY_XFAIL).
+#: a stitch off by a scan or a kept transient costs far more. Each segment's open start (the track behind it
+#: unknown, not level) and the comb's alignment across the overlaps (railmc.inference.comb) are what meet it:
+#: measured 1.04; 2.45 with neither, 2.12 with the alignment alone, 2.27 with the open start alone.
 STITCH_ERROR_FACTOR = 1.3
 
-#: A known limitation of railmc.studies.line; strict, so that an improvement shows.
-ACCURACY_XFAIL = pytest.mark.xfail(raises=AssertionError, strict=True, reason=(
-    "the stitched line's D1 error is about 2.5x the segment-free inference's: each 300 m segment's open end "
-    "spreads error in the ~6 m band (2 Lb, the bogie-bounce null) hundreds of metres back, far past the half "
-    "overlap the stitch leaves out"))
+
 @pytest.fixture(scope="module")
 def whole(recording):
-    """The recording inferred as one segment, with the line's settling."""
+    """The recording inferred as one segment, with the line's settling, from its known start.
+
+    The recording begins where the simulation did, at rest on its flat lead-in: there a start at rest is
+    the truth, the reference (the known start) a line of segments with unknown starts is held to.
+    """
     t0 = time.perf_counter()
-    result = railmc.infer(recording, method="least_squares", settling=SETTLING)
+    result = railmc.infer(recording, method="least_squares", settling=SETTLING, start="rest")
     print(f"\nsegment-free inference: {time.perf_counter() - t0:.1f} s")
     return result
 
@@ -490,7 +492,6 @@ def test_stitched_line_recovers_the_d1_band(errors):
     assert errors["line"] < 0.15 * errors["signal"]
 
 
-@ACCURACY_XFAIL
 def test_stitched_line_is_as_accurate_as_the_whole_record(errors):
     assert errors["line"] <= STITCH_ERROR_FACTOR * errors["whole"], (
         f"stitched D1 error {1e3 * errors['line']:.4f} mm > {STITCH_ERROR_FACTOR} x the whole record's "
