@@ -20,6 +20,7 @@ import xarray as xr
 
 from ..deprecation import renamed_keywords
 from ..model.vehicle import CHANNELS
+from ..numerics import POSITION_TOLERANCE
 from ..params import (
     FORMER_OPTION_NAMES,
     METHOD_OPTIONS,
@@ -369,7 +370,7 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         lead = problem.model.layout.lead_x
         assert lead is not None, "a recording's layout carries its motion (RunLayout.with_motion)"
         inside = (along >= lead[first]) & (along <= lead[last])
-        settled = along < settling
+        settled = along < settling - POSITION_TOLERANCE  # a scan on the boundary is inferred, as a line's plan keeps it
 
         def to_scans(values):
             out = np.full(along.size, np.nan)

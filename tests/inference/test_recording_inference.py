@@ -333,3 +333,18 @@ def test_an_unknown_start_is_refused_naming_the_allowed(tmp_path):
     recording, _ = cut(sim, 0.0, 0.0, 100.0, tmp_path, "any")
     with pytest.raises(ValueError, match=r"start must be one of \['open', 'rest'\], got 'flat'"):
         railmc.infer(recording, start="flat")
+
+
+def test_a_scan_on_the_settling_boundary_is_inferred(tmp_path):
+    """A line's plan keeps a scan within POSITION_TOLERANCE of a segment's settling; the inference infers it.
+
+    The settling is put a hair (5e-10 m) past a scan's position, as a segment's own positions give it
+    from a plan made on the line's: that scan must not be left NaN in the stitched line.
+    """
+    sim = railmc.simulate(railmc.fra_profile(80.0, track_class=4, seed=1))
+    recording, _ = cut(sim, NOISE, 0.0, 80.0, tmp_path, "boundary")
+    along = recording["x"].values - recording["x"].values[0]
+    k = int(np.searchsorted(along, 20.0))
+    result = railmc.infer(recording, settling=float(along[k]) + 5e-10)
+    assert np.isfinite(result["inferred_profile"].values[k]) and np.isnan(result["inferred_profile"].values[k - 1])
+    assert result.attrs["first_profile_scan"] == k
