@@ -354,14 +354,21 @@ class StationaryModel:
         relative = np.linalg.norm(r, axis=-1) / np.where(norm > 0, norm, 1.0)
         return x, SolveInfo(iterations, max_iterations, float(relative.max()), tolerance)
 
-    def posterior_samples(self, n_samples: int, rng: np.random.Generator, tolerance: float = 1e-2,
+    #: Relative residual at which the draws' solve stops. Conjugate gradients reach the directions of
+    #: least precision, which hold most of the posterior variance, last: a draw stopped early has too
+    #: little spread. With the circulant preconditioner 1e-2 leaves the standard deviations within 0.2 %
+    #: of 1e-4's (600 m at 130 km/h, open start: 8 iterations against 174).
+    sample_tolerance = 1e-2
+
+    def posterior_samples(self, n_samples: int, rng: np.random.Generator, tolerance: float | None = None,
                           full_output: bool = False):
         """Draws from ``N(0, (G_s^T W^2 G_s + lam Q)^-1)`` (n_samples, n): perturb, then solve.
 
         ``x = N^-1 (G_s^T W e1 + sqrt(lam) U^T e2)`` with e1, e2 standard normal and
-        ``Q = U^T U`` has exactly that covariance. With ``full_output`` also the solve's
-        :class:`SolveInfo`.
+        ``Q = U^T U`` has exactly that covariance. The solve stops at ``tolerance`` (default
+        :attr:`sample_tolerance`). With ``full_output`` also the solve's :class:`SolveInfo`.
         """
+        tolerance = self.sample_tolerance if tolerance is None else tolerance
         n_ch = self.spectra.shape[0]
         e1 = rng.standard_normal((n_samples, n_ch, self.n_data))
         e2 = rng.standard_normal((n_samples, self.n))
@@ -397,6 +404,11 @@ class WheelModel(StationaryModel):
         at 110-150 km/h, 19 at 480 lags; on 100 m the circulant left a relative residual of
         0.11 after 500).
     """
+
+    #: The banded preconditioner brings the draws' residual under 1e-2 in one or two iterations, long
+    #: before they spread as far as the posterior does: on 600 m at 110-150 km/h (a 10 Hz odometer) their
+    #: standard deviations were 0.29 of the converged ones at 1e-2 (1 iteration), 1.004 at 1e-3 (10).
+    sample_tolerance = 1e-3
 
     def __init__(self, kernels: np.ndarray, reads, weights: np.ndarray, n_unknowns: int, n_data: int, Q: np.ndarray,
                  dense_limit: int = 0, row_weight=None, columns=None):

@@ -144,3 +144,32 @@ def test_an_open_start_at_a_varying_speed_converges_and_weighs_as_the_dense_orac
     print(f"\nopen start: {ml.iterations} iterations at the ML weight ({ml.weight / dense_ml.weight:.3g} of the "
           f"dense one's), {cg.iterations} at 1e5, {difference:.2g} from the dense estimate")
     assert cg.converged and difference < 1e-2, difference
+
+
+@pytest.fixture(scope="module")
+def longer_open(tmp_path_factory):
+    """60 m of FRA class 4 inside 80 m at 110 -> 150 km/h, open start: 1866 unknowns."""
+    speed = SpeedProfile.from_kmh("position", [-10.0, 70.0], [110.0, 150.0])
+    sim = railmc.simulate(railmc.fra_profile(60.0, track_class=4, seed=2), sim=SimulationParams(speed=speed))
+    path = railmc.write_recording(railmc.add_noise(sim, 0.03, seed=1), tmp_path_factory.mktemp("vspeed") / "l.nc")
+    problem = recording_problem(railmc.read_recording(path), None, None, None, None, start="open")
+    response = problem.record_response()
+    return response, response.weigh(problem.acceleration[None, response.first:response.data_last + 1])
+
+
+def test_the_posterior_draws_spread_as_the_factored_model_at_a_varying_speed(longer_open):
+    """The draws' standard deviations (perturb-then-solve, conjugate gradients) against the same model factored.
+
+    Forced to draw (``dense_unknowns=0``), the per-wheel model's samples must spread as its exact
+    inverse's diagonal does (``dense_unknowns`` above the unknowns). Stopped at a relative residual
+    of 1e-2 (the circulant's tolerance) they were 0.78 of it here in the median (0.29 on 600 m);
+    at WheelModel.sample_tolerance = 1e-3 measured 0.918 (1.004 on 600 m), and no closer at 1e-4
+    (0.920): what is left is not the solve's (128 draws).
+    """
+    response, data = longer_open
+    assert uses_wheel_model(response)
+    factored, sampled = (least_squares(response, data, anchored=False, regularisation=3e5,
+                                       settings=LSParams(dense_unknowns=d)) for d in (10**5, 0))
+    ratio = np.median(sampled.std / factored.std)
+    print(f"\nsampled / factored std, median {ratio:.3f}")
+    assert 0.9 < ratio < 1.1, ratio
