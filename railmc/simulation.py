@@ -105,8 +105,9 @@ def prepare_run(profile: xr.DataArray, vehicle, track, contact, sim, duration=No
     x_start, length = float(x[0]), float(x[-1] - x[0])
     layout = RunLayout.build(length, vehicle, track, sim, duration)
     n_dof = 4 * (layout.n_elements + 1) + 10
-    # outputs and elevations per scan; matrices, factor and inverse-column cache per DOF
-    check_memory(200.0 * layout.n_scans + 8.0 * layout.n_grid + 800.0 * n_dof, f"a run over {length:g} m of profile")
+    # outputs (10 recorded accelerations, 4 forces, their dataset's copies) and elevations per scan; matrices,
+    # factor and inverse-column cache per DOF
+    check_memory(280.0 * layout.n_scans + 8.0 * layout.n_grid + 800.0 * n_dof, f"a run over {length:g} m of profile")
     xi = layout.grid_x
     inside = (xi >= -FRACTION_TOLERANCE) & (xi <= length + FRACTION_TOLERANCE)
     elev = np.zeros(layout.n_grid)
@@ -143,9 +144,11 @@ def simulate(profile, *, vehicle: VehicleParams | None = None, track: TrackParam
     -------
     xarray.Dataset
         Over dim ``scan`` (coords ``x``: leading wheel position in the profile's frame, m;
-        ``time``, s) and ``wheel``: ``bogie_acceleration`` and ``body_acceleration``
-        (m/s^2), ``profile`` (m, under the leading wheel), ``speed`` (m/s),
-        ``contact_force`` (N).
+        ``time``, s) and ``wheel``: every channel of :data:`railmc.model.vehicle.CHANNELS`
+        (``bogie_acceleration``, ``body_acceleration``, the axle boxes'
+        ``axle_box_acceleration_1`` .. ``_4``, m/s^2, numbered from the front, and the
+        pitch accelerations, rad/s^2), ``profile`` (m, under the leading wheel), ``speed``
+        (m/s), ``contact_force`` (N).
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")

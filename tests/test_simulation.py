@@ -341,7 +341,8 @@ def test_recorded_channels():
     ds = simulate(harmonic_profile())
     for name, units in (("bogie_acceleration", "m s-2"), ("trailing_bogie_acceleration", "m s-2"),
                         ("bogie_pitch_acceleration", "rad s-2"), ("trailing_bogie_pitch_acceleration", "rad s-2"),
-                        ("body_acceleration", "m s-2"), ("body_pitch_acceleration", "rad s-2")):
+                        ("body_acceleration", "m s-2"), ("body_pitch_acceleration", "rad s-2"),
+                        *((f"axle_box_acceleration_{k}", "m s-2") for k in range(1, 5))):
         assert ds[name].dims == ("scan",) and ds[name].attrs["units"] == units
         assert np.abs(ds[name]).max() > 0
     assert ds["contact_loss"].dims == ("wheel",)

@@ -32,6 +32,7 @@ from oracles import CoupledODE, harmonic_samples, tapered_harmonic
 
 import railmc
 from railmc import SimulationParams, VehicleParams
+from railmc.model.vehicle import AXLE_BOX_CHANNELS, CHANNELS
 
 # -- configuration --------------------------------------------------------------------
 SPEED = 72.0 / 3.6  # m/s; 1 s covers 20 m of track, so the track stays short (n = 298 DOFs)
@@ -229,6 +230,49 @@ def test_bogie_acceleration_converges_to_the_ode(oracle):
     fitted = np.polyfit(np.log(dts), np.log(max_rel), 1)[0]
     assert FITTED_ORDER[0] <= fitted <= FITTED_ORDER[1], f"fitted order {fitted}; {report}"
     assert max_rel[-1] < FINEST_MAX_GAP, report
+
+
+# -- the axle boxes (each wheelset's vertical acceleration), against the same solution ---------------
+# The wheel rides the rail through the 1.3e9 N/m contact spring, so its acceleration carries the
+# start's and the sleepers' high-frequency transients (its largest gap at 0.25 ms lies at the first
+# scan): the gaps are measured as RMS over the whole 1 s, relative to the channel's RMS. Measured
+# (wheelsets 1-4): 12.6, 11.3, 16.8, 19.0 % at 2 ms; 0.74, 0.71, 0.99, 1.21 % at 0.25 ms; orders
+# per halving 1.23-1.43; fitted 1.3-1.4. The oracle's own error (RK23 against DOP853 at rtol 1e-6
+# over the first 0.1 s) is 7e-4 m/s^2 at most, 1/20 of the smallest RMS gap (0.014 m/s^2).
+AXLE_BOX_FINEST_RMS_GAP = 0.02
+AXLE_BOX_DOFS = (6, 7, 8, 9)  # z_w1..z_w4 of MODEL.md section 1: the ODE's wheels, the leading one first
+
+
+def test_axle_box_accelerations_converge_to_the_ode(oracle, ode):
+    """The four axle-box channels are the ODE's wheel accelerations, in the wheels' order from the front."""
+    t, _, sol = oracle
+    a_ode = ode.accelerations(sol.t, sol.y, AXLE_BOX_DOFS)  # (n_t, 4)
+    names = [f"axle_box_acceleration_{k}" for k in range(1, 5)]
+    assert list(CHANNELS)[-4:] == names and AXLE_BOX_CHANNELS == tuple(names)
+    rms_ode = np.sqrt(np.mean(a_ode**2, axis=0))
+    assert np.all(rms_ode > 1.0)  # the profile drives every wheel (2.1-2.3 m/s^2 RMS measured)
+    # the front wheelset meets the profile first, the others Lb, Lv and Lv + Lb later: numbered from the front
+    # (past the start's transient, the first 50 ms)
+    later = t > 0.05
+    onset = np.array([t[later][np.argmax(np.abs(a_ode[later, j]) > 0.5 * np.abs(a_ode[later, j]).max())]
+                      for j in range(4)])
+    np.testing.assert_allclose(np.diff(onset), np.diff(VehicleParams().wheel_offsets) / SPEED, atol=0.02)
+    dts, gaps = [], []
+    for q in REFINEMENTS:
+        ds = railmc_run(DT_COARSE / q)
+        ref = a_ode[::REFINEMENTS[-1] // q]
+        ours = np.stack([ds[n].values for n in names], axis=1)
+        assert all(ds[n].attrs["units"] == "m s-2" for n in names)
+        dts.append(DT_COARSE / q)
+        gaps.append(np.sqrt(np.mean((ours - ref) ** 2, axis=0)) / rms_ode)
+    gaps = np.array(gaps)  # (refinements, wheels)
+    report = "; ".join(f"dt {dt:.5f}: " + ", ".join(f"{100 * g:.3g} %" for g in row) for dt, row in zip(dts, gaps))
+    orders = np.log2(gaps[:-1] / gaps[1:])
+    assert np.all((orders >= PAIR_ORDERS[0]) & (orders <= PAIR_ORDERS[1])), f"orders {orders}; {report}"
+    for j in range(4):
+        fitted = np.polyfit(np.log(dts), np.log(gaps[:, j]), 1)[0]
+        assert FITTED_ORDER[0] <= fitted <= FITTED_ORDER[1], f"wheel {j + 1}: fitted order {fitted}; {report}"
+    assert np.all(gaps[-1] < AXLE_BOX_FINEST_RMS_GAP), report
 
 
 @pytest.fixture(scope="module")

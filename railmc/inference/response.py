@@ -168,20 +168,22 @@ class RecordResponse:
         n_grid = self.start + self._n_grid  # from scan 0
         if elev.size < n_grid:
             elev = np.concatenate([elev, np.zeros(n_grid - elev.size)])
-        acc, _ = model.run(U, np.zeros_like(U), np.zeros_like(U), D, elev[None, :n_grid], 0, self.data_last)
-        return self._weighted(acc[0][self.first - 1:][:, self.columns].T.copy())
+        acc, _ = model.run(U, np.zeros_like(U), np.zeros_like(U), D, elev[None, :n_grid], 0, self.data_last,
+                           record=self.columns)
+        return self._weighted(acc[0][self.first - 1:].T.copy())
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
         """``G x`` (n_channels, n_data) for unknowns x (N,); (n_cand, n_channels, n_data) for x (n_cand, N)."""
-        acc = self.model.linear_response(self._grid(x), self.start, self.n_steps, grid_offset=self.start)
-        out = self._weighted(np.transpose(acc[:, :, self.columns], (0, 2, 1)))
+        acc = self.model.linear_response(self._grid(x), self.start, self.n_steps, grid_offset=self.start,
+                                         record=self.columns)
+        out = self._weighted(np.transpose(acc, (0, 2, 1)))
         return out[0] if np.ndim(x) == 1 else out
 
     def rmatvec(self, y: np.ndarray) -> np.ndarray:
         """``G^T y`` (N,) for data weights y (n_channels, n_data)."""
-        weights = np.zeros((1, self.n_steps, len(RECORDED_DOFS)))
-        weights[0][:, self.columns] = self._weighted(np.asarray(y, dtype=float)).T
-        grad = self.model.adjoint_response(weights, self.start, self.n_steps, self.start, self._n_grid)
+        weights = np.ascontiguousarray(self._weighted(np.asarray(y, dtype=float)).T[None])
+        grad = self.model.adjoint_response(weights, self.start, self.n_steps, self.start, self._n_grid,
+                                           record=self.columns)
         return grad[0, 1:1 + self.n_unknowns]
 
     def dense(self, batch: int = 256) -> np.ndarray:
@@ -240,8 +242,8 @@ class RecordResponse:
         n_steps = int(chosen.max()) + length
         grid = np.zeros((n_phases, max(n_steps + 2, self._n_grid)))
         grid[np.arange(n_phases), 1 + chosen] = 1.0
-        acc = self.model.linear_response(grid, self.start, n_steps, grid_offset=self.start)
-        table = np.stack([acc[b][chosen[b]:chosen[b] + length][:, self.columns].T for b in range(n_phases)],
+        acc = self.model.linear_response(grid, self.start, n_steps, grid_offset=self.start, record=self.columns)
+        table = np.stack([acc[b][chosen[b]:chosen[b] + length].T for b in range(n_phases)],
                          axis=1)
         position = phases * n_phases
         lo = np.floor(position).astype(np.int64) % n_phases
@@ -324,12 +326,12 @@ class RecordResponse:
         for j in range(4):
             for b in range(n_phases):
                 grid[j * n_phases + b, j * stretch + chosen[j, b] - self.start] = 1.0
-        acc = model.isolated_wheel_response(grid, self.start, n_steps, stretch)
+        acc = model.isolated_wheel_response(grid, self.start, n_steps, stretch, record=self.columns)
         out = np.empty((4, len(self.columns), n_phases, length))
         for j in range(4):
             for b in range(n_phases):
                 a0 = chosen[j, b] - self.start - 1  # acc[i] is scan start + 1 + i
-                out[j, :, b] = acc[j * n_phases + b, a0:a0 + length][:, self.columns].T
+                out[j, :, b] = acc[j * n_phases + b, a0:a0 + length].T
         return out
 
     def speed_varies(self) -> bool:

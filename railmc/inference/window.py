@@ -78,14 +78,15 @@ class WindowSimulator:
         if self.lag:  # elevations past the window hold its last one
             grid[:, w - offset + m:w - offset + n_steps] = X[:, -1:]
         U, V, A, D = (np.repeat(s, X.shape[0], axis=0) for s in self.state)
-        acc, _ = self.model.run(U, V, A, D, grid, w - 1, n_steps, grid_offset=offset)
-        return acc[:, self.lag:self.lag + m, BOGIE_CHANNEL]
+        # the bounce alone is recorded: the candidates' runs take a tenth of the memory of every channel's
+        acc, _ = self.model.run(U, V, A, D, grid, w - 1, n_steps, grid_offset=offset, record=(BOGIE_CHANNEL,))
+        return acc[:, self.lag:self.lag + m, 0]
 
     def advance(self, n_steps: int, start_scan: int) -> None:
         """Move the stored state ``n_steps`` scans on over the current estimate."""
         offset = max(0, start_scan - self.history)
         grid = self.estimate[None, offset:start_scan + n_steps + 1]
-        self.model.run(*self.state, grid, start_scan, n_steps, grid_offset=offset)
+        self.model.run(*self.state, grid, start_scan, n_steps, grid_offset=offset, record=(BOGIE_CHANNEL,))
 
 
 class AffineWindowResponse:

@@ -209,44 +209,60 @@ class VTIModel:
         if start_scan + n_steps > lay.n_scans - 1 and lay.dx > 0:
             raise ValueError(f"run to scan {start_scan + n_steps} leaves the layout's {lay.n_scans} scans")
 
+    def _recording(self, inputs: VTIInputs, record) -> VTIInputs:
+        """``inputs`` recording the columns ``record`` of :data:`RECORDED_DOFS` alone (None: every one)."""
+        if record is None:
+            return inputs
+        columns = np.asarray(record, dtype=np.int64)
+        if columns.ndim != 1 or columns.size == 0 or columns.min() < 0 or columns.max() >= self.record_dofs.size:
+            raise ValueError(f"record must name columns 0..{self.record_dofs.size - 1} of the recorded DOFs, got "
+                             f"{list(np.atleast_1d(record))}")
+        vehicle = inputs.vehicle._replace(record_dofs=np.ascontiguousarray(self.record_dofs[columns]))
+        return inputs._replace(vehicle=vehicle)
+
     def run(self, u, v, a, comp, elevations, start_scan: int, n_steps: int, grid_offset: int = 0, *,
-            homogeneous: bool = False):
+            homogeneous: bool = False, record=None):
         """Advance states by the fast kernel (see :func:`railmc.kernels.vti_run`).
 
         ``u, v, a`` of shape (n_cand, n_dof) and the compressions ``comp`` (n_cand, 4) are
         updated in place; ``elevations`` has shape (n_cand, n_grid) with column 0 at scan
         ``grid_offset``. ``homogeneous`` drops every load but the elevations' (gravity, the
         weight of nodes entering the window): with the linear law the run is then linear in
-        the state and the elevations. The inverse-column cache belongs to this model (not
-        thread-safe). Returns (acc (n_cand, n_steps, 6) of
-        :data:`railmc.model.vehicle.RECORDED_DOFS`, force (n_cand, n_steps, 4)).
+        the state and the elevations. ``record``: the columns of
+        :data:`railmc.model.vehicle.RECORDED_DOFS` whose accelerations are returned (None: all;
+        fewer columns take less memory, the values are the same). The inverse-column cache
+        belongs to this model (not thread-safe). Returns (acc (n_cand, n_steps, n_rec) of
+        the recorded DOFs, force (n_cand, n_steps, 4)).
         """
         self._check_run(elevations.shape[1], start_scan, n_steps, grid_offset)
-        inputs = self._homogeneous_inputs if homogeneous else self.kernel_inputs
+        inputs = self._recording(self._homogeneous_inputs if homogeneous else self.kernel_inputs, record)
         return vti_run(u, v, a, comp, np.ascontiguousarray(elevations, dtype=np.float64), int(grid_offset),
                        int(start_scan), int(n_steps), *inputs)
 
-    def linear_response(self, elevations, start_scan: int, n_steps: int, grid_offset: int = 0) -> np.ndarray:
-        """``G x``: the recorded accelerations (n_cand, n_steps, 6) due to the elevations alone.
+    def linear_response(self, elevations, start_scan: int, n_steps: int, grid_offset: int = 0, *,
+                        record=None) -> np.ndarray:
+        """``G x``: the recorded accelerations (n_cand, n_steps, n_rec) due to the elevations alone.
 
-        A homogeneous run from rest at ``start_scan`` (see :meth:`run`); linear contact only.
+        A homogeneous run from rest at ``start_scan`` (see :meth:`run`, and its ``record``); linear contact only.
         """
         self._refuse_nonlinear("linear_response")
         elevations = np.atleast_2d(elevations)
         nc = elevations.shape[0]
         U = np.zeros((nc, self.n_dof))
         acc, _ = self.run(U, np.zeros_like(U), np.zeros_like(U), np.zeros((nc, 4)), elevations, start_scan,
-                          n_steps, grid_offset, homogeneous=True)
+                          n_steps, grid_offset, homogeneous=True, record=record)
         return acc
 
-    def isolated_wheel_response(self, elevations, start_scan: int, n_steps: int, stretch: int) -> np.ndarray:
+    def isolated_wheel_response(self, elevations, start_scan: int, n_steps: int, stretch: int, *,
+                                record=None) -> np.ndarray:
         """:meth:`linear_response` with each wheel reading a stretch of the grid of its own.
 
         At scan ``s`` wheel j reads grid point ``start_scan + j * stretch + (s - start_scan)``
         (column 0 of ``elevations`` is grid point ``start_scan``), wherever it stands on the
         track: an elevation in wheel j's stretch is met by wheel j alone, at the scan its
         column says, while the track and the car move as the layout has them. Linear
-        contact, one step per scan (``sim.substeps = 1``). Returns (n_cand, n_steps, 6).
+        contact, one step per scan (``sim.substeps = 1``). Returns (n_cand, n_steps, n_rec) (``record`` as
+        :meth:`run` takes it).
         """
         self._refuse_nonlinear("isolated_wheel_response")
         if self.sim.substeps != 1:
@@ -255,7 +271,7 @@ class VTIModel:
         if elevations.shape[1] < 4 * stretch or stretch < n_steps + 2:
             raise ValueError(f"elevations must hold four stretches of at least {n_steps + 2} grid points")
         self._check_run(elevations.shape[1], start_scan, n_steps, start_scan)
-        inputs = self._homogeneous_inputs
+        inputs = self._recording(self._homogeneous_inputs, record)
         edges = np.arange(self.layout.n_scans, dtype=np.float64) - start_scan
         table = start_scan + edges[:, None] + float(stretch) * np.arange(4.0)[None, :]
         motion = inputs.motion._replace(wheel_grid=np.ascontiguousarray(table))
@@ -265,18 +281,23 @@ class VTIModel:
                          int(start_scan), int(n_steps), motion, *inputs[1:])
         return acc
 
-    def adjoint_response(self, weights, start_scan: int, n_steps: int, grid_offset: int, n_grid: int) -> np.ndarray:
+    def adjoint_response(self, weights, start_scan: int, n_steps: int, grid_offset: int, n_grid: int, *,
+                         record=None) -> np.ndarray:
         """``G^T y``: the transpose of :meth:`linear_response` (see :func:`railmc.kernels.vti_adjoint`).
 
-        ``weights`` (n_cand, n_steps, 6) weigh the recorded accelerations at scans
-        ``start_scan + 1 ..``; returns (n_cand, n_grid) over the elevations from ``grid_offset``.
+        ``weights`` (n_cand, n_steps, n_rec) weigh the recorded accelerations (the columns ``record`` of
+        :data:`railmc.model.vehicle.RECORDED_DOFS`, None: all) at scans ``start_scan + 1 ..``; returns
+        (n_cand, n_grid) over the elevations from ``grid_offset``.
         """
         self._refuse_nonlinear("adjoint_response")
         weights = np.ascontiguousarray(weights, dtype=np.float64)
         if weights.ndim == 2:
             weights = weights[None]
         self._check_run(n_grid, start_scan, n_steps, grid_offset)
-        inputs = self.kernel_inputs
+        inputs = self._recording(self.kernel_inputs, record)
+        if weights.shape[2] != inputs.vehicle.record_dofs.size:
+            raise ValueError(f"weights must weigh the {inputs.vehicle.record_dofs.size} recorded accelerations, got "
+                             f"{weights.shape[2]}")
         grad = np.zeros((weights.shape[0], int(n_grid)))
         vti_adjoint(weights, grad, int(grid_offset), int(start_scan), int(n_steps), inputs.motion, inputs.track,
                     inputs.vehicle, inputs.scheme, inputs.contact)

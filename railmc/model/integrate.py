@@ -115,7 +115,7 @@ def reference_vti(model, elevations: np.ndarray, u0: np.ndarray, n_steps: int, s
 
     Returns
     -------
-    acc (n_steps, 6) of the recorded DOFs, force (n_steps, 4), final (u, v, a, comp).
+    acc (n_steps, n_rec) of the recorded DOFs, force (n_steps, 4), final (u, v, a, comp).
     """
     from ..kernels.vti import scheme_coefficients
 

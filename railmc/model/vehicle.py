@@ -19,8 +19,9 @@ BOGIE_BOUNCE = 2
 BODY_BOUNCE = 0
 #: Indices of the four wheelset DOFs.
 WHEEL_DOFS = (6, 7, 8, 9)
-#: DOFs whose accelerations a run records: the car body's and both bogies' bounce and pitch.
-RECORDED_DOFS = (0, 1, 2, 3, 4, 5)
+#: DOFs whose accelerations a run records: the car body's and both bogies' bounce and pitch, then the four
+#: wheelsets' bounce (the axle boxes' vertical accelerations, the leading wheelset first).
+RECORDED_DOFS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9)
 #: The recorded accelerations as dataset variables: name -> (DOF, units, long name).
 CHANNELS = {
     "bogie_acceleration": (2, "m s-2", "leading bogie vertical acceleration"),
@@ -29,7 +30,14 @@ CHANNELS = {
     "trailing_bogie_pitch_acceleration": (5, "rad s-2", "trailing bogie pitch acceleration"),
     "body_acceleration": (0, "m s-2", "car body vertical acceleration"),
     "body_pitch_acceleration": (1, "rad s-2", "car body pitch acceleration"),
+    "axle_box_acceleration_1": (6, "m s-2", "axle box vertical acceleration, wheelset 1 (the leading)"),
+    "axle_box_acceleration_2": (7, "m s-2", "axle box vertical acceleration, wheelset 2"),
+    "axle_box_acceleration_3": (8, "m s-2", "axle box vertical acceleration, wheelset 3"),
+    "axle_box_acceleration_4": (9, "m s-2", "axle box vertical acceleration, wheelset 4 (the trailing)"),
 }
+#: The axle boxes' channels, wheelset 1 (the leading, ``z_w1``, :data:`WHEEL_DOFS`' first) to 4: each wheel's
+#: vertical acceleration, which sees the track under that wheel directly.
+AXLE_BOX_CHANNELS = tuple(f"axle_box_acceleration_{k}" for k in range(1, 5))
 
 
 def _suspension_elements(vehicle: VehicleParams):

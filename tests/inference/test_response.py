@@ -39,6 +39,28 @@ def test_adjoint_is_the_transpose_of_the_forward_run(overrides):
     assert abs(lhs - rhs) <= 1e-12 * (abs(lhs) + abs(rhs))
 
 
+def test_a_response_of_some_channels_is_those_channels_of_every_one():
+    """A response over some channels records them alone (less memory): the same numbers as every channel's run.
+
+    Bitwise for the forward runs (the kernel copies the same accelerations); the adjoint of a few
+    channels equals that of every channel with zero weights elsewhere to round-off.
+    """
+    _, _, _, every = record(length=3.0)
+    some = ("axle_box_acceleration_2", "bogie_acceleration")
+    response = RecordResponse(every.model, every.known, every.first, every.last, every.data_last, some)
+    rows = [ALL.index(c) for c in some]
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=response.n_unknowns)
+    assert np.array_equal(response.matvec(x), every.matvec(x)[rows])
+    assert np.array_equal(response.offset(), every.offset()[rows])
+    y = rng.normal(size=(len(some), response.n_steps))
+    padded = np.zeros((len(ALL), every.n_steps))
+    padded[rows] = y
+    np.testing.assert_allclose(response.rmatvec(y), every.rmatvec(padded), rtol=1e-13, atol=0)
+    with pytest.raises(ValueError, match="record must name columns"):
+        every.model.linear_response(x[None], every.start, 5, every.start, record=(len(ALL),))
+
+
 def test_offset_plus_response_equals_the_reference_simulation():
     """a0 + G x, from the fast kernel's linear runs, is the per-step sparse assembly's simulation.
 
