@@ -51,7 +51,7 @@ VALUES = {
     "sensitivity": "{tmp}/sens.zarr", "roundoff": "{tmp}/twin.zarr", "assumed_noise": "0.05", "solver": "dense",
     "band": "2,40", "max_gap": "0.01", "min_speed": "2", "max_acceleration": "100", "start_chainage": "1000",
     "until": "0.2", "max_tests": "40",
-    "speed_smoothing": "1.5", "segment_start": "rest",
+    "speed_smoothing": "1.5", "segment_start": "rest", "units": "axle_box_acceleration_1=g",
 }
 #: Options that act only beside another: given to the command with and without the option.
 CONTEXT = {"evaluator": ["--method", "ce"], "band": ["--method", "double_integration"],

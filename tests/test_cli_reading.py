@@ -168,13 +168,16 @@ def test_the_reading_options_reach_read_recording(d, monkeypatch, capsys):
     assert main(["survey", str(d / "good.csv"), "--out", str(d / "o"), "--format", "csv", "--time-units", "ms",
                  "--acceleration-units", "m/s^2", "--speed-units", "km/h", "--spacing", "0.25", "--max-gap", "0.01",
                  "--min-speed", "0.5", "--max-acceleration", "80", "--split-at-gaps",
-                 "--start-chainage", "-1000.5", "--speed-smoothing", "1.5"]) == 2
+                 "--start-chainage", "-1000.5", "--speed-smoothing", "1.5",
+                 "--units", "axle_box_acceleration_1=g; bogie_pitch_acceleration=rad  s-2"]) == 2
     assert seen == {"time": "time", "acceleration": "acceleration", "format": "csv", "time_units": "ms",
                     "acceleration_units": "m/s^2", "speed_units": "km/h", "spacing": 0.25, "max_gap": 0.01,
+                    "units": {"axle_box_acceleration_1": "g", "bogie_pitch_acceleration": "rad s-2"},
                     "min_speed": 0.5, "max_acceleration": 80.0, "split_at_gaps": True, "start_chainage": -1000.5,
                     "speed_smoothing": 1.5}
     help_text = subparser(build_parser(), "survey").format_help()
-    for role, units in railmc.recording.UNITS.items():
+    for role in railmc.recording.COLUMN_ROLES:
+        units = railmc.recording.UNITS[role]
         assert f"--{role}-units" in help_text
         assert all(repr(u) in " ".join(help_text.split()) for u in units), role
     assert "{" + ",".join(railmc.recording.RECORDING_FORMATS) + "}" in help_text

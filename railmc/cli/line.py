@@ -2,6 +2,7 @@
 ``report``."""
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
@@ -26,8 +27,8 @@ from .methods import method_options
 from .plausibility import add_plausibility_args, check_recording
 
 #: read_recording's keywords given by options of the same name (the columns' are ``--<role>-column``).
-READING_OPTIONS = ("format", "time_units", "acceleration_units", "speed_units", "position_units", "spacing", "max_gap",
-                   "min_speed", "max_acceleration", "split_at_gaps", "start_chainage", "speed_smoothing")
+READING_OPTIONS = ("format", "time_units", "acceleration_units", "speed_units", "position_units", "units", "spacing",
+                   "max_gap", "min_speed", "max_acceleration", "split_at_gaps", "start_chainage", "speed_smoothing")
 #: The options of a recording and of its line; refused for a simulation.
 RECORDING_OPTIONS = ("vehicle", "track", "time_column", "acceleration_column", "speed_column", "position_column",
                      *READING_OPTIONS, "segment_length", "overlap", "settling", "segment_start",
@@ -39,6 +40,7 @@ SIMULATION_OPTIONS = ("noise", "uncertainty", "properties")
 def add_recording_args(p) -> None:
     from ..inference.recording_problem import REST_SETTLING_LENGTH, SETTLING_LENGTH, STARTS
     from ..recording import (
+        COLUMN_ROLES,
         GAP_FACTOR,
         MAX_ACCELERATION,
         MIN_SPEED,
@@ -47,7 +49,7 @@ def add_recording_args(p) -> None:
         SUFFIX_FORMATS,
         UNITS,
     )
-    from ..recording.read import normal_unit
+    from ..recording.read import normal_unit, parse_units
 
     p.add_argument("--vehicle", default=None,
                    help="the car's properties (TOML, VehicleParams fields; default the paper's)")
@@ -60,11 +62,20 @@ def add_recording_args(p) -> None:
     suffixes = ", ".join(f"{suffix} {fmt}" for suffix, fmt in SUFFIX_FORMATS.items())
     p.add_argument("--format", choices=RECORDING_FORMATS, default=None,
                    help=f"recording: its format (default by its suffix: {suffixes})")
-    for role in UNITS:
+    for role in COLUMN_ROLES:
         p.add_argument(f"--{role}-units", type=normal_unit, choices=tuple(UNITS[role]), default=None, metavar="UNIT",
                        help=f"recording: the {role}'s units, one of {', '.join(map(repr, UNITS[role]))} "
                             "(default: the file's" + ("; a column of timestamps is read in s from its first sample"
                                                       if role == "time" else "") + ")")
+    def units_type(text):
+        try:
+            return parse_units(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    p.add_argument("--units", type=units_type, default=None, metavar="'COLUMN=UNIT; ...'",
+                   help="recording: the units of channel columns (a column named as a railmc channel, e.g. "
+                        "axle_box_acceleration_1: 'm s-2' or 'g'; a pitch acceleration: 'rad s-2'), over the file's")
     p.add_argument("--spacing", type=positive, default=None, metavar="METRES",
                    help="recording: scan spacing (m; default mean speed x the median time step)")
     p.add_argument("--max-gap", type=positive, default=None, metavar="SECONDS",

@@ -35,6 +35,16 @@ CHANNELS = {
     "axle_box_acceleration_3": (8, "m s-2", "axle box vertical acceleration, wheelset 3"),
     "axle_box_acceleration_4": (9, "m s-2", "axle box vertical acceleration, wheelset 4 (the trailing)"),
 }
+#: The variable of a recording (:func:`railmc.read_recording`) holding the logger's own samples of the leading
+#: bogie's bounce; every other channel's is ``sample_<channel>`` (:func:`sample_variable`).
+BOUNCE_SAMPLES = "sample_acceleration"
+
+
+def sample_variable(channel: str) -> str:
+    """The variable of a recording holding the logger's own samples of ``channel`` (a key of :data:`CHANNELS`)."""
+    return BOUNCE_SAMPLES if channel == "bogie_acceleration" else f"sample_{channel}"
+
+
 #: The axle boxes' channels, wheelset 1 (the leading, ``z_w1``, :data:`WHEEL_DOFS`' first) to 4: each wheel's
 #: vertical acceleration, which sees the track under that wheel directly.
 AXLE_BOX_CHANNELS = tuple(f"axle_box_acceleration_{k}" for k in range(1, 5))

@@ -19,8 +19,12 @@ The default CSV layout::
 optional ``#`` comment lines, one of which may state the columns' units (``# units:`` then
 ``column=unit`` pairs separated by semicolons, before the header); one header row naming
 the columns; then one numeric row per sample. The columns are ``time`` (s),
-``acceleration`` (m s-2) and either ``speed`` (m/s) or ``position`` (m); other names are
-given to :func:`read_recording`, and other columns are ignored. NetCDF files hold the
+``acceleration`` (m s-2, the leading bogie's bounce) and either ``speed`` (m/s) or
+``position`` (m); other names are given to :func:`read_recording`. A column named as a
+channel of :data:`railmc.model.vehicle.CHANNELS` (``axle_box_acceleration_1`` .. ``_4``,
+``bogie_pitch_acceleration``, ...) is that channel, read and resampled as the bounce is, in
+its units (``m s-2`` or ``g``; ``rad s-2`` for a pitch acceleration); other columns are
+ignored (the recording's ``recording_ignored_columns`` names them). NetCDF files hold the
 columns as 1-D variables of one dimension with a ``units`` attribute each; Parquet files
 as columns whose field metadata ``units`` names the unit (or a file-level metadata key
 ``units`` holding ``column=unit; ...``).
@@ -54,12 +58,21 @@ on here), :mod:`.smoothing` (a held speed made smooth) and :mod:`.write` (:func:
 """
 from ..quality.filters import ANTI_ALIAS_FRACTION, ANTI_ALIAS_ORDER, UNIFORM_STEPS, resample_in_time
 from .checks import GAP_FACTOR, MAX_ACCELERATION, MAX_LINE_LENGTH, MAX_SPEED, MIN_PIECE_LENGTH, MIN_ROWS, MIN_SPEED
-from .read import RECORDING_FORMATS, SUFFIX_FORMATS, TIME_SINCE_UNITS, UNITS, read_recording
+from .read import (
+           BOUNCE_CHANNEL,
+           COLUMN_ROLES,
+           RECORDING_FORMATS,
+           SUFFIX_FORMATS,
+           TIME_SINCE_UNITS,
+           UNITS,
+           read_recording,
+)
 from .resample import COINCIDENT
 from .smoothing import SPEED_SMOOTHING, TRAIN_ACCELERATION
 from .write import write_recording
 
-__all__ = ["RECORDING_FORMATS", "SUFFIX_FORMATS", "UNITS", "TIME_SINCE_UNITS", "MIN_ROWS", "MIN_PIECE_LENGTH",
+__all__ = ["BOUNCE_CHANNEL", "COLUMN_ROLES",
+           "RECORDING_FORMATS", "SUFFIX_FORMATS", "UNITS", "TIME_SINCE_UNITS", "MIN_ROWS", "MIN_PIECE_LENGTH",
            "MAX_SPEED", "MAX_ACCELERATION", "GAP_FACTOR", "MIN_SPEED", "MAX_LINE_LENGTH", "ANTI_ALIAS_FRACTION",
            "ANTI_ALIAS_ORDER", "COINCIDENT", "UNIFORM_STEPS", "SPEED_SMOOTHING", "TRAIN_ACCELERATION", "read_recording",
            "write_recording", "resample_in_time"]

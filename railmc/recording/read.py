@@ -14,13 +14,15 @@ import xarray as xr
 
 from ..errors import DataFileError
 from ..io import read_utf8
+from ..model.vehicle import CHANNELS, sample_variable
 from ..params import GRAVITY
 from ..resources import check_memory
 from .checks import MAX_ACCELERATION, MIN_SPEED, check_length, check_rows, length_units
 from .resample import resample_piece
 from .smoothing import SPEED_SMOOTHING
 
-__all__ = ["RECORDING_FORMATS", "SUFFIX_FORMATS", "UNITS", "TIME_SINCE_UNITS", "normal_unit", "allowed_units",
+__all__ = ["RECORDING_FORMATS", "SUFFIX_FORMATS", "UNITS", "TIME_SINCE_UNITS", "BOUNCE_CHANNEL", "channel_role",
+           "COLUMN_ROLES", "normal_unit", "allowed_units", "parse_units",
            "format_of", "check_recording_path", "RecordingTable", "read_table", "check_reading_memory",
            "read_recording"]
 
@@ -32,6 +34,7 @@ SUFFIX_FORMATS = {".csv": "csv", ".nc": "netcdf", ".parquet": "parquet"}
 UNITS = {
     "time": {"s": 1.0, "ms": 1e-3},
     "acceleration": {"m s-2": 1.0, "m/s^2": 1.0, "m/s2": 1.0, "m s^-2": 1.0, "g": GRAVITY},
+    "angular_acceleration": {"rad s-2": 1.0, "rad/s^2": 1.0, "rad/s2": 1.0, "rad s^-2": 1.0},
     "speed": {"m/s": 1.0, "m s-1": 1.0, "km/h": 1.0 / 3.6},
     "position": {"m": 1.0, "km": 1000.0},
 }
@@ -42,7 +45,18 @@ TIME_SINCE_UNITS = {"days": 86400.0, "day": 86400.0, "hours": 3600.0, "hour": 36
                     "millisecond": 1e-3, "ms": 1e-3, "microseconds": 1e-6, "microsecond": 1e-6, "us": 1e-6,
                     "nanoseconds": 1e-9, "nanosecond": 1e-9, "ns": 1e-9}
 
-_ROLES = ("time", "acceleration", "speed", "position")
+#: The roles of a recording's columns, each with its ``<role>_units=`` keyword (the units of :data:`UNITS` but
+#: the angular acceleration's, which only a channel's column is in).
+COLUMN_ROLES = ("time", "acceleration", "speed", "position")
+#: The channel (:data:`railmc.model.vehicle.CHANNELS`) of a recording's acceleration column: the leading bogie's bounce.
+BOUNCE_CHANNEL = "bogie_acceleration"
+#: The units of each channel's SI unit (:data:`railmc.model.vehicle.CHANNELS`) as :data:`UNITS` names them.
+_CHANNEL_ROLES = {"m s-2": "acceleration", "rad s-2": "angular_acceleration"}
+
+
+def channel_role(channel: str) -> str:
+    """The quantity of :data:`UNITS` a channel is in: ``"acceleration"`` (m s-2) or ``"angular_acceleration"``."""
+    return _CHANNEL_ROLES[CHANNELS[channel][1]]
 #: Memory (bytes) per byte of a CSV file while it is read: its text, its lines, the parser's copy and the columns
 #: (measured: 9 for a file of 200 000 rows).
 CSV_BYTES_PER_BYTE = 10
@@ -112,6 +126,16 @@ def _parse_units_text(text: str, where: str, into: dict) -> None:
         if name in into and into[name] != unit:
             raise DataFileError(f"{where}: column {name!r} given two units, {into[name]!r} and {unit!r}")
         into[name] = unit
+
+
+def parse_units(text: str) -> dict:
+    """``"column=unit; column=unit"`` as a mapping (``units=`` of :func:`read_recording`); ValueError if malformed."""
+    out: dict = {}
+    try:
+        _parse_units_text(text, "units", out)
+    except DataFileError as exc:
+        raise ValueError(str(exc)) from None
+    return out
 
 
 class RecordingTable:
@@ -352,22 +376,28 @@ def _choose_motion(table: RecordingTable, speed, position):
     return have[0], have[0]
 
 
-def _unit_factor(table: RecordingTable, role: str, name: str, given) -> tuple[str, float]:
+def _unit_factor(table: RecordingTable, role: str, name: str, given, given_by: str | None = None,
+                 what: str | None = None) -> tuple[str, float]:
+    """``(unit, factor to SI)`` of column ``name`` in units of ``role`` (:data:`UNITS`): ``given`` (by ``given_by``,
+    default ``<role>_units=``), else the file's; ``what`` names the column's meaning (default the role)."""
+    what = role if what is None else what
+    given_by = f"{role}_units=" if given_by is None else given_by
     if given is not None:
-        unit, origin = normal_unit(given), f"{role}_units="
+        unit, origin = normal_unit(given), given_by
     elif name in table.units:
         unit, origin = table.units[name], "the file"
     else:
         hint = _UNIT_HINT[table.format].format(name=name)
-        raise DataFileError(f"{table.path}: no units for column {name!r} (the {role}): give {role}_units= (one of "
+        raise DataFileError(f"{table.path}: no units for column {name!r} (the {what}): give {given_by} (one of "
                             f"{allowed_units(role)}) or state them in the file ({hint})")
     if unit not in UNITS[role]:
         since = _since(unit) if role == "time" and given is None else None
         if since is not None:
             return unit, since[0]
         also = " (or, stated in the file, '<unit> since <date>')" if role == "time" else ""
-        raise DataFileError(f"{table.path}: column {name!r} (the {role}) has units {unit!r} (from {origin}); the "
-                            f"{role} units allowed are {allowed_units(role)}{also}")
+        kind = role.replace("_", " ")
+        raise DataFileError(f"{table.path}: column {name!r} (the {what}) has units {unit!r} (from {origin}); the "
+                            f"{kind} units allowed are {allowed_units(role)}{also}")
     return unit, UNITS[role][unit]
 
 
@@ -394,14 +424,57 @@ def _time_seconds(table: RecordingTable, name: str, given) -> tuple[tuple[str, f
 
 
 
+def _channel_columns(table: RecordingTable, acceleration: str, names: dict) -> dict:
+    """The file's columns named as a channel (a key of :data:`railmc.model.vehicle.CHANNELS`) besides the
+    acceleration column (the leading bogie's bounce), by channel, in the order of ``CHANNELS``."""
+    out = {}
+    for column in sorted(table.columns, key=lambda c: list(CHANNELS).index(c) if c in CHANNELS else -1):
+        if column not in CHANNELS or column in names.values():
+            continue
+        if column == BOUNCE_CHANNEL:
+            raise DataFileError(f"{table.path}: has both the column {acceleration!r} and {BOUNCE_CHANNEL!r}, both the "
+                                f"leading bogie's bounce: name the one to read with acceleration=")
+        out[column] = column
+    if table.dims is not None:
+        dims = {table.dims[n] for n in [*names.values(), *out.values()]}
+        if len(dims) > 1:
+            raise DataFileError(f"{table.path}: the columns {[*names.values(), *out.values()]} lie along different "
+                                f"dimensions {sorted(dims)}: a recording's columns share one")
+    return out
+
+
+def _column_units(units, names: dict, channel_columns: dict, given: dict) -> dict:
+    """The ``units=`` mapping (column -> unit) checked: it names columns the recording reads, and a column whose
+    role's ``*_units=`` is given too only with the same unit."""
+    if units is None:
+        return {}
+    if not isinstance(units, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in units.items()):
+        raise TypeError(f"units= must map column names to units (str to str), got {units!r}")
+    read = [*names.values(), *channel_columns.values()]
+    unknown = [c for c in units if c not in read]
+    if unknown:
+        raise ValueError(f"units= names column(s) {unknown} the recording does not read; it reads {read}")
+    for role, name in names.items():
+        if name in units and given[role] is not None and normal_unit(given[role]) != normal_unit(units[name]):
+            raise ValueError(f"column {name!r} given two units, {role}_units={given[role]!r} and "
+                             f"units={{{name!r}: {units[name]!r}}}")
+    return {c: normal_unit(u) for c, u in units.items()}
+
+
 def read_recording(path, *, time: str = "time", acceleration: str = "acceleration", speed: str | None = None,
                    position: str | None = None, time_units: str | None = None,
                    acceleration_units: str | None = None, speed_units: str | None = None,
                    position_units: str | None = None, spacing: float | None = None, split_at_gaps: bool = False,
                    max_gap: float | None = None, min_speed: float = MIN_SPEED, max_acceleration: float | None = None,
                    format: str | None = None, start_chainage: float | None = None,
-                   speed_smoothing: float | None = None):
-    """A recording file as railmc's input: its acceleration on a uniform position grid.
+                   speed_smoothing: float | None = None, units: dict | None = None):
+    """A recording file as railmc's input: its accelerations on a uniform position grid.
+
+    The acceleration column is the leading bogie's bounce (``bogie_acceleration``); every
+    column named as a channel of :data:`railmc.model.vehicle.CHANNELS` (e.g.
+    ``axle_box_acceleration_1`` .. ``_4``, ``bogie_pitch_acceleration``) is that channel,
+    read, checked and resampled as the bounce is; a column named as no channel is ignored
+    (the result's ``recording_ignored_columns`` lists them).
 
     The file is checked row by row, converted to SI, its position taken from the position
     column or integrated from the speed (trapezoidal, from 0; a held speed, an odometer's
@@ -428,6 +501,12 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
         the file has one, else ``position``.
     time_units, acceleration_units, speed_units, position_units : str, optional
         The columns' units (:data:`UNITS`); default: those the file states.
+    units : dict, optional
+        Units by column name (a channel's above all, e.g. ``{"axle_box_acceleration_1": "g"}``):
+        ``m s-2`` (and its spellings) or ``g`` for an acceleration, ``rad s-2`` (``rad/s^2``,
+        ``rad/s2``, ``rad s^-2``) for a pitch acceleration; they override the file's. A
+        column the recording does not read is refused, and so is one given another unit by
+        its ``*_units=`` keyword.
     spacing : float, optional
         The grid's spacing (m); default: the mean speed x the median time step.
     split_at_gaps : bool
@@ -461,10 +540,13 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
     -------
     xarray.Dataset, or a list of them with ``split_at_gaps``
         Over dim ``scan`` (coords ``scan``, ``x``, m, uniform, and ``time``, s, at each
-        scan): ``bogie_acceleration`` (m s-2) and ``speed`` (m/s); over dim ``sample``
-        the logger's own samples in SI units, ``sample_time`` (s), ``sample_acceleration``
-        (m s-2) and ``sample_position`` (m, the frame of ``x``), which the inference reads
-        in time (:func:`railmc.infer`). Attrs:
+        scan): ``bogie_acceleration`` (m s-2), every other channel the file holds (m s-2 or
+        rad s-2) and ``speed`` (m/s); over dim ``sample`` the logger's own samples in SI
+        units, ``sample_time`` (s), ``sample_acceleration`` (the bounce, m s-2), each other
+        channel's ``sample_<channel>`` (:func:`railmc.model.vehicle.sample_variable`) and
+        ``sample_position`` (m, the frame of ``x``), which the inference reads in time
+        (:func:`railmc.infer`). Attrs: ``recording_channels`` (the channels, the bounce
+        first), ``recording_ignored_columns``,
         ``recording_source`` (the file's name), ``recording_format``,
         ``recording_columns`` and ``recording_units`` (as read), ``motion`` ("speed" or
         "position"), ``scan_spacing`` (m), ``sample_rate`` (Hz, the logger's, from the
@@ -550,15 +632,35 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
                             f"{[table.dims[n] for n in names.values()]}: a recording's columns share one")
     given = {"time": time_units, "acceleration": acceleration_units, "speed": speed_units,
              "position": position_units}
-    time_unit, t, time_first = _time_seconds(table, time, time_units)
-    units = {"time": time_unit}
-    units.update({role: _unit_factor(table, role, name, given[role]) for role, name in names.items() if role != "time"})
+    channel_columns = _channel_columns(table, acceleration, names)
+    column_units = _column_units(units, names, channel_columns, given)
+    for role, name in names.items():
+        given[role] = column_units.get(name, given[role])
+    time_unit, t, time_first = _time_seconds(table, time, given["time"])
+    read_units = {"time": time_unit}
+    read_units.update({role: _unit_factor(table, role, name, given[role]) for role, name in names.items()
+                       if role != "time"})
+    units = read_units
     a = table.numbers(acceleration) * units["acceleration"][1]
     m = table.numbers(motion_name) * units[motion][1]
     step, gap_limit, pieces = check_rows(t, a, m, motion=motion, units=units, where=table.where, path=path,
                                          max_gap=max_gap, min_speed=min_speed, max_acceleration=max_acceleration,
                                          split_at_gaps=split_at_gaps,
                                          speed_smoothing=smoothing if motion == "speed" else 0.0)
+    # the other channels' columns, in SI, checked as the bounce is
+    channels: dict[str, tuple[np.ndarray, str]] = {}
+    for channel, column in channel_columns.items():
+        role = channel_role(channel)
+        unit, factor = _unit_factor(table, role, column, column_units.get(column), f"units={{{column!r}: ...}}",
+                                    f"channel {channel}")
+        values = table.numbers(column) * factor
+        if role == "acceleration":
+            row = int(np.argmax(np.abs(values) > max_acceleration))
+            if abs(values[row]) > max_acceleration:
+                raise DataFileError(f"{table.where(row)}: {column!r} {values[row]:.6g} m s-2 is beyond "
+                                    f"max_acceleration = {max_acceleration:.6g} m s-2 in magnitude: check its units "
+                                    f"(read as {unit!r}) or raise max_acceleration=")
+        channels[channel] = values, unit
     if start_chainage is not None:  # the record's first row at start_chainage
         shift = float(start_chainage) - (float(m[0]) if motion == "position" else 0.0)
         pieces = [p._replace(x=p.x + shift) for p in pieces]
@@ -581,11 +683,23 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
             raise DataFileError(f"{path}: data rows {first + 1}-{last + 1} cover {xp[-1] - xp[0]:.6g} m, less than "
                                 f"one spacing of {spacing:.6g} m: no two scans to resample onto")
         grid, tau, acc, speed_k, how = resample_piece(tp, ap, xp, vp, v_min, spacing, step)
+        others, other_samples = {}, {}
+        for channel, (values, _) in channels.items():  # each channel resampled as the bounce is
+            samples = values[first:last + 1]
+            si, name = CHANNELS[channel][1], CHANNELS[channel][2]
+            others[channel] = ("scan", resample_piece(tp, samples, xp, vp, v_min, spacing, step)[2],
+                               {"units": si, "long_name": f"measured {name}"})
+            other_samples[sample_variable(channel)] = ("sample", samples, {"units": si, "long_name": f"logged {name}"})
         attrs = {
             "recording_source": path.name,
             "recording_format": fmt,
-            "recording_columns": "; ".join(f"{role}={name}" for role, name in names.items()),
-            "recording_units": "; ".join(f"{role}={unit}" for role, (unit, _) in units.items()),
+            "recording_columns": "; ".join([f"{role}={name}" for role, name in names.items()]
+                                           + [f"{c}={column}" for c, column in channel_columns.items()]),
+            "recording_units": "; ".join([f"{role}={unit}" for role, (unit, _) in units.items()]
+                                         + [f"{c}={unit}" for c, (_, unit) in channels.items()]),
+            "recording_channels": " ".join([BOUNCE_CHANNEL, *channels]),
+            "recording_ignored_columns": " ".join(c for c in table.columns if c not in names.values()
+                                                  and c not in channel_columns.values()),
             "motion": motion,
             "scan_spacing": float(spacing),
             "sample_rate": 1.0 / step,
@@ -615,11 +729,13 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
             {
                 "bogie_acceleration": ("scan", acc, {"units": "m s-2",
                                                      "long_name": "measured leading bogie acceleration"}),
+                **others,
                 "speed": ("scan", speed_k, {"units": "m/s", "long_name": "train speed"}),
                 # the logger's own samples (SI, as validated), which the inference reads in time
                 "sample_time": ("sample", tp, {"units": "s", "long_name": "time of the logger's sample"}),
                 "sample_acceleration": ("sample", ap, {"units": "m s-2", "long_name": "logged acceleration"}),
                 "sample_position": ("sample", xp, {"units": "m", "long_name": "position at the logger's sample"}),
+                **other_samples,
             },
             coords={
                 "scan": ("scan", np.arange(grid.size)),

@@ -1,4 +1,4 @@
-"""Writing a simulation's channel as a recording file, as a logger on the train would: :func:`write_recording`."""
+"""Writing a simulation's channels as a recording file, as a logger on the train would: :func:`write_recording`."""
 from __future__ import annotations
 
 import json
@@ -8,7 +8,8 @@ import numpy as np
 import xarray as xr
 
 from ..io import atomic_output
-from .read import UNITS, allowed_units, format_of, normal_unit
+from ..model.vehicle import CHANNELS
+from .read import BOUNCE_CHANNEL, UNITS, allowed_units, channel_role, format_of, normal_unit
 
 __all__ = ["write_recording"]
 
@@ -43,9 +44,51 @@ def _write_parquet(target: Path, columns: dict, note: str) -> None:
 _WRITERS = {"csv": _write_csv, "netcdf": _write_netcdf, "parquet": _write_parquet}
 
 
+def _channels_written(simulation: xr.Dataset, channel: str, channels, units) -> list[tuple[str, str]]:
+    """The channels written besides ``channel`` (the acceleration column), each with its unit in the file."""
+    if channels is None:
+        chosen: list = []
+    elif isinstance(channels, str):
+        if channels != "all":
+            raise ValueError(f"channels must be 'all' or a list of channels of railmc.model.vehicle.CHANNELS, got "
+                             f"{channels!r}")
+        chosen = [c for c in CHANNELS if c in simulation.data_vars]
+    else:
+        chosen = list(channels)
+        unknown = [c for c in chosen if c not in CHANNELS]
+        if unknown:
+            raise ValueError(f"unknown channel(s) {unknown} in channels=; the channels are {list(CHANNELS)}")
+        missing = [c for c in chosen if c not in simulation.data_vars]
+        if missing:
+            raise ValueError(f"the simulation lacks the channel(s) {missing}; it has "
+                             f"{[c for c in CHANNELS if c in simulation.data_vars]}")
+        if len(set(chosen)) != len(chosen):
+            raise ValueError(f"channels= names a channel twice: {chosen}")
+    others = [c for c in chosen if c != channel]
+    if BOUNCE_CHANNEL in others:
+        raise ValueError(f"{BOUNCE_CHANNEL} is written as the column 'acceleration' alone: with channel={channel!r} "
+                         f"in that column, leave it out of channels=")
+    units = {} if units is None else dict(units)
+    if not all(isinstance(k, str) and isinstance(v, str) for k, v in units.items()):
+        raise TypeError(f"units= must map channels to units (str to str), got {units!r}")
+    extra = [c for c in units if c not in others]
+    if extra:
+        raise ValueError(f"units= names channel(s) {extra} not written by name; those are {others} (the "
+                         "acceleration column's unit is acceleration_units=)")
+    out = []
+    for c in others:
+        role = channel_role(c)
+        unit = normal_unit(units.get(c, CHANNELS[c][1]))
+        if unit not in UNITS[role]:
+            raise ValueError(f"units of {c} {unit!r} unknown; allowed: {allowed_units(role)}")
+        out.append((c, unit))
+    return out
+
+
 def write_recording(simulation: xr.Dataset, path, *, motion: str = "speed", channel: str = "bogie_acceleration",
-                    acceleration_units: str = "m s-2", overwrite: bool = False, format: str | None = None) -> Path:
-    """Write a simulation's channel as a recording file, as a logger on the train would.
+                    acceleration_units: str = "m s-2", overwrite: bool = False, format: str | None = None,
+                    channels=None, units: dict | None = None) -> Path:
+    """Write a simulation's channels as a recording file, as a logger on the train would.
 
     Parameters
     ----------
@@ -57,9 +100,18 @@ def write_recording(simulation: xr.Dataset, path, *, motion: str = "speed", chan
         The motion column: the speed (m/s; the dataset's ``speed`` over ``scan`` if it has
         one, else the constant speed of its ``sim`` attribute) or the position (m; ``x``).
     channel : str
-        The acceleration written (column ``acceleration``).
+        The acceleration written in the column ``acceleration``, which :func:`railmc.read_recording`
+        reads as the leading bogie's bounce (default ``bogie_acceleration``).
     acceleration_units : str
         The acceleration's units in the file (:data:`UNITS`), e.g. ``"g"``.
+    channels : "all" or list of str, optional
+        The channels written: ``channel`` in the column ``acceleration`` and every other one
+        in a column of its own name (e.g. ``axle_box_acceleration_1``), which
+        :func:`railmc.read_recording` reads as that channel; ``"all"``: every channel of
+        :data:`railmc.model.vehicle.CHANNELS` the dataset has. Default: ``channel`` alone.
+    units : dict, optional
+        The units of the channels written by name (:data:`UNITS`: ``m s-2`` or ``g`` for an
+        acceleration, ``rad s-2`` for a pitch acceleration); default their SI units.
     overwrite : bool
         Replace an existing file.
     format : {"csv", "netcdf", "parquet"}, optional
@@ -68,8 +120,8 @@ def write_recording(simulation: xr.Dataset, path, *, motion: str = "speed", chan
     Returns
     -------
     Path
-        The file written, with columns ``time`` (s), ``acceleration`` and ``speed`` or
-        ``position`` and their units (CSV: a ``# units:`` line; NetCDF: ``units``
+        The file written, with columns ``time`` (s), ``acceleration``, the other channels and
+        ``speed`` or ``position`` and their units (CSV: a ``# units:`` line; NetCDF: ``units``
         attributes; Parquet: field metadata ``units``). Written atomically.
     """
     from .. import __version__
@@ -83,6 +135,7 @@ def write_recording(simulation: xr.Dataset, path, *, motion: str = "speed", chan
     if channel not in simulation.data_vars or simulation[channel].dims != ("scan",):
         over_scan = [n for n, v in simulation.data_vars.items() if v.dims == ("scan",)]
         raise ValueError(f"channel {channel!r} is not a variable of the simulation over 'scan'; those are {over_scan}")
+    written = _channels_written(simulation, channel, channels, units)
     unit = normal_unit(acceleration_units)
     if unit not in UNITS["acceleration"]:
         raise ValueError(f"acceleration_units {acceleration_units!r} unknown; allowed: {allowed_units('acceleration')}")
@@ -92,6 +145,9 @@ def write_recording(simulation: xr.Dataset, path, *, motion: str = "speed", chan
     columns = {"time": (np.asarray(simulation["time"].values, dtype=float), "s"),
                "acceleration": (np.asarray(simulation[channel].values, dtype=float) / UNITS["acceleration"][unit],
                                 unit)}
+    for name, name_unit in written:
+        columns[name] = (np.asarray(simulation[name].values, dtype=float) / UNITS[channel_role(name)][name_unit],
+                         name_unit)
     if motion == "position":
         columns["position"] = (np.asarray(simulation["x"].values, dtype=float), "m")
     elif "speed" in simulation.data_vars and simulation["speed"].dims == ("scan",):
@@ -105,7 +161,7 @@ def write_recording(simulation: xr.Dataset, path, *, motion: str = "speed", chan
         columns["speed"] = (np.full(simulation.sizes["scan"], constant), "m/s")
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists: choose another path, or replace it with overwrite=True")
-    note = f"written by railmc {__version__} from a simulation's {channel}"
+    note = f"written by railmc {__version__} from a simulation's {' '.join([channel] + [c for c, _ in written])}"
     with atomic_output(path, overwrite=overwrite) as target:
         _WRITERS[fmt](target, columns, note)
     return path
