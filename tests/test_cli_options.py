@@ -262,7 +262,7 @@ def test_a_recording_takes_the_regularisation_and_refuses_a_simulation_s_options
     assert [c for c in work if c[0] == "infer_line"][0][2]["settings"] == repr(settings)
     for argv, pattern in ((["--noise", "0.03"], "--noise.*simulation"), (["--method", "ce"], "least squares"),
                           (["--ends", "known"], "--ends.*open"), (["--regularisation", "discrepancy"], "noise level"),
-                          (["--channels", "body_acceleration"], "one channel")):
+                          (["--channels", "bogie_acceleration"], "stack every channel it holds")):
         capsys.readouterr()
         assert main(["infer", rec, "--out", line, *argv]) == EXIT_USAGE
         lines = capsys.readouterr().err.strip().splitlines()

@@ -7,11 +7,12 @@ command line accepts and refuses what :func:`railmc.infer` and study files do.
 """
 from __future__ import annotations
 
-#: What a recording's inference allows of an option (it is least squares from the one leading-bogie
-#: channel with open ends): the one value, and why. Other options a recording takes are in
+#: What a recording's inference allows of an option (it is least squares from every channel the recording
+#: holds, with open ends): the one value (None: none), and why. Other options a recording takes are in
 #: RECORDING_TAKES; any other given option is refused.
 RECORDING_VALUES = {
-    "channels": (["bogie_acceleration"], "a recording holds the one channel bogie_acceleration"),
+    "channels": (None, "a recording's segments stack every channel it holds (its columns named as channels: "
+                       "write the file with the channels to infer from)"),
     "ends": ("open", "a recording's ends are open: nothing is known beyond it"),
 }
 #: Options passed to every segment of a recording's inference (railmc.LineSettings takes them).

@@ -46,6 +46,7 @@ from .recording_problem import (
     check_recording,
     check_start,
     is_recording,
+    recording_channels,
     recording_problem,
     samples_at_steps,
     settling_length,
@@ -132,8 +133,8 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
     recording = problem.recording
 
     def data_for(response):
-        if recording:
-            data = problem.acceleration[None, response.first:response.data_last + 1]
+        if recording:  # each channel at the model's steps, as the bounce is (samples_at_steps)
+            data = problem.data(channels, response.first, response.data_last)
         else:
             data = np.stack([measured[c].values[response.first:response.data_last + 1].astype(float)
                              for c in channels])
@@ -260,7 +261,9 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         iteration's means and sigmas.
     channels : list of str, optional
         Least squares: the measured channels stacked in the solve (default the leading
-        bogie's bounce, the paper's sensor; see :data:`railmc.model.vehicle.CHANNELS`).
+        bogie's bounce, the paper's sensor; for a recording every channel it holds, e.g. the
+        bounce and the axle boxes; see :data:`railmc.model.vehicle.CHANNELS`). Each
+        channel's noise is estimated on its own (``noise_std`` over ``channel``).
     regularisation : {"ml", "gcv", "discrepancy"} or float
         Least squares: how the prior's weight is chosen from the data, or the weight.
     assumed_noise : float, optional
@@ -318,6 +321,8 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     recording = is_recording(measured)
     if recording:
         check_recording(measured)
+        if method == "least_squares" and channels is None:  # every channel the recording holds
+            options["channels"] = recording_channels(measured)
         if method != "least_squares":
             raise ValueError(f"a recording is inferred by method 'least_squares' only, got {method!r}: the "
                              "others need a railmc simulation's scans (constant speed, a known flat lead-in)")

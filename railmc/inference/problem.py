@@ -36,6 +36,8 @@ class InferenceProblem:
     row_weight: np.ndarray | None = None
     #: whether the measurement is a recording: then the problem's scans are the model's time steps
     recording: bool = False
+    #: a recording's channels at the model's steps, by name (the bounce's is ``acceleration``); None for a simulation
+    channel_data: dict | None = None
 
     @classmethod
     def from_measurement(cls, measured: xr.Dataset, vehicle=None, track=None, contact=None,
@@ -43,6 +45,14 @@ class InferenceProblem:
         """A measurement (a :func:`railmc.simulate` output) laid on the believed model (by default its own)."""
         check_measurement(measured)
         return simulation_problem(measured, vehicle, track, contact, sim)
+
+    def data(self, channels, first: int, last: int) -> np.ndarray:
+        """A recording's channels (n_channels, last - first + 1) at the model's steps ``first .. last``."""
+        held = self.channel_data if self.channel_data is not None else {LS_CHANNEL: self.acceleration}
+        missing = [c for c in channels if c not in held]
+        if missing:
+            raise ValueError(f"the recording lacks the channel(s) {missing}; it holds {list(held)}")
+        return np.stack([held[c][first:last + 1] for c in channels])
 
     def record_response(self, channels=(LS_CHANNEL,), ends: str = "open") -> RecordResponse:
         """The affine response ``a0 + G x`` that least squares inverts (:mod:`railmc.inference.response`).
@@ -58,8 +68,7 @@ class InferenceProblem:
         if self.recording:
             if ends != "open":
                 raise ValueError("a recording's ends are open: nothing is known beyond it (ends='open')")
-            if tuple(channels) != (LS_CHANNEL,):
-                raise ValueError(f"a recording has one channel, {LS_CHANNEL!r}")
+            self.data(channels, self.first, self.first)  # refuses a channel the recording lacks
             return RecordResponse(self.model, np.zeros(self.acceleration.size), self.first, self.last, self.last,
                                   tuple(channels), self.row_weight)
         n_scans = self.acceleration.size

@@ -32,13 +32,14 @@ import xarray as xr
 
 from ..model.coupled import VTIModel
 from ..model.layout import RunLayout
+from ..model.vehicle import CHANNELS, sample_variable
 from ..numerics import RELATIVE_TOLERANCE, WHOLE_NUMBER_TOLERANCE, whole_steps
 from ..params import SimulationParams, resolve_params
 from .problem import InferenceProblem
 
 __all__ = ["STARTS", "SETTLING_LENGTH", "REST_SETTLING_LENGTH", "OPEN_START_RUN", "START_SPEED_TIME",
            "MIN_INFERRED_LENGTH", "START_TAPER", "RECORDING_LEAD_IN", "is_recording", "check_recording",
-           "samples_at_steps", "recording_problem", "settling_length", "check_start"]
+           "samples_at_steps", "recording_problem", "settling_length", "check_start", "recording_channels"]
 
 _REQUIRED = ("bogie_acceleration",)
 #: What a recording's inference takes of the track and the vehicle at its first sample (see the module's docs).
@@ -69,6 +70,11 @@ def is_recording(measured) -> bool:
     return isinstance(measured, xr.Dataset) and measured.attrs.get("start") == "unknown"
 
 
+def recording_channels(measured) -> list[str]:
+    """The channels (:data:`railmc.model.vehicle.CHANNELS`, in its order) a recording holds over ``scan``."""
+    return [c for c in CHANNELS if c in measured.data_vars and measured[c].dims == ("scan",)]
+
+
 def check_recording(measured) -> None:
     """Refuse a recording that :func:`railmc.read_recording` would not give, naming what is wrong."""
     if not isinstance(measured, xr.Dataset):
@@ -76,7 +82,7 @@ def check_recording(measured) -> None:
     missing = [v for v in _REQUIRED if v not in measured] + [c for c in ("x", "time") if c not in measured.coords]
     if missing:
         raise ValueError(f"recording lacks {missing}: read it with railmc.read_recording")
-    for name in ("bogie_acceleration", "x", "time"):
+    for name in (*recording_channels(measured), "x", "time"):
         values = measured[name]
         if values.dims != ("scan",):
             raise ValueError(f"{name} must be over dim 'scan', got {values.dims}")
@@ -128,11 +134,12 @@ def recording_problem(measured, vehicle, track, contact, sim, sleeper_phase: flo
 
     The problem's scans are the model's time steps, and its profile grid the leading wheel's
     positions at them (m, 0 at the first sample); the data are the logger's samples read at
-    the steps (:func:`samples_at_steps`). With ``start="open"`` the steps begin
-    ``vehicle.length + OPEN_START_RUN`` m before the first sample, at the speed of the
-    recording's first :data:`START_SPEED_TIME` s, with no data there (row weight 0); with ``"rest"`` at the
-    first sample. ``sleeper_phase`` (m, in ``[0, Ls)``) is where the first sleeper lies
-    after the recording's first sample.
+    the steps (:func:`samples_at_steps`), every channel it holds (:func:`recording_channels`)
+    alike. With ``start="open"`` the steps begin ``vehicle.length + OPEN_START_RUN`` m before
+    the first sample, at the speed of the recording's first :data:`START_SPEED_TIME` s, with no
+    data there (row weight 0, every channel's); with ``"rest"`` at the first sample.
+    ``sleeper_phase`` (m, in ``[0, Ls)``) is where the first sleeper lies after the
+    recording's first sample.
     """
     check_start(start)
     if sim is not None and not isinstance(sim, SimulationParams):
@@ -140,13 +147,18 @@ def recording_problem(measured, vehicle, track, contact, sim, sleeper_phase: flo
     if sim is not None and sim.varies:
         raise ValueError("sim.speed must not be a SpeedProfile for a recording: the recording gives the motion")
     vehicle, track, contact, sim = resolve_params(vehicle, track, contact, sim)
+    channels = recording_channels(measured)
     if "sample_time" in measured:
         t = measured["sample_time"].values.astype(float)
-        a = measured["sample_acceleration"].values.astype(float)
+        missing = [sample_variable(c) for c in channels if sample_variable(c) not in measured]
+        if missing:
+            raise ValueError(f"the recording has the channels {channels} over its scans but lacks the logger's samples "
+                             f"{missing}: read it with railmc.read_recording")
+        logged = {c: measured[sample_variable(c)].values.astype(float) for c in channels}
         x = measured["sample_position"].values.astype(float)
     else:  # a recording given by its scans alone
         t = measured["time"].values.astype(float)
-        a = measured["bogie_acceleration"].values.astype(float)
+        logged = {c: measured[c].values.astype(float) for c in channels}
         x = measured["x"].values.astype(float)
     if not (np.all(np.diff(t) > 0) and np.all(np.diff(x) >= 0)):
         raise ValueError("the recording's samples must move forward: time increasing, position not decreasing")
@@ -173,7 +185,8 @@ def recording_problem(measured, vehicle, track, contact, sim, sleeper_phase: flo
     layout = RunLayout.build(float(lead[-1]), vehicle, track, geometry)
     layout = dataclasses.replace(layout, dx=float(spacing)).with_motion(lead, grid=lead)
     model = VTIModel(layout, vehicle, track, contact, dataclasses.replace(sim, speed=mean_speed))
-    data = np.concatenate([np.zeros(n_before), samples_at_steps(t, a, steps)])
+    # every channel read at the steps as the bounce is; none before the first sample (those rows weigh 0)
+    data = {c: np.concatenate([np.zeros(n_before), samples_at_steps(t, a, steps)]) for c, a in logged.items()}
     first, last = 1, n_steps - 1
     along = lead[first:last + 1]
     if start == "open":
@@ -181,4 +194,5 @@ def recording_problem(measured, vehicle, track, contact, sim, sleeper_phase: flo
     else:
         row_weight = np.where(along < START_TAPER, 0.5 * (1.0 - np.cos(np.pi * np.clip(along / START_TAPER, 0, 1))),
                               1.0)
-    return InferenceProblem(model, data, first, last, row_weight, recording=True)
+    return InferenceProblem(model, data["bogie_acceleration"], first, last, row_weight, recording=True,
+                            channel_data=data)

@@ -36,7 +36,9 @@ a child of the line's), so the result does not depend on the number of workers a
 a serial inference of the same segments (:func:`infer_segment`).
 
 Store layout (version :data:`LINE_STORE_VERSION`): dims ``scan`` (the recording's: coords
-``x``, ``time``; ``bogie_acceleration``, ``speed``), ``segment`` and ``offset`` (a scan within
+``x``, ``time``; ``bogie_acceleration``, each other channel the recording holds, ``speed``;
+the ``channels`` attr names them when there are several: each segment stacks them all),
+``segment`` and ``offset`` (a scan within
 a segment): ``segment_first_scan``, ``segment_last_scan``, ``keep_first_scan``,
 ``keep_last_scan``, ``status``, ``error``, ``segment_profile`` and ``segment_profile_std``
 (segment, offset; m), ``regularisation_weight``, ``noise_level_estimate``, ``iterations``,
@@ -64,7 +66,7 @@ from ..errors import PlausibilityWarning, StoreError
 from ..inference.comb import CombAlignment, comb_corrections
 from ..inference.entry import infer
 from ..inference.least_squares import check_regularisation
-from ..inference.recording_problem import SETTLING_LENGTH, STARTS, check_start, is_recording
+from ..inference.recording_problem import SETTLING_LENGTH, STARTS, check_start, is_recording, recording_channels
 from ..io import ZARR_FORMAT, atomic_output
 from ..numerics import POSITION_TOLERANCE, whole_intervals
 from ..params import ContactParams, LSParams, SimulationParams, TrackParams, VehicleParams, params_attrs, resolve_params
@@ -251,7 +253,8 @@ def infer_segment(recording: xr.Dataset, settings: LineSettings, plan: SegmentPl
 
 
 def _infer_part(part: xr.Dataset, settings: LineSettings, k: int) -> xr.Dataset:
-    """Least squares on one segment's recording ``part``, as every segment of a line is inferred."""
+    """Least squares on one segment's recording ``part``, as every segment of a line is inferred: every channel the
+    recording holds stacked (``infer``'s default for a recording)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=RuntimeWarning)
         return infer(part, method="least_squares", vehicle=settings.vehicle, track=settings.track,
@@ -360,7 +363,8 @@ def _infer_segment_guarded(recording, settings, plan, k) -> dict:
 
 def _fingerprint(recording: xr.Dataset, settings: LineSettings) -> str:
     h = hashlib.sha256()
-    for name in ("x", "time", "bogie_acceleration"):
+    # the other channels only where the recording has them: a store of the bounce alone keeps its fingerprint
+    for name in ("x", "time", *recording_channels(recording)):
         h.update(np.ascontiguousarray(recording[name].values, dtype=np.float64).tobytes())
     inference = {k: v for k, v in settings.to_attrs().items() if k not in _STITCHING_SETTINGS}
     h.update(json.dumps(inference, sort_keys=True).encode())
@@ -377,7 +381,7 @@ def _template(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, 
     n, m = plan.n_segments, plan.max_scans
     # the recording's DataArrays, and (dims, values, attrs) tuples of the variables made here
     recorded: dict[str, Any] = {name: recording[name].drop_vars([c for c in recording[name].coords if c != "scan"])
-                for name in ("bogie_acceleration", "speed") if name in recording}
+                for name in (*recording_channels(recording), "speed") if name in recording}
     if truth is not None:
         truth = np.asarray(truth, dtype=float)
         if truth.shape != (recording.sizes["scan"],):
@@ -400,6 +404,9 @@ def _template(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, 
                     provenance=json.dumps(provenance()))
     if defects is not None:
         ds.attrs["defects"] = json.dumps(list(defects))
+    channels = recording_channels(recording)
+    if channels != ["bogie_acceleration"]:  # each segment stacks them (the survey's observability reads them)
+        ds.attrs["channels"] = ",".join(channels)
     return ds
 
 

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..errors import StoreError
 from ..io import ZARR_FORMAT
+from ..model.vehicle import CHANNELS
 
 __all__ = ["Variable", "StoreSchema", "STUDY", "LINE", "STATUS", "SEGMENT_STATUS", "RecordWriter", "study_schema",
            "CELL_FIXED"]
@@ -292,6 +293,8 @@ LINE = StoreSchema(
     variables={
         "bogie_acceleration": Variable(("scan",), "the recording's leading bogie acceleration (as read)", "m s-2",
                                        kind="fixed", written="never"),
+        **{name: Variable(("scan",), f"the recording's {long_name} (as read)", units, kind="fixed", written="never")
+           for name, (_, units, long_name) in CHANNELS.items() if name != "bogie_acceleration"},
         "speed": Variable(("scan",), "the recording's speed (as read)", "m s-1", kind="fixed", written="never"),
         "actual_profile": Variable(("scan",), "actual rail elevation", "m", kind="fixed", written="never"),
         "segment_first_scan": Variable(_SEGMENT, "first scan of the segment", kind="fixed", written="never"),
@@ -320,6 +323,8 @@ LINE = StoreSchema(
         "seed": "the line's root seed", "regularisation": "how each segment's prior weight is chosen, or the weight",
         "segment_start": "what each segment's inference takes at its start: open or rest (see railmc.infer's start)",
         "align_comb": "whether the stitched line aligns the segments' axle comb through their overlaps (absent: yes)",
+        "channels": "the channels each segment stacks, comma-separated, when the recording holds more than the "
+                    "leading bogie's bounce (absent: the bounce alone)",
         "recording_*": "the recording's own attributes, prefixed",
         "line_store_version": "the layout's version",
         "fingerprint": "hash of the recording and the settings (a store is resumed only by them)",

@@ -20,6 +20,7 @@ from railmc import StoreError
 from railmc.cli import main
 from railmc.inference import comb_corrections
 from railmc.inference.quality import band_pass
+from railmc.model.vehicle import CHANNELS
 from railmc.params import LSParams
 from railmc.studies.line import (
     LineSettings,
@@ -544,7 +545,7 @@ def test_line_store_holds_the_declared_layout(line_store):
     assert set(ds.data_vars) <= set(LINE.variables)
     for name in LINE.variables:
         declared = LINE.variables[name]
-        if name in ("bogie_acceleration", "speed"):  # the recording's, with the attributes it was read with
+        if name in (*CHANNELS, "speed"):  # the recording's (those it holds), with the attributes it was read with
             continue
         assert ds[name].dims == declared.dims, name
         assert {k: ds[name].attrs[k] for k in declared.attrs()} == declared.attrs(), name
