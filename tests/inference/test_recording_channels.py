@@ -19,9 +19,10 @@ SEED = 4
 #: the prior" and the ML weight rises: measured on seed 1, D1 error 0.17 mm stacked (against 0.076 mm with the
 #: profile down to 0.3 m, as a real track's is).
 BAND = (0.3, 50.0)
-#: Measured, D1 error std past the 30 m settling (mm), profile seeds 1-4 (noise seeds 101-104): the bounce alone
-#: 0.468, 0.402, 0.190, 0.196; the bounce and the four axle boxes 0.076, 0.099, 0.075, 0.082 (the axle comb's
-#: error, 6 m waves, 0.45 -> 0.035 mm on seed 1). Target (the issue): 0.1 mm.
+#: Measured, D1 error std past the 30 m settling (mm), profile seeds 1-5 (noise seeds 101-105): the bounce alone
+#: 0.468, 0.402, 0.190, 0.196, 0.285 (seeds 1-5); the bounce and the four axle boxes 0.076, 0.099, 0.075, 0.082,
+#: 0.080. Target (the issue): 0.1 mm. (On the default profile, seed 1: the 6 m comb's error 0.45 -> 0.035 mm, the
+#: 8-25 m waves' 0.06 -> 0.15 mm as the ML weight rose 60-fold.)
 STACKED_D1_BOUND = 0.1
 
 
