@@ -51,7 +51,7 @@ VALUES = {
     "sensitivity": "{tmp}/sens.zarr", "roundoff": "{tmp}/twin.zarr", "assumed_noise": "0.05", "solver": "dense",
     "band": "2,40", "max_gap": "0.01", "min_speed": "2", "max_acceleration": "100", "start_chainage": "1000",
     "until": "0.2", "max_tests": "40",
-    "speed_smoothing": "1.5", "segment_start": "rest",
+    "speed_smoothing": "1.5", "segment_start": "rest", "units": "axle_box_acceleration_1=g",
 }
 #: Options that act only beside another: given to the command with and without the option.
 CONTEXT = {"evaluator": ["--method", "ce"], "band": ["--method", "double_integration"],
@@ -262,7 +262,7 @@ def test_a_recording_takes_the_regularisation_and_refuses_a_simulation_s_options
     assert [c for c in work if c[0] == "infer_line"][0][2]["settings"] == repr(settings)
     for argv, pattern in ((["--noise", "0.03"], "--noise.*simulation"), (["--method", "ce"], "least squares"),
                           (["--ends", "known"], "--ends.*open"), (["--regularisation", "discrepancy"], "noise level"),
-                          (["--channels", "body_acceleration"], "one channel")):
+                          (["--channels", "bogie_acceleration"], "stack every channel it holds")):
         capsys.readouterr()
         assert main(["infer", rec, "--out", line, *argv]) == EXIT_USAGE
         lines = capsys.readouterr().err.strip().splitlines()
