@@ -14,7 +14,6 @@ import xarray as xr
 
 from ..errors import DataFileError
 from ..io import read_utf8
-from ..model.vehicle import CHANNELS, sample_variable
 from ..params import GRAVITY
 from ..resources import check_memory
 from .checks import MAX_ACCELERATION, MIN_SPEED, check_length, check_rows, length_units
@@ -56,7 +55,10 @@ _CHANNEL_ROLES = {"m s-2": "acceleration", "rad s-2": "angular_acceleration"}
 
 def channel_role(channel: str) -> str:
     """The quantity of :data:`UNITS` a channel is in: ``"acceleration"`` (m s-2) or ``"angular_acceleration"``."""
+    from ..model.vehicle import CHANNELS  # here: railmc.model loads scipy, which reading does not need
     return _CHANNEL_ROLES[CHANNELS[channel][1]]
+
+
 #: Memory (bytes) per byte of a CSV file while it is read: its text, its lines, the parser's copy and the columns
 #: (measured: 9 for a file of 200 000 rows).
 CSV_BYTES_PER_BYTE = 10
@@ -427,6 +429,7 @@ def _time_seconds(table: RecordingTable, name: str, given) -> tuple[tuple[str, f
 def _channel_columns(table: RecordingTable, acceleration: str, names: dict) -> dict:
     """The file's columns named as a channel (a key of :data:`railmc.model.vehicle.CHANNELS`) besides the
     acceleration column (the leading bogie's bounce), by channel, in the order of ``CHANNELS``."""
+    from ..model.vehicle import CHANNELS
     out = {}
     for column in sorted(table.columns, key=lambda c: list(CHANNELS).index(c) if c in CHANNELS else -1):
         if column not in CHANNELS or column in names.values():
@@ -683,6 +686,8 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
             raise DataFileError(f"{path}: data rows {first + 1}-{last + 1} cover {xp[-1] - xp[0]:.6g} m, less than "
                                 f"one spacing of {spacing:.6g} m: no two scans to resample onto")
         grid, tau, acc, speed_k, how = resample_piece(tp, ap, xp, vp, v_min, spacing, step)
+        from ..model.vehicle import CHANNELS, sample_variable
+
         others, other_samples = {}, {}
         for channel, (values, _) in channels.items():  # each channel resampled as the bounce is
             samples = values[first:last + 1]

@@ -8,7 +8,6 @@ import numpy as np
 import xarray as xr
 
 from ..io import atomic_output
-from ..model.vehicle import CHANNELS
 from .read import BOUNCE_CHANNEL, UNITS, allowed_units, channel_role, format_of, normal_unit
 
 __all__ = ["write_recording"]
@@ -46,6 +45,8 @@ _WRITERS = {"csv": _write_csv, "netcdf": _write_netcdf, "parquet": _write_parque
 
 def _channels_written(simulation: xr.Dataset, channel: str, channels, units) -> list[tuple[str, str]]:
     """The channels written besides ``channel`` (the acceleration column), each with its unit in the file."""
+    from ..model.vehicle import CHANNELS  # here: railmc.model loads scipy, which writing does not need
+
     if channels is None:
         chosen: list = []
     elif isinstance(channels, str):

@@ -21,6 +21,7 @@ from railmc.cli import main
 from railmc.inference import comb_corrections
 from railmc.inference.quality import band_pass
 from railmc.model.vehicle import CHANNELS
+from railmc.numerics import POSITION_TOLERANCE
 from railmc.params import LSParams
 from railmc.studies.line import (
     LineSettings,
@@ -474,7 +475,7 @@ def errors(line_store, recording, truth, whole):
     np.testing.assert_array_equal(actual, truth)
     spacing = float(recording.attrs["scan_spacing"])
     start = int(whole.attrs["first_profile_scan"])  # past the line's settling
-    assert recording["x"].values[start] >= SETTLING
+    assert recording["x"].values[start] >= SETTLING - POSITION_TOLERANCE  # a scan on the boundary is inferred
     assert np.isnan(stitched[:start]).all() and np.isfinite(stitched[start:]).all()
 
     def d1_rms(values):
