@@ -14,7 +14,7 @@ each speed asked for:
   each update plus 0.1 m/s of noise, held between updates (``railmc.read_recording``
   smooths it, :mod:`railmc.recording.smoothing`; its report is printed).
 
-Each line is inferred (``railmc.studies.line.infer_line``, 600 m segments, 60 m settling)
+Each line is inferred (``railmc.studies.line.infer_line``, ``LineSettings()``: 600 m segments, 30 m settling)
 on a local cluster of 1 and of 2 single-threaded workers. Prints, per speed, the medians of
 the runs: the whole run, its segments (cluster start excluded), the 2-worker speed-up
 against the 1-worker run of the same segments, the segments' own work, the peak resident
