@@ -37,9 +37,9 @@ overlaps and returns it to subtract:
   to its first segment alone, a line of 200 m segments measured 3.06 times the D1 error of
   one inference of the whole record, with the prior 0.98 times.
 
-It assumes that the channels are blind to the comb, as bogie bounce alone is (all a line's
-recording holds today): a channel that sees the comb (a bogie's pitch) would leave no
-error there to align, and this would move the segments by their noise.
+It assumes that the channels are blind to the comb (:data:`COMB_BLIND_CHANNELS`, :func:`blind_to_comb`), as
+bogie bounce is: a channel that sees the comb (a bogie's pitch, an axle box) leaves no error
+there to align, and this would move the segments by their noise.
 """
 from __future__ import annotations
 
@@ -53,8 +53,21 @@ from scipy.linalg import solve_banded
 from ..quality.profile import uniform_spacing
 from .observability import comb_wavelengths
 
-__all__ = ["COMB_SHORTEST", "CONTROL_FACTORS", "OVERLAP_WAVES", "POINTS_PER_UNKNOWN", "SCANS_PER_WAVE",
+__all__ = ["COMB_BLIND_CHANNELS", "blind_to_comb", "COMB_SHORTEST", "CONTROL_FACTORS", "OVERLAP_WAVES",
+           "POINTS_PER_UNKNOWN", "SCANS_PER_WAVE",
            "CombAlignment", "comb_lines", "comb_basis", "comb_corrections"]
+
+#: The channels that see each bogie's wheels only through their sum, at the bogie's centre: the bogies' bounce
+#: and the body's bounce and pitch, which the bogies' bounce drives. A bogie's pitch and the axle boxes see the
+#: comb.
+COMB_BLIND_CHANNELS = ("bogie_acceleration", "trailing_bogie_acceleration", "body_acceleration",
+                       "body_pitch_acceleration")
+
+
+def blind_to_comb(channels) -> bool:
+    """Whether every one of ``channels`` (dataset names of railmc's channels) is blind to the axle comb."""
+    return all(c in COMB_BLIND_CHANNELS for c in channels)
+
 
 #: The shortest comb wavelength aligned (m): 6, 2 and 1.2 m for an axle spacing of 3 m.
 COMB_SHORTEST = 1.0

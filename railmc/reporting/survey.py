@@ -345,6 +345,9 @@ def comb_text(line) -> str | None:
                 f"segments; estimated per coefficient, a segment's comb error "
                 f"{1e3 * float(attrs['comb_sigma_segment']):.3g} mm (sigma_c) and an overlap's noise "
                 f"{1e3 * float(attrs['comb_sigma_difference']):.3g} mm (sigma_d).")
+    if not int(attrs.get("comb_blind", 1)):
+        return (f"The inference segments' errors at the axle comb's wavelengths were not aligned across segments: "
+                f"their channels ({attrs.get('channels', '')}) see the comb themselves.")
     if not attrs.get("align_comb", True):
         return ("The inference segments' errors at the axle comb's wavelengths were not aligned across segments "
                 "(turned off).")

@@ -63,7 +63,7 @@ import numpy as np
 import xarray as xr
 
 from ..errors import PlausibilityWarning, StoreError
-from ..inference.comb import CombAlignment, comb_corrections
+from ..inference.comb import CombAlignment, blind_to_comb, comb_corrections
 from ..inference.entry import infer
 from ..inference.least_squares import check_regularisation
 from ..inference.recording_problem import SETTLING_LENGTH, STARTS, check_start, is_recording, recording_channels
@@ -81,7 +81,8 @@ from .schema import LINE, SEGMENT_STATUS, RecordWriter
 __all__ = ["LINE_STORE_VERSION", "SEGMENT_LENGTH", "BLEND_SHARE", "SEGMENT_STATUS", "LineSettings", "SegmentPlan",
            "plan_segments", "segment_recording", "infer_segment", "infer_line", "TRIAL_LENGTH", "TIME_EXPONENT",
            "estimate_line_time", "infer_pieces", "piece_path",
-           "open_line", "line_profile", "LineRun", "check_line_plausibility", "check_line_target", "check_line_memory"]
+           "open_line", "line_profile", "line_channels", "LineRun", "check_line_plausibility", "check_line_target",
+           "check_line_memory"]
 
 #: The line store's layout version (see :data:`railmc.studies.schema.LINE`).
 LINE_STORE_VERSION = LINE.version
@@ -460,8 +461,10 @@ def line_profile(store) -> xr.Dataset:
     bounce does not see and each segment's prior fills on its own, as the differences of
     consecutive ok segments in their overlaps (past the later one's settling) give it
     (:func:`railmc.inference.comb.comb_corrections`, with the store's vehicle's axle spacing).
-    The attrs ``comb_alignment`` (``"map"``, or ``"none"`` when not aligned or no overlap
-    could be used), ``comb_sigma_difference`` and ``comb_sigma_segment`` (m; NaN when none)
+    Channels that see the comb themselves (:func:`railmc.inference.comb.blind_to_comb`: a
+    recording with axle boxes or a bogie's pitch) are not aligned. The attrs
+    ``comb_alignment`` (``"map"``, or ``"none"`` when not aligned or no overlap could be used),
+    ``comb_sigma_difference`` and ``comb_sigma_segment`` (m; NaN when none)
     and ``comb_overlaps`` say what was done. ``inferred_profile_std`` is the segments' as they
     give it: it does not count the alignment.
     """
@@ -522,12 +525,19 @@ def line_profile(store) -> xr.Dataset:
     out.attrs["segments_ok"] = int((status == "ok").sum())
     out.attrs["segments"] = int(status.size)
     out.attrs["align_comb"] = _align_comb(ds)
+    out.attrs["channels"] = ",".join(line_channels(ds))
+    out.attrs["comb_blind"] = int(blind_to_comb(line_channels(ds)))  # 0: the channels see the comb, none aligned
     out.attrs.update(comb_alignment=alignment.method if alignment is not None else "none",
                      comb_sigma_difference=alignment.sigma_difference if alignment is not None else math.nan,
                      comb_sigma_segment=alignment.sigma_segment if alignment is not None else math.nan,
                      comb_overlaps=alignment.overlaps if alignment is not None else 0)
     out.attrs.update(_convergence_attrs(ds, status))
     return out
+
+
+def line_channels(ds: xr.Dataset) -> list[str]:
+    """The channels a line store's segments stack (its ``channels`` attr; a store without it: the bounce alone)."""
+    return [c for c in str(ds.attrs.get("channels", "bogie_acceleration")).split(",") if c]
 
 
 def _align_comb(ds: xr.Dataset) -> bool:
@@ -538,7 +548,7 @@ def _align_comb(ds: xr.Dataset) -> bool:
 def _comb_alignment(ds: xr.Dataset, x: np.ndarray, rows: np.ndarray, status: np.ndarray) -> CombAlignment | None:
     """The segments' comb errors (:func:`~railmc.inference.comb.comb_corrections`), or None when not aligned."""
     ok = status == "ok"
-    if not _align_comb(ds) or not ok.any():
+    if not _align_comb(ds) or not ok.any() or not blind_to_comb(line_channels(ds)):
         return None
     first, last = (np.asarray(ds[v].values, dtype=np.int64) for v in ("segment_first_scan", "segment_last_scan"))
     settling = float(ds.attrs.get("settling_length", 0.0))

@@ -109,3 +109,20 @@ def test_survey_md_says_the_comb_was_aligned(store, tmp_path):
     line = line_profile(store[0])
     report = railmc.write_survey(line, tmp_path / "survey")["report"].read_text(encoding="utf-8")
     assert comb_text(line) in report and "were aligned across" in report
+
+
+def test_channels_that_see_the_comb_are_not_aligned(store):
+    """Axle boxes (or a bogie's pitch) see each wheel's track: their segments leave no comb error to align."""
+    from railmc.inference.comb import COMB_BLIND_CHANNELS, blind_to_comb
+
+    assert blind_to_comb(["bogie_acceleration"]) and blind_to_comb(COMB_BLIND_CHANNELS)
+    assert not blind_to_comb(["bogie_acceleration", "axle_box_acceleration_1"])
+    assert not blind_to_comb(["bogie_pitch_acceleration"])
+    ds, _ = store
+    seeing = ds.copy()
+    seeing.attrs = {**ds.attrs, "channels": "bogie_acceleration,axle_box_acceleration_1,axle_box_acceleration_2"}
+    line, plain = line_profile(seeing), line_profile(ds.assign_attrs(align_comb=False))
+    assert line.attrs["comb_alignment"] == "none" and line.attrs["comb_blind"] == 0
+    np.testing.assert_array_equal(line["inferred_profile"].values, plain["inferred_profile"].values)
+    assert "see the comb themselves" in comb_text(line) and "axle_box_acceleration_1" in comb_text(line)
+    assert line_profile(ds).attrs["comb_blind"] == 1
