@@ -19,7 +19,7 @@ from ..errors import DataFileError
 from ..params import GRAVITY
 
 __all__ = ["MIN_ROWS", "MIN_PIECE_LENGTH", "MAX_SPEED", "MAX_ACCELERATION", "GAP_FACTOR", "MIN_SPEED",
-           "MAX_LINE_LENGTH", "Piece", "check_rows", "check_length", "length_units"]
+           "MAX_LINE_LENGTH", "Piece", "check_rows", "check_acceleration", "check_length", "length_units"]
 
 #: Fewest data rows of a recording, and of a piece of one cut by ``split_at_gaps``.
 MIN_ROWS = 16
@@ -66,6 +66,16 @@ class Piece(NamedTuple):
 def _first_true(mask) -> int | None:
     found = np.flatnonzero(mask)
     return int(found[0]) if found.size else None
+
+
+def check_acceleration(a, max_acceleration: float, unit: str, where, what: str = "acceleration") -> None:
+    """Refuse an acceleration column ``a`` (m s-2) beyond ``max_acceleration`` in magnitude, naming the first such
+    row (``where(row)``), ``what`` the column is and the ``unit`` it was read in."""
+    row = _first_true(np.abs(a) > max_acceleration)
+    if row is not None:
+        raise DataFileError(f"{where(row)}: {what} {a[row]:.6g} m s-2 is beyond max_acceleration = "
+                            f"{max_acceleration:.6g} m s-2 ({max_acceleration / GRAVITY:.4g} g) in magnitude: "
+                            f"check its units (read as {unit!r}) or raise max_acceleration=")
 
 
 def check_rows(t, a, m, *, motion: str, units: dict, where, path, max_gap: float | None, min_speed: float,
@@ -130,11 +140,7 @@ def check_rows(t, a, m, *, motion: str, units: dict, where, path, max_gap: float
         what = "speed" if motion == "speed" else "speed (the position's time derivative)"
         raise DataFileError(f"{where(row)}: {what} {v[row]:.6g} m/s is above {MAX_SPEED:g} m/s "
                             f"({MAX_SPEED * 3.6:g} km/h): check the {motion}'s units (read as {units[motion][0]!r})")
-    row = _first_true(np.abs(a) > max_acceleration)
-    if row is not None:
-        raise DataFileError(f"{where(row)}: acceleration {a[row]:.6g} m s-2 is beyond max_acceleration = "
-                            f"{max_acceleration:.6g} m s-2 ({max_acceleration / GRAVITY:.4g} g) in magnitude: "
-                            f"check its units (read as {units['acceleration'][0]!r}) or raise max_acceleration=")
+    check_acceleration(a, max_acceleration, units["acceleration"][0], where)
 
     gap_limit = GAP_FACTOR * step if max_gap is None else max_gap
     gap_text = f"{GAP_FACTOR} x the median step {step:.6g} s" if max_gap is None else "given"

@@ -16,7 +16,7 @@ from ..errors import DataFileError
 from ..io import read_utf8
 from ..params import GRAVITY
 from ..resources import check_memory
-from .checks import MAX_ACCELERATION, MIN_SPEED, check_length, check_rows, length_units
+from .checks import MAX_ACCELERATION, MIN_SPEED, check_acceleration, check_length, check_rows, length_units
 from .resample import resample_piece
 from .smoothing import SPEED_SMOOTHING
 
@@ -633,6 +633,8 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
     if table.dims is not None and len({table.dims[n] for n in names.values()}) > 1:
         raise DataFileError(f"{path}: the columns {list(names.values())} lie along different dimensions "
                             f"{[table.dims[n] for n in names.values()]}: a recording's columns share one")
+    from ..model.vehicle import CHANNELS, sample_variable  # here: railmc.model loads scipy, which reading does not need
+
     given = {"time": time_units, "acceleration": acceleration_units, "speed": speed_units,
              "position": position_units}
     channel_columns = _channel_columns(table, acceleration, names)
@@ -640,10 +642,8 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
     for role, name in names.items():
         given[role] = column_units.get(name, given[role])
     time_unit, t, time_first = _time_seconds(table, time, given["time"])
-    read_units = {"time": time_unit}
-    read_units.update({role: _unit_factor(table, role, name, given[role]) for role, name in names.items()
-                       if role != "time"})
-    units = read_units
+    units = {"time": time_unit}  # from here the columns' (unit, factor to SI) by role; units= is consumed above
+    units.update({role: _unit_factor(table, role, name, given[role]) for role, name in names.items() if role != "time"})
     a = table.numbers(acceleration) * units["acceleration"][1]
     m = table.numbers(motion_name) * units[motion][1]
     step, gap_limit, pieces = check_rows(t, a, m, motion=motion, units=units, where=table.where, path=path,
@@ -658,11 +658,7 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
                                     f"channel {channel}")
         values = table.numbers(column) * factor
         if role == "acceleration":
-            row = int(np.argmax(np.abs(values) > max_acceleration))
-            if abs(values[row]) > max_acceleration:
-                raise DataFileError(f"{table.where(row)}: {column!r} {values[row]:.6g} m s-2 is beyond "
-                                    f"max_acceleration = {max_acceleration:.6g} m s-2 in magnitude: check its units "
-                                    f"(read as {unit!r}) or raise max_acceleration=")
+            check_acceleration(values, max_acceleration, unit, table.where, repr(column))
         channels[channel] = values, unit
     if start_chainage is not None:  # the record's first row at start_chainage
         shift = float(start_chainage) - (float(m[0]) if motion == "position" else 0.0)
@@ -686,8 +682,6 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
             raise DataFileError(f"{path}: data rows {first + 1}-{last + 1} cover {xp[-1] - xp[0]:.6g} m, less than "
                                 f"one spacing of {spacing:.6g} m: no two scans to resample onto")
         grid, tau, acc, speed_k, how = resample_piece(tp, ap, xp, vp, v_min, spacing, step)
-        from ..model.vehicle import CHANNELS, sample_variable
-
         others, other_samples = {}, {}
         for channel, (values, _) in channels.items():  # each channel resampled as the bounce is
             samples = values[first:last + 1]
