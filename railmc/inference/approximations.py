@@ -193,7 +193,7 @@ class DenseProblem(_Criteria):
                  rank_Q: int):
         self.weights = np.asarray(weights, dtype=float)
         self.n = response.n_unknowns
-        self.n_data = residual.shape[0] * int(np.count_nonzero(response.observed))  # the scans with data
+        self.n_data = residual.shape[0] * response.n_observed  # the scans with data
         self.Q, self.rank_Q = Q, rank_Q
         G = response.dense().reshape(len(self.weights), -1, self.n) * self.weights[:, None, None]
         self.G = G.reshape(-1, self.n)

@@ -339,14 +339,13 @@ def _weight(problem, regularisation, weights: np.ndarray, channel_std: np.ndarra
 
 
 def _noise(weighted_residual: np.ndarray, trace_h: float, weights: np.ndarray,
-           assumed_noise, observed: np.ndarray) -> tuple[float, np.ndarray]:
+           assumed_noise, n_data: int) -> tuple[float, np.ndarray]:
     """The noise variance s2 (weighted units) and each channel's noise std (its units) from a fit's residual.
 
     s2 over the degrees of freedom the fit leaves (1 when ``assumed_noise`` gave the weights);
-    each channel's noise is its share of the residual, scaled to s2. Only the ``observed``
-    scans count as data (:attr:`RecordResponse.observed`).
+    each channel's noise is its share of the residual, scaled to s2. Only the ``n_data``
+    scans that hold data count (:attr:`RecordResponse.n_observed`).
     """
-    n_data = int(np.count_nonzero(observed))
     size = weighted_residual.shape[0] * n_data
     rss_c = np.sum(weighted_residual**2, axis=1)
     rss = float(rss_c.sum())
@@ -386,7 +385,7 @@ def _solve_dense(response: RecordResponse, residual: np.ndarray, channel_std: np
         x = factor.solve(problem.c)
         weighted_residual = (weights[:, None] * residual) - (problem.G @ x).reshape(residual.shape)
         s2, noise_std = _noise(weighted_residual, n - lam * factor.trace_Q_inverse(Q), weights, assumed_noise,
-                               response.observed)
+                               response.n_observed)
         if done < passes:
             weights = 1.0 / noise_std
     return _result(x, factor.diag_inverse(), s2, lam, weights, channel_std, noise_std, 0, search, notes)
@@ -399,7 +398,7 @@ def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.nd
     from ..seeding import as_generator
 
     n, n_data = response.n_unknowns, residual.shape[1]
-    n_observed = int(np.count_nonzero(response.observed))
+    n_observed = response.n_observed
     weights = _channel_weights(channel_std, assumed_noise)
     passes = _channel_passes(settings, residual.shape[0], assumed_noise)
     per_wheel = uses_wheel_model(response)
@@ -432,7 +431,7 @@ def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.nd
         weighted_residual = weights[:, None] * (residual - response.matvec(x))
         # the searched stretch's degrees of freedom per unknown, over the unknowns the data see
         trace_h = problem.evaluate(lam)["trace_h"] * min(n, n_observed) / problem.n
-        s2, noise_std = _noise(weighted_residual, trace_h, weights, assumed_noise, response.observed)
+        s2, noise_std = _noise(weighted_residual, trace_h, weights, assumed_noise, n_observed)
         if done < passes:
             weights = 1.0 / noise_std
     if stationary.is_dense:

@@ -131,6 +131,11 @@ class RecordResponse:
             return np.ones(self.n_steps, dtype=bool)
         return self.row_weight > 0.0
 
+    @property
+    def n_observed(self) -> int:
+        """The data scans that hold data (:attr:`observed`)."""
+        return self.n_steps if self.row_weight is None else int(np.count_nonzero(self.row_weight > 0.0))
+
     def weigh(self, data: np.ndarray) -> np.ndarray:
         """The measurement's data (n_channels, n_data) weighted row by row as the response is."""
         return self._weighted(np.asarray(data, dtype=float))
