@@ -51,7 +51,6 @@ import numpy as np
 from scipy.linalg import solve_banded
 
 from ..quality.profile import uniform_spacing
-from .observability import comb_wavelengths
 
 __all__ = ["COMB_BLIND_CHANNELS", "blind_to_comb", "COMB_SHORTEST", "CONTROL_FACTORS", "OVERLAP_WAVES",
            "POINTS_PER_UNKNOWN", "SCANS_PER_WAVE",
@@ -124,15 +123,11 @@ class CombAlignment:
 def comb_lines(axle_spacing: float, spacing: float, shortest: float = COMB_SHORTEST) -> np.ndarray:
     """The comb wavelengths (m) aligned: ``2 Lb / (2 k + 1)`` not shorter than ``shortest`` whose shortest control
     wave spans :data:`SCANS_PER_WAVE` scans ``spacing`` m apart, longest first."""
-    waves = comb_wavelengths(axle_spacing, shortest, 2.0 * axle_spacing)
-    odd = [w for w in waves if _is_odd_line(w, axle_spacing)]
-    resolved = [w for w in odd if min(CONTROL_FACTORS) * w >= SCANS_PER_WAVE * spacing]
-    return np.array(sorted(resolved, reverse=True), dtype=float)
-
-
-def _is_odd_line(wavelength: float, axle_spacing: float) -> bool:
-    m = 2.0 * axle_spacing / wavelength
-    return abs(m - round(m)) < 1e-9 * m and int(round(m)) % 2 == 1
+    # the bounce's notches of railmc.inference.observability.comb_wavelengths: its odd m
+    n = int(math.ceil(2.0 * axle_spacing / shortest)) + 1
+    odd = [2.0 * axle_spacing / m for m in range(1, n + 1, 2)]
+    resolved = [w for w in odd if w >= shortest and min(CONTROL_FACTORS) * w >= SCANS_PER_WAVE * spacing]
+    return np.array(resolved, dtype=float)  # longest first, as m rises
 
 
 def comb_basis(x, wavelengths) -> np.ndarray:
