@@ -478,7 +478,8 @@ def line_profile(store) -> xr.Dataset:
     rows = np.asarray(ds["segment_profile"].values, dtype=float)
     rows_std = ds["segment_profile_std"].values
     x = ds["x"].values
-    alignment = _comb_alignment(ds, x, rows, status)
+    channels = line_channels(ds)
+    alignment = _comb_alignment(ds, x, rows, status, blind_to_comb(channels))
     if alignment is not None and alignment.overlaps:
         rows = rows.copy()
         for j in map(int, np.flatnonzero(status == "ok")):
@@ -525,8 +526,8 @@ def line_profile(store) -> xr.Dataset:
     out.attrs["segments_ok"] = int((status == "ok").sum())
     out.attrs["segments"] = int(status.size)
     out.attrs["align_comb"] = _align_comb(ds)
-    out.attrs["channels"] = ",".join(line_channels(ds))
-    out.attrs["comb_blind"] = int(blind_to_comb(line_channels(ds)))  # 0: the channels see the comb, none aligned
+    out.attrs["channels"] = ",".join(channels)
+    out.attrs["comb_blind"] = int(blind_to_comb(channels))  # 0: the channels see the comb, none aligned
     out.attrs.update(comb_alignment=alignment.method if alignment is not None else "none",
                      comb_sigma_difference=alignment.sigma_difference if alignment is not None else math.nan,
                      comb_sigma_segment=alignment.sigma_segment if alignment is not None else math.nan,
@@ -545,10 +546,12 @@ def _align_comb(ds: xr.Dataset) -> bool:
     return bool(ds.attrs.get("align_comb", True))
 
 
-def _comb_alignment(ds: xr.Dataset, x: np.ndarray, rows: np.ndarray, status: np.ndarray) -> CombAlignment | None:
-    """The segments' comb errors (:func:`~railmc.inference.comb.comb_corrections`), or None when not aligned."""
+def _comb_alignment(ds: xr.Dataset, x: np.ndarray, rows: np.ndarray, status: np.ndarray,
+                    blind: bool) -> CombAlignment | None:
+    """The segments' comb errors (:func:`~railmc.inference.comb.comb_corrections`), or None when not aligned (turned
+    off, no segment ok, or channels that are not ``blind`` to the comb)."""
     ok = status == "ok"
-    if not _align_comb(ds) or not ok.any() or not blind_to_comb(line_channels(ds)):
+    if not _align_comb(ds) or not ok.any() or not blind:
         return None
     first, last = (np.asarray(ds[v].values, dtype=np.int64) for v in ("segment_first_scan", "segment_last_scan"))
     settling = float(ds.attrs.get("settling_length", 0.0))
