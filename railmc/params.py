@@ -671,6 +671,12 @@ def _relative_std(option: MethodOption, value):
     return check_fraction(option.name, value, high_open=True)
 
 
+def _count(option: MethodOption, value):
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+        raise ValueError(f"{option.name} must be an int >= 0, got {value!r}")
+    return int(value)
+
+
 def _flag(option: MethodOption, value):
     if not (isinstance(value, bool) or type(value).__name__ == "bool_"):
         raise TypeError(f"{option.name} must be True or False, got {value!r}")
@@ -742,7 +748,17 @@ _declare(LSParams, "least_squares",
                       "centred on the believed values with relative std estimate_uncertainty",
                       allowed=_property_names, checker=_properties),
          MethodOption("estimate_uncertainty", "", None, "the relative std of the estimated properties' prior (a "
-                      "study's uncertainty level)", unit="1", study=False, checker=_relative_std))
+                      "study's uncertainty level)", unit="1", study=False, checker=_relative_std),
+         MethodOption("samples", "", 0, "posterior draws of the profile (perturb-then-optimise; 0: none)",
+                      unset=None, study=False, checker=_count, parser=int,
+                      help="least_squares: posterior draws of the profile, inferred_profile_samples (default 0)"),
+         MethodOption("property_uncertainty", "", 0.0, "the relative std of the vehicle and track each posterior "
+                      "draw runs under, drawn from N(believed, (u believed)^2) (0: the believed model)", unit="1",
+                      unset=None, study=False, checker=_relative_std, parser=float,
+                      help="least_squares: relative std of the properties each draw runs under (default 0)"),
+         MethodOption("properties", "", None, "the properties drawn for each posterior draw (default the Monte "
+                      "Carlo study's, railmc.inference.DEFAULT_PROPERTIES)", allowed=_property_names, study=False,
+                      checker=_properties))
 _declare(DoubleIntegrationParams, "double_integration",
          MethodOption("band", "", (1.0, 50.0), "the wavelengths (shortest, longest) kept", unit="m", checker=_band,
                       parser=lambda text: tuple(float(v) for v in _comma_list(text)),

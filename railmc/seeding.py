@@ -10,8 +10,8 @@ import numbers
 
 import numpy as np
 
-__all__ = ["PURPOSES", "CHANNEL_NOISE_KEY", "LINE_SEGMENT_KEY", "SENSITIVITY_KEY", "check_seed", "as_generator",
-           "child_seed", "describe_seed"]
+__all__ = ["PURPOSES", "CHANNEL_NOISE_KEY", "LINE_SEGMENT_KEY", "POSTERIOR_DRAWS_KEY", "SENSITIVITY_KEY",
+           "check_seed", "as_generator", "child_seed", "describe_seed"]
 
 #: Each random draw of an inference has its own stream; ``"design"`` is a level's (the points of its property
 #: draws under a ``"lhs"`` or ``"sobol"`` study design), keyed with test index 0;
@@ -23,6 +23,9 @@ PURPOSES = {"noise": 0, "properties": 1, "ce": 2, "roundoff": 3, "posterior": 4,
 CHANNEL_NOISE_KEY = 1000
 #: First key of a line's segments' posterior draws (:func:`railmc.infer_line`): 7000 + the segment's index.
 LINE_SEGMENT_KEY = 7000
+#: Key of an inference's posterior draws (:func:`railmc.infer`'s ``samples``): ``(key, 0)`` the data's and the
+#: prior's perturbations, ``(key, 1)`` the vehicle and track of each draw.
+POSTERIOR_DRAWS_KEY = 8000
 #: First key of the sensitivity analysis's own draws, clear of every study case's (level, test) keys.
 SENSITIVITY_KEY = 2**20
 

@@ -30,6 +30,7 @@ from ..params import (
     SimulationParams,
     SpeedProfile,
     check_method_options,
+    is_unset,
     method_options,
     params_attrs,
 )
@@ -52,7 +53,7 @@ from .recording_problem import (
     samples_at_steps,
     settling_length,
 )
-from .uncertainty import PROPERTY_OWNER, with_properties
+from .uncertainty import PROPERTY_OWNER, property_units, with_properties
 
 __all__ = ["METHODS", "METHOD_OPTIONS", "LS_CHANNEL", "SETTLING_LENGTH", "RECORDING_LEAD_IN", "MIN_INFERRED_LENGTH",
            "STARTS", "InferenceProblem", "samples_at_steps", "is_recording", "check_method_options", "infer"]
@@ -115,6 +116,7 @@ def _solve_double_integration(problem: InferenceProblem, *, band) -> tuple[np.nd
 
 def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, channels, regularisation, assumed_noise,
                          ends, solver, settings, seed, estimate=None, estimate_uncertainty=None,
+                         samples: int = 0, property_uncertainty: float = 0.0, properties=None,
                          problem_for=None, settling: float = 0.0) -> tuple[np.ndarray, dict, dict]:
     """Regularised least squares over the whole record (:mod:`railmc.inference.least_squares`).
 
@@ -166,6 +168,11 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
                                     anchored=not recording, search_skip=max(skip, 0))
         problem = problem_for(*with_properties(model.vehicle, model.track, found.names, found.estimate))
         result = solve(problem)
+    draws = None
+    if samples:
+        draws = _posterior_draws(problem, result, data_for, channels=channels, ends=ends, settings=settings,
+                                 seed=seed, samples=samples, property_uncertainty=property_uncertainty,
+                                 properties=properties, problem_for=problem_for)
     section = slice(0, problem.last - problem.first + 1)
     profile = np.zeros(n_scans)
     profile[problem.first:problem.last + 1] = result.estimate[section]
@@ -188,14 +195,28 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
              "ends": ends, "solver": solver, "channels": " ".join(channels), "ls": json.dumps(settings.to_dict()),
              "converged": int(result.converged)}
     stopped = tuple(result.stopped_short) + (tuple(found.stopped_short) if found is not None else ())
+    if draws is not None:
+        estimates, iterations, draws_stopped, drawn = draws
+        stopped += draws_stopped
+        rows = np.zeros((samples, n_scans))
+        rows[:, problem.first:problem.last + 1] = estimates[:, section]
+        out["_draws"] = ((), rows, {})  # laid on the scans by infer() as the estimate is
+        out["sample_iterations"] = ("sample", iterations, {
+            "units": "1", "long_name": "conjugate-gradient iterations of each posterior draw from the mean"})
+        if drawn is not None:
+            out["sample_property_value"] = (("sample", "drawn_property"), drawn.values, {
+                "long_name": "the property value each posterior draw ran under",
+                "units": "per property: see the drawn_property_units coordinate"})
+            out["drawn_property"] = ("drawn_property", list(drawn.columns))
+            out["drawn_property_units"] = ("drawn_property", property_units(list(drawn.columns)))
+        attrs.update(samples=int(samples), property_uncertainty=float(property_uncertainty),
+                     samples_note=_SAMPLES_NOTE)
     out["converged"] = _converged(stopped)
     attrs["convergence_note"] = "; ".join(stopped)
     if ends == "known":
         attrs["ends_note"] = ("the lead-out after the section taken as known and flat: an optimistic bound, true of "
                               "a simulation and of no real line")
     if estimate:
-        from .uncertainty import property_units
-
         names = list(estimate)
         believed = [float(getattr(model.vehicle if PROPERTY_OWNER[n] == "vehicle" else model.track, n)) for n in names]
         values = found.estimate if found is not None else np.asarray(believed)
@@ -211,6 +232,51 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
     return profile, out, attrs
 
 
+#: What ``inferred_profile_samples`` are, in the result's attrs.
+_SAMPLES_NOTE = ("each sample is one solve at the mean's prior weight and noise, warm-started from the mean, of the "
+                 "data perturbed by their estimated (or assumed) noise and the prior's mean by a prior draw: an exact "
+                 "posterior draw of the believed model (perturb-then-optimise); with property_uncertainty > 0 each "
+                 "runs under its own vehicle and track drawn from N(believed, (u believed)^2)")
+
+
+def _posterior_draws(problem: InferenceProblem, result, data_for, *, channels, ends, settings, seed, samples: int,
+                     property_uncertainty: float, properties, problem_for):
+    """The posterior draws of a least-squares estimate (:func:`~.least_squares.posterior_draws`).
+
+    Under the believed model (``property_uncertainty`` 0) one group of ``samples``; else
+    one draw per vehicle and track from :func:`~.uncertainty.perturb` (the Monte Carlo
+    study's draw) of the ``properties``. Returns the estimates, each draw's iterations, the
+    messages of what stopped short and the drawn values (a DataFrame, or None).
+    """
+    import pandas as pd
+
+    from ..seeding import POSTERIOR_DRAWS_KEY, child_seed
+    from .least_squares import posterior_draws
+    from .uncertainty import DEFAULT_PROPERTIES, perturb
+
+    if isinstance(seed, np.random.Generator):
+        noise_rng = property_rng = seed
+    else:
+        noise_rng = as_generator(child_seed(seed, POSTERIOR_DRAWS_KEY, 0))
+        property_rng = as_generator(child_seed(seed, POSTERIOR_DRAWS_KEY, 1))
+    response = problem.record_response(channels, ends)
+    drawn = None
+    if property_uncertainty > 0:
+        names = tuple(properties) if properties is not None else DEFAULT_PROPERTIES
+        groups, values = [], []
+        for _ in range(samples):
+            vehicle, track, record = perturb(problem.model.vehicle, problem.model.track, property_uncertainty,
+                                             names, seed=property_rng)
+            drawn_response = problem_for(vehicle, track).record_response(channels, ends)
+            groups.append((drawn_response, data_for(drawn_response), 1))
+            values.append(record.values)
+        drawn = pd.DataFrame(np.asarray(values), columns=list(names))
+    else:
+        groups = [(response, data_for(response), samples)]
+    found = posterior_draws(result, groups, settings=settings, seed=noise_rng)
+    return found.estimates, found.iterations, found.stopped_short, drawn
+
+
 def _converged(stopped: tuple[str, ...]) -> tuple:
     """The ``converged`` variable of every method's result: True iff no stage stopped short."""
     return ((), not stopped, {"long_name": "whether every stage of the method met its convergence criterion "
@@ -223,7 +289,8 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
           ce: CEParams | None = None, evaluator: str | None = None, history: bool = False,
           channels=None, regularisation="ml", assumed_noise: float | None = None, ends: str = "open",
           solver: str = "cg", ls: LSParams | None = None, estimate=None, estimate_uncertainty: float | None = None,
-          band=(1.0, 50.0), settling: float | None = None, start: str | None = None) -> xr.Dataset:
+          band=(1.0, 50.0), settling: float | None = None, start: str | None = None, samples: int | None = None,
+          property_uncertainty: float | None = None, properties=None) -> xr.Dataset:
     """Infer the rail profile from a measured train's accelerations.
 
     The options of a method are declared in its parameter class (:func:`railmc.params.method_options`),
@@ -285,6 +352,22 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         with relative std ``estimate_uncertainty`` (a study's uncertainty level; at 0 nothing
         is estimated). Off by default.
     estimate_uncertainty : float, optional
+    samples : int, optional
+        Least squares: posterior draws of the profile, ``inferred_profile_samples`` over
+        (``sample``, ``scan``) (m): each one solve at the mean's weight and noise, warm-started
+        from the mean, of the data perturbed by their noise (each channel's, estimated or
+        assumed) and the prior's mean by a prior draw, an exact posterior draw of the
+        believed model (perturb-then-optimise; MODEL.md section 12). Reproducible from
+        ``seed``. Default 0 (none); the other methods cannot draw and refuse it.
+    property_uncertainty : float, optional
+        Least squares with ``samples``: each draw also runs under a vehicle and track drawn
+        from N(believed, (u believed)^2), truncated to positive values
+        (:func:`railmc.perturb`, the Monte Carlo study's draw), so that the draws carry
+        what the model does not know; the values in ``sample_property_value``. Default 0.
+    properties : list of str, optional
+        The properties drawn with ``property_uncertainty`` (default
+        :data:`railmc.inference.DEFAULT_PROPERTIES`, the study's eight); ones that change the
+        record's geometry (axle spacing, car length) are refused.
     band : (float, float)
         Double integration: the wavelengths (m) kept.
     settling : float, optional
@@ -316,9 +399,14 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     """
     given = dict(ce=ce, evaluator=evaluator, history=history, channels=channels, regularisation=regularisation,
                  assumed_noise=assumed_noise, ends=ends, solver=solver, ls=ls, estimate=estimate,
-                 estimate_uncertainty=estimate_uncertainty, band=band)
+                 estimate_uncertainty=estimate_uncertainty, band=band, samples=samples,
+                 property_uncertainty=property_uncertainty, properties=properties)
     check_method_options(method, given)
     options = {o.name: o.resolve(given[o.name]) for o in method_options(method)}
+    if method == "least_squares" and not options["samples"]:
+        for name in ("property_uncertainty", "properties"):
+            if not is_unset(given[name], None) and (name != "property_uncertainty" or given[name]):
+                raise ValueError(f"{name} is for the posterior draws: give samples > 0 with it")
     recording = is_recording(measured)
     if recording:
         check_recording(measured)
@@ -384,6 +472,8 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
             return out
 
         inferred = to_scans(inferred)
+        if "_draws" in data:
+            data["_draws"] = ((), np.stack([to_scans(row) for row in data["_draws"][1]]), {})
         if "inferred_profile_std" in data:
             dims, std, attrs = data["inferred_profile_std"]
             data["inferred_profile_std"] = (dims, to_scans(std), attrs)
@@ -391,6 +481,11 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         inside_scans = np.flatnonzero(inside & ~settled)
         first, last = (int(inside_scans[0]), int(inside_scans[-1])) if inside_scans.size else (0, -1)
     coords = {c: measured.coords[c] for c in ("scan", "x", "time") if c in measured.coords}
+    if "_draws" in data:
+        rows = data.pop("_draws")[1]
+        rows[:, ~np.isfinite(inferred)] = np.nan
+        data["inferred_profile_samples"] = (("sample", "scan"), rows, {
+            "units": "m", "long_name": "posterior draws of the inferred rail elevation"})
     data = {
         "inferred_profile": ("scan", inferred, {"units": "m", "long_name": "inferred rail elevation"}),
         "measured_acceleration": ("scan", acceleration,
@@ -398,7 +493,8 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         **data,
     }
     ds = xr.Dataset(data, coords=coords)
-    ds = ds.set_coords([c for c in ("channel", "property", "property_units") if c in ds.data_vars])
+    ds = ds.set_coords([c for c in ("channel", "property", "property_units", "drawn_property", "drawn_property_units")
+                       if c in ds.data_vars])
     if "profile" in measured:
         ds["actual_profile"] = ("scan", measured["profile"].values,
                                 {"units": "m", "long_name": "actual rail elevation"})

@@ -64,6 +64,7 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg as sla
 
 from ..deprecation import renamed_keywords
 from ..errors import ConvergenceWarning
@@ -73,8 +74,21 @@ from ..resources import blas_threads_for
 from .approximations import DenseProblem, SearchProblem, StationaryModel, WheelModel, band_matvec
 from .response import RecordResponse, fra_prior_band, second_difference_band
 
-__all__ = ["LeastSquaresResult", "least_squares", "check_regularisation", "prior_precision", "search_problem",
+__all__ = ["LeastSquaresResult", "SolveState", "PosteriorDraws", "DRAW_TOLERANCE", "posterior_draws", "least_squares",
+           "check_regularisation", "prior_precision", "search_problem",
            "largest_matrix", "uses_wheel_model", "WHEEL_BAND_LAGS"]
+
+
+@dataclass
+class SolveState:
+    """What the final solve of :func:`least_squares` ran with, for its posterior draws (:func:`posterior_draws`)."""
+
+    lam: float  #: the weight on the solve's scale (the channels weighed by ``weights``)
+    weights: np.ndarray  #: each channel's weight, 1 / its noise std (its units) up to the common ``s2``
+    s2: float  #: the noise variance in weighted units (1 when the noise was assumed)
+    Q: np.ndarray  #: the prior's precision (upper banded)
+    solver: str  #: "cg" or "dense"
+    preconditioner: StationaryModel | None = None  #: the conjugate gradients' (None for the dense solver)
 
 
 @dataclass
@@ -91,6 +105,8 @@ class LeastSquaresResult:
     search: dict = field(default_factory=dict)  #: the weights tried and their criterion
     #: one message for each stage that ended at its cap (naming the stage, the cap and how far it got)
     stopped_short: tuple[str, ...] = ()
+    #: the final solve's weight, channel weights, noise variance and preconditioner (for the posterior draws)
+    state: SolveState | None = field(default=None, repr=False, compare=False)
 
 
 def check_regularisation(regularisation):
@@ -388,7 +404,9 @@ def _solve_dense(response: RecordResponse, residual: np.ndarray, channel_std: np
                                response.n_observed)
         if done < passes:
             weights = 1.0 / noise_std
-    return _result(x, factor.diag_inverse(), s2, lam, weights, channel_std, noise_std, 0, search, notes)
+    result = _result(x, factor.diag_inverse(), s2, lam, weights, channel_std, noise_std, 0, search, notes)
+    result.state = SolveState(lam, weights, s2, Q, "dense")
+    return result
 
 
 def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.ndarray, Q: np.ndarray, *,
@@ -444,7 +462,186 @@ def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.nd
                          f"cap of {info.max_iterations} iterations with a relative residual up to "
                          f"{info.relative_residual:.2g} (target {info.tolerance:.2g}): the standard deviations are "
                          f"those of inexact draws")
-    return _result(x, variance, s2, lam, weights, channel_std, noise_std, iterations, search, notes)
+    result = _result(x, variance, s2, lam, weights, channel_std, noise_std, iterations, search, notes)
+    result.state = SolveState(lam, weights, s2, Q, "cg", stationary)
+    return result
+
+
+#: Relative residual at which each posterior draw's solve stops: the norm of the normal equations' residual over that
+#: of the draw's own perturbation (its right side less the mean's). Measured on 200 m at 150 km/h (FRA class 4, 3 %
+#: noise, 64 draws, the same noise at each tolerance): 1e-4 leaves the draws within 1e-4 of 1e-10's relative, and
+#: their per-scan std within 1e-4; 2 to 4 iterations from the mean.
+DRAW_TOLERANCE = 1e-4
+
+
+@dataclass
+class PosteriorDraws:
+    """What :func:`posterior_draws` drew."""
+
+    estimates: np.ndarray  #: (n_draws, n) elevations (m) at the unknown scans, one draw per row
+    iterations: np.ndarray  #: conjugate-gradient iterations of each draw (0 for the dense solver)
+    stopped_short: tuple[str, ...] = ()  #: messages of the draws' solves that ended at their cap
+
+
+def _prior_factor(Q: np.ndarray) -> np.ndarray:
+    """``U`` (upper banded) with ``Q = U^T U``; a prior whose precision is singular (the second difference of an
+    open record) is factored with its diagonal raised by 1e-12 of its largest, which leaves its draws' null
+    directions to the data."""
+    try:
+        return sla.cholesky_banded(Q, lower=False, check_finite=False)
+    except np.linalg.LinAlgError:
+        raised = Q.copy()
+        raised[-1] += 1e-12 * float(np.max(Q[-1]))
+        return sla.cholesky_banded(raised, lower=False, check_finite=False)
+
+
+def _perturbations(response: RecordResponse, state: SolveState, n_draws: int, rng: np.random.Generator,
+                   U: np.ndarray) -> np.ndarray:
+    """The right sides' perturbations ``G^T W e + sqrt(lam) U^T z`` (n_draws, n): e the data's noise (weighted
+    variance ``s2``), ``U^T z`` the prior's, ``z`` standard normal times ``sqrt(s2)``."""
+    n_channels, n = state.weights.size, response.n_unknowns
+    noise = math.sqrt(state.s2) * rng.standard_normal((n_draws, n_channels, response.n_steps))
+    prior = math.sqrt(state.s2) * rng.standard_normal((n_draws, n))
+    data = response.rmatvec(state.weights[None, :, None] * noise)
+    return data + math.sqrt(state.lam) * _upper_banded_t(U, prior)
+
+
+def _upper_banded_t(U: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``U^T x`` for U upper triangular banded (storage ``U[u + i - j, j]``), x (..., n)."""
+    u = U.shape[0] - 1
+    out = U[u] * x
+    for k in range(1, u + 1):
+        out[..., k:] += U[u - k, k:] * x[..., :-k]
+    return out
+
+
+def _pcg_draws(response: RecordResponse, rhs: np.ndarray, x0: np.ndarray, state: SolveState, settings: LSParams,
+               tolerance: float, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Conjugate gradients on the exact normal equations for a batch of right sides, each from ``x0``, each with
+    its own steps (the mean solve's, :func:`_pcg`, row by row); a row stops when its residual is ``tolerance``
+    times its ``scale``. Returns the solutions, each row's iterations and the messages of what stopped at its
+    cap."""
+    w2 = (state.weights**2)[None, :, None]
+    Q, lam, pre = state.Q, state.lam, state.preconditioner
+    assert pre is not None, "conjugate gradients' draws need the mean solve's preconditioner"
+    inner = []
+
+    def normal(x):
+        return response.rmatvec(w2 * response.matvec(x)) + lam * band_matvec(Q, x)
+
+    def precondition(r):
+        z, info = pre.solve(r, tolerance=settings.inner_tolerance, full_output=True)
+        inner.append(info)
+        return z
+
+    x = np.array(np.broadcast_to(x0, rhs.shape), dtype=float)
+    r = rhs - normal(x)
+    target = tolerance * scale
+    z = precondition(r)
+    p = z.copy()
+    rz = np.sum(r * z, axis=1)
+    iterations = np.full(rhs.shape[0], settings.max_iterations)
+    active = np.ones(rhs.shape[0], dtype=bool)
+    for it in range(settings.max_iterations):
+        done = active & (np.linalg.norm(r, axis=1) <= target)
+        iterations[done] = it
+        active &= ~done
+        if not active.any():
+            break
+        rows = np.flatnonzero(active)
+        Np = normal(p[rows])
+        alpha = rz[rows] / np.sum(p[rows] * Np, axis=1)
+        x[rows] += alpha[:, None] * p[rows]
+        r_new = r[rows] - alpha[:, None] * Np
+        z_new = precondition(r_new)
+        beta = np.sum(r_new * (z_new - z[rows]), axis=1) / rz[rows]
+        p[rows] = z_new + beta[:, None] * p[rows]
+        r[rows], z[rows], rz[rows] = r_new, z_new, np.sum(r_new * z_new, axis=1)
+    notes = []
+    if active.any():
+        relative = float(np.max(np.linalg.norm(r[active], axis=1) / scale[active]))
+        notes.append(f"the posterior draws' conjugate gradients stopped at LSParams.max_iterations = "
+                     f"{settings.max_iterations} in {int(active.sum())} of {rhs.shape[0]} draws, with a relative "
+                     f"residual up to {relative:.2g} (target {tolerance:.2g})")
+    capped = [info for info in inner if info.capped]
+    if capped:
+        notes.append(f"the draws' preconditioner (the stationary model's conjugate gradients) stopped at its cap of "
+                     f"{capped[0].max_iterations} iterations in {len(capped)} of its {len(inner)} applications")
+    return x, iterations, notes
+
+
+def posterior_draws(result: LeastSquaresResult, draws, *, settings: LSParams | None = None, seed=0,
+                    tolerance: float = DRAW_TOLERANCE) -> PosteriorDraws:
+    """Exact draws from the posterior of a least-squares estimate, by perturb-then-optimise.
+
+    Draw ``s`` solves, at the weight, channel weights and noise variance of the mean's
+    final solve (:attr:`LeastSquaresResult.state`),
+
+        x_s = argmin  sum_c |(b_c + e_c - a0_c - G_c x) / s_c|^2  +  lam (x - p_s)^T Q (x - p_s)
+
+    with ``e`` drawn from the data's noise (each channel's, as the posterior assumes it) and
+    ``p_s`` from the prior: with the model the mean's, ``x_s`` is an exact draw from the
+    posterior ``N(x, s2 (G^T W^2 G + lam Q)^-1)`` (model specification, section 12),
+    whatever the solver. Each is warm-started from the mean and solved by the mean's solver:
+    the dense factor of the draw's own matrix, or conjugate gradients on the exact normal
+    equations preconditioned by the mean's preconditioner (a batch of draws of one model in
+    one run of the model per product).
+
+    Parameters
+    ----------
+    result : LeastSquaresResult
+        The mean (:func:`least_squares`).
+    draws : sequence of (RecordResponse, measured, n)
+        Groups of ``n`` draws, each with the model's response and the measured channels as
+        :func:`least_squares` takes them (weighted by that response's rows): the mean's
+        response and data for draws of the posterior alone, or one group per draw of the
+        vehicle and track (the same data laid on another model), whose unknowns must be the
+        mean's.
+    settings : LSParams, optional
+    seed : int, SeedSequence or Generator
+        The source of every group's perturbations, drawn group by group in order.
+    tolerance : float
+        Each conjugate-gradient draw stops at this relative residual (:data:`DRAW_TOLERANCE`).
+
+    Returns
+    -------
+    PosteriorDraws
+    """
+    from ..seeding import as_generator
+
+    state = result.state
+    if state is None:
+        raise ValueError("result holds no solve state: draw from the result of least_squares itself")
+    settings = settings or LSParams()
+    rng = as_generator(seed)
+    U = _prior_factor(state.Q)
+    n = result.estimate.size
+    out, iterations, notes = [], [], []
+    for response, measured, count in draws:
+        if response.n_unknowns != n:
+            raise ValueError(f"a draw's model has {response.n_unknowns} unknowns where the mean's has {n}: draw "
+                             "properties that keep the record's geometry (its wheels' spacing and the car's length)")
+        measured = np.atleast_2d(np.asarray(measured, dtype=float))
+        delta = _perturbations(response, state, int(count), rng, U)
+        with blas_threads_for(largest_matrix(n, state.solver, settings)):
+            if state.solver == "dense":
+                residual = measured - response.offset()
+                problem = DenseProblem(response, residual, state.weights, state.Q, n)
+                factor = problem.factor(state.lam)
+                out.append(factor.solve(problem.c[:, None] + delta.T).T)
+                iterations.append(np.zeros(int(count), dtype=int))
+                continue
+            c = response.rmatvec((state.weights**2)[:, None] * (measured - response.offset()))
+            x, its, found = _pcg_draws(response, c[None] + delta, result.estimate, state, settings, tolerance,
+                                       np.linalg.norm(delta, axis=1))
+        out.append(x)
+        iterations.append(its)
+        notes += found
+    estimates = np.concatenate(out) if out else np.empty((0, n))
+    stopped = tuple(dict.fromkeys(notes))
+    for message in stopped:
+        warnings.warn(message, ConvergenceWarning, stacklevel=2)
+    return PosteriorDraws(estimates, np.concatenate(iterations) if iterations else np.empty(0, dtype=int), stopped)
 
 
 @renamed_keywords(noise_level="assumed_noise")

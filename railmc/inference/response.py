@@ -185,11 +185,13 @@ class RecordResponse:
         return out[0] if np.ndim(x) == 1 else out
 
     def rmatvec(self, y: np.ndarray) -> np.ndarray:
-        """``G^T y`` (N,) for data weights y (n_channels, n_data)."""
-        weights = np.ascontiguousarray(self._weighted(np.asarray(y, dtype=float)).T[None])
+        """``G^T y`` (N,) for data weights y (n_channels, n_data); (n_cand, N) for y (n_cand, n_channels, n_data)."""
+        y = self._weighted(np.asarray(y, dtype=float))
+        weights = np.ascontiguousarray(np.swapaxes(y, -1, -2) if y.ndim == 3 else y.T[None])
         grad = self.model.adjoint_response(weights, self.start, self.n_steps, self.start, self._n_grid,
                                            record=self.columns)
-        return grad[0, 1:1 + self.n_unknowns]
+        out = grad[:, 1:1 + self.n_unknowns]
+        return out if y.ndim == 3 else out[0]
 
     def dense(self, batch: int = 256) -> np.ndarray:
         """G itself, (n_channels * n_data, N) channel by channel: one unit response per unknown."""
