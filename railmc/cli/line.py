@@ -117,6 +117,15 @@ def add_survey_parser(sub) -> None:
     p.add_argument("--store", default=None, help="the line store (default OUT/line.zarr)")
     add_limits_args(p)
     p.add_argument("--seed", type=int, default=0, help="root seed of the posterior samples (default 0)")
+    p.add_argument("--samples", type=int, default=None, metavar="K",
+                   help="posterior draws of each segment: segments.csv gains P_alert, P_intervention, "
+                        "P_immediate_action, the 90 %% intervals of D1 std and D1 max and the EN 13848-6 class "
+                        "(default none)")
+    p.add_argument("--property-uncertainty", type=number, default=None, metavar="U",
+                   help="with --samples: each draw runs under a vehicle and track drawn from N(believed, "
+                        "(U believed)^2) (default 0)")
+    p.add_argument("--risk", type=number, default=None, metavar="P",
+                   help="with --samples: flag (at_risk) every segment whose probability of a class reaches P")
     p.add_argument("--overwrite", action="store_true", help="replace an existing store and survey files")
     add_recording_args(p)
     add_plausibility_args(p)
@@ -232,6 +241,9 @@ def line_settings(args, method_options: dict | None = None):
             options["start"] = args.segment_start
         if args.no_comb_alignment:
             options["align_comb"] = False
+        for name in ("samples", "property_uncertainty"):  # the survey's flags (infer's come as method options)
+            if getattr(args, name, None) is not None and name not in (method_options or {}):
+                options[name] = getattr(args, name)
         options.update(method_options or {})
         return LineSettings(vehicle=vehicle, track=track, seed=args.seed, **options)
     except (DataFileError, ValueError, TypeError, FileNotFoundError) as exc:
@@ -473,7 +485,8 @@ def write_line_survey(store, out, args) -> tuple[dict, float]:
         line = line_profile(store)
         given = args.limits is not None or args.line_speed_kmh is not None
         limits = line_limits(line, args)
-        paths = write_survey(line, out, limits=limits if given else None, overwrite=args.overwrite)
+        paths = write_survey(line, out, limits=limits if given else None, overwrite=args.overwrite,
+                             risk=getattr(args, "risk", None))
     except (RailmcError, ValueError, TypeError, OSError) as exc:
         raise UsageError(str(exc)) from None
     return paths, limits.std_segment_length
@@ -540,7 +553,7 @@ def survey_pieces(args, runs, pieces, out: Path) -> bool:
     tables = []
     for k, line in surveyed:
         try:
-            paths = write_survey(line, out / f"piece{k}", overwrite=args.overwrite, **chosen)
+            paths = write_survey(line, out / f"piece{k}", overwrite=args.overwrite, risk=args.risk, **chosen)
         except (RailmcError, ValueError, TypeError, OSError) as exc:
             print(f"note: piece {k} not surveyed: {exc}")
             continue
@@ -562,6 +575,21 @@ def survey_pieces(args, runs, pieces, out: Path) -> bool:
     return len(tables) == len(pieces)
 
 
+def check_draw_flags(args) -> None:
+    """--samples, --property-uncertainty and --risk, refused in one line before any work."""
+    from ..reporting.survey import check_risk
+
+    if args.samples is not None and args.samples < 0:
+        raise UsageError(f"--samples must be an integer >= 0, got {args.samples}")
+    for flag, value in (("--property-uncertainty", args.property_uncertainty), ("--risk", args.risk)):
+        if value is not None and not args.samples:
+            raise UsageError(f"{flag} is for the posterior draws: give --samples K (K > 0) with it")
+    try:
+        check_risk(args.risk)
+    except ValueError as exc:
+        raise UsageError(f"--{exc}") from None
+
+
 def cmd_survey(args) -> int:
     out = Path(args.out)
     store = Path(args.store) if args.store else out / "line.zarr"
@@ -570,6 +598,7 @@ def cmd_survey(args) -> int:
     check_directory("--out", out)
     check_store("--store" if args.store else "--out", store, args)
     limits = survey_limits(args)  # a bad limits file or line speed
+    check_draw_flags(args)
     if args.split_at_gaps:
         check_piece_surveys(out, args.overwrite)
     else:

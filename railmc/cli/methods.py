@@ -16,7 +16,7 @@ RECORDING_VALUES = {
     "ends": ("open", "a recording's ends are open: nothing is known beyond it"),
 }
 #: Options passed to every segment of a recording's inference (railmc.LineSettings takes them).
-RECORDING_TAKES = ("regularisation",)
+RECORDING_TAKES = ("regularisation", "samples", "property_uncertainty")
 
 
 def flag_options():

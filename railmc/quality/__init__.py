@@ -8,10 +8,13 @@
 - :mod:`.limits`: the EN 13848-5 and 49 CFR 213.63 limits (:func:`quality_limits`,
   :class:`QualityLimits`; a whole limits file checked by :func:`read_limits_file`, a
   :class:`LimitsTable` of speed bands) and each segment's class (:func:`limit_class`);
-- :mod:`.profile`: :func:`track_quality`, all of it for one profile.
+- :mod:`.profile`: :func:`track_quality`, all of it for one profile;
+- :mod:`.classes`: the EN 13848-6 quality classes A-E of the D1 standard deviation
+  (:func:`quality_class_bounds`, :func:`quality_class`; boundaries as data with their source).
 
 Importing this package loads no scipy (the filters import it on first use).
 """
+from .classes import QUALITY_CLASSES, QUALITY_CLASSES_FILE, QualityClassBounds, quality_class, quality_class_bounds
 from .filters import (
     ANTI_ALIAS_FRACTION,
     ANTI_ALIAS_ORDER,
@@ -50,4 +53,6 @@ __all__ = [
     "limit_class",
     # profiles
     "SPACING_TOLERANCE", "uniform_spacing", "track_quality",
+    # EN 13848-6 classes
+    "QUALITY_CLASSES", "QUALITY_CLASSES_FILE", "QualityClassBounds", "quality_class_bounds", "quality_class",
 ]

@@ -22,10 +22,23 @@ Segments
     same samples, so that ``*_error`` measures the inference, not the coverage.
 
 Posterior band
-    ``profile_std`` is the mean posterior std of the elevations in a segment. No interval is
-    given for ``D1_std``: the line holds each elevation's marginal std only, and the spread
-    of a band-passed level depends on the posterior correlation of elevations 3 to 25 m
-    apart (strong, not recorded), so it cannot be propagated honestly from these data.
+    ``profile_std`` is the mean posterior std of the elevations in a segment. From the
+    marginal std alone no interval of ``D1_std`` can be given: the spread of a band-passed
+    level depends on the posterior correlation of elevations 3 to 25 m apart.
+
+Posterior draws
+    A line with ``inferred_profile_samples`` (over ``sample``, ``x``: posterior draws, which
+    carry that correlation, :func:`railmc.infer`'s ``samples``) is graded draw by draw: each
+    draw's D1 and its statistics per segment by the same routines as the estimate's
+    (:func:`railmc.track_quality`, :func:`railmc.quality.segment_statistics`,
+    :func:`railmc.limit_class`). ``P_alert``, ``P_intervention`` and ``P_immediate_action``
+    are the shares of draws at or past each class; ``D1_std_lo``/``_hi`` and
+    ``D1_max_lo``/``_hi`` the 5 % and 95 % quantiles of the draws (a 90 % interval);
+    ``en_13848_6_class`` the EN 13848-6 class A-E of the estimate's D1 std
+    (:mod:`railmc.quality.classes`, for the limits' speed; empty outside its bands 80-120
+    and 120-160 km/h) and ``P_en_13848_6_class`` the share of draws in that class. With a
+    ``risk`` level, ``risk_class`` is the worst class whose probability reaches it and
+    ``at_risk`` whether there is one (a segment to visit: better a visit than a miss).
 
 :func:`~railmc.reporting.survey_defects.defect_detection` and the strip map and report of
 :mod:`~railmc.reporting.survey_report` are importable from here too.
@@ -42,19 +55,26 @@ import xarray as xr
 
 from ..io import atomic_output
 from ..numerics import RELATIVE_TOLERANCE
+from ..quality.classes import quality_class, quality_class_bounds
 from ..quality.filters import CHORD_HALF_LENGTH, LEVEL_BANDS
 from ..quality.limits import LIMIT_CLASSES, QualityLimits, limit_class
 from ..quality.profile import track_quality
 from ..quality.statistics import segment_statistics
 from .survey_limits import DEFAULT_SPEED_KMH, limits_speed_kmh, segments_limits, speed_range_kmh, survey_limits
 
-__all__ = ["CSV_COLUMNS", "DETECTION_CLASSES", "DEFAULT_SPEED_KMH", "MM_PER_M", "NOT_INFERRED", "check_line",
+__all__ = ["CSV_COLUMNS", "DRAW_COLUMNS", "INTERVAL_QUANTILES", "check_risk",
+           "DETECTION_CLASSES", "DEFAULT_SPEED_KMH", "MM_PER_M", "NOT_INFERRED", "check_line",
            "line_quality", "segments_limits", "class_rank", "check_new_files", "survey_segments", "segments_frame",
            "write_segments_csv", "detection_table", "survey_limits", "limits_speed_kmh", "convergence_text",
            "comb_text"]
 
 #: First columns of ``segments.csv``, in this order (positions in m, lengths in mm).
 CSV_COLUMNS = ("segment_start", "segment_end", "D1_std", "D2_std", "D1_max", "D2_max", "limit_class")
+#: Columns of ``segments.csv`` of a line with posterior draws (see the module), after the others.
+DRAW_COLUMNS = ("P_alert", "P_intervention", "P_immediate_action", "D1_std_lo", "D1_std_hi", "D1_max_lo", "D1_max_hi",
+                "en_13848_6_class", "P_en_13848_6_class", "risk_class", "at_risk")
+#: The quantiles of the draws' interval columns (a 90 % interval).
+INTERVAL_QUANTILES = (0.05, 0.95)
 #: Classes :func:`detection_table` counts "at or above".
 DETECTION_CLASSES = LIMIT_CLASSES[1:]
 #: Millimetres per metre: the unit of the tables.
@@ -122,7 +142,77 @@ def _classes(stats: xr.Dataset, limits: QualityLimits) -> np.ndarray:
     return np.asarray(limit_class(stats, limits).values).astype(str)
 
 
-def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None) -> xr.Dataset:
+def check_risk(risk):
+    """A risk level: None, or a probability 0 < risk <= 1 (ValueError naming ``risk`` otherwise)."""
+    if risk is None:
+        return None
+    if isinstance(risk, bool) or not isinstance(risk, numbers.Real) or not (0 < float(risk) <= 1):
+        raise ValueError(f"risk must be a probability 0 < risk <= 1, got {risk!r}")
+    return float(risk)
+
+
+def _draw_statistics(line, segment_length: float, mask: np.ndarray, keep: np.ndarray,
+                     limits: QualityLimits) -> tuple[dict, np.ndarray]:
+    """Each draw's D1 std and D1 max per kept segment (draws, segments) and its class ranks, by the estimate's
+    routines."""
+    draws = np.asarray(line["inferred_profile_samples"].values, dtype=float)
+    x = _array(line, "x")
+    stats: dict[str, list] = {"D1_std": [], "D1_max": []}
+    ranks = []
+    for row in draws:
+        try:
+            levels = track_quality(xr.DataArray(row, dims="x", coords={"x": x}))
+        except ValueError as exc:
+            raise ValueError(f"line's inferred_profile_samples: {exc}") from None
+        pick = mask & np.isfinite(np.asarray(levels["D1"].values))
+        every = segment_statistics(levels, segment_length, where=pick, extent="record").isel(
+            segment=np.flatnonzero(keep))
+        for name in stats:
+            stats[name].append(np.asarray(every[name].values, dtype=float))
+        ranks.append(class_rank(_classes(every, limits)))
+    return {name: np.stack(values) for name, values in stats.items()}, np.stack(ranks)
+
+
+def _add_draws(ds: xr.Dataset, line, segment_length: float, mask: np.ndarray, keep: np.ndarray,
+               limits: QualityLimits, risk) -> None:
+    """The draws' columns of the segments (see the module's Posterior draws)."""
+    stats, ranks = _draw_statistics(line, segment_length, mask, keep, limits)
+    n_draws = ranks.shape[0]
+    for name in DETECTION_CLASSES:
+        ds[f"P_{name}"] = ("segment", np.mean(ranks >= _RANK[name], axis=0), {
+            "units": "1", "long_name": f"share of the {n_draws} posterior draws at or past {name}"})
+    lo, hi = INTERVAL_QUANTILES
+    for name, values in stats.items():
+        for end, q in (("lo", lo), ("hi", hi)):
+            ds[f"{name}_{end}"] = ("segment", np.quantile(values, q, axis=0), {
+                "units": "m", "long_name": f"{100 * q:g} % quantile of {name} over the posterior draws"})
+    bounds = quality_class_bounds(limits.speed_kmh)
+    if bounds is not None:
+        estimate = quality_class(ds["D1_std"].values, bounds)
+        drawn = np.stack([quality_class(row, bounds) for row in stats["D1_std"]])
+        ds["en_13848_6_class"] = ("segment", estimate, {
+            "long_name": "EN 13848-6 class A-E of the inferred D1 standard deviation"})
+        ds["P_en_13848_6_class"] = ("segment", np.mean(drawn == estimate[None], axis=0), {
+            "units": "1", "long_name": "share of the posterior draws in that EN 13848-6 class"})
+        ds.attrs.update(bounds.as_attrs())
+    else:
+        ds["en_13848_6_class"] = ("segment", np.full(ds.sizes["segment"], "", dtype=object).astype(str), {
+            "long_name": "EN 13848-6 class (empty: no band of its boundaries covers the limits' speed)"})
+        ds["P_en_13848_6_class"] = ("segment", np.full(ds.sizes["segment"], np.nan), {"units": "1"})
+        ds.attrs["en_13848_6_note"] = (f"no EN 13848-6 class: its boundaries are shipped for 80 < V <= 120 and "
+                                       f"120 < V <= 160 km/h, the limits' speed is {limits.speed_kmh:g} km/h")
+    ds.attrs["samples"] = int(n_draws)
+    if risk is not None:
+        reached = np.stack([ds[f"P_{name}"].values >= risk for name in DETECTION_CLASSES])  # (class, segment)
+        worst = np.where(reached.any(axis=0), len(DETECTION_CLASSES) - np.argmax(reached[::-1], axis=0), 0)
+        ds["risk_class"] = ("segment", np.asarray(LIMIT_CLASSES)[worst].astype(str), {
+            "long_name": f"the worst class whose probability reaches the risk level {risk:g}"})
+        ds["at_risk"] = ("segment", worst > 0, {
+            "long_name": f"a class's probability reaches the risk level {risk:g} (a segment to visit)"})
+        ds.attrs["risk"] = float(risk)
+
+
+def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None, risk=None) -> xr.Dataset:
     """Track quality per segment of a surveyed line, inferred (and actual when known).
 
     Parameters
@@ -151,9 +241,17 @@ def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None) -
         ``actual_profile``, also ``actual_<name>`` of the same five, ``actual_limit_class``
         and ``<name>_error`` = inferred - actual of D1/D2 std and max. The attrs hold the
         limits (``limit_*``, :meth:`QualityLimits.as_attrs`), ``limits_origin`` and the
-        line's extent. See the module for the segments and the posterior band.
+        line's extent. A line with posterior draws adds :data:`DRAW_COLUMNS` (without
+        ``risk_class`` and ``at_risk`` when no ``risk`` is given). See the module for the
+        segments, the posterior band and the draws.
+    risk : float, optional
+        A probability 0 < risk <= 1: with posterior draws, each segment whose probability of
+        a class reaches it is ``at_risk`` (refused for a line without draws).
     """
     check_line(line)
+    risk = check_risk(risk)
+    if risk is not None and "inferred_profile_samples" not in line.variables:
+        raise ValueError("risk needs a line with posterior draws (inferred_profile_samples): infer it with samples")
     limits, origin = survey_limits(line, limits, speed_kmh)
     if segment_length is None:
         segment_length = limits.std_segment_length
@@ -202,6 +300,8 @@ def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None) -
         for name in _STATS[:4]:
             ds[f"{name}_error"] = ("segment", stats[name].values - truth[name].values, {
                 "units": "m", "long_name": f"{name} inferred - actual"})
+    if "inferred_profile_samples" in line.variables:
+        _add_draws(ds, line, segment_length, mask, keep, limits, risk)
     inferred_x = x[mask]
     speeds = speed_range_kmh(line)
     ds.attrs.update(limits.as_attrs())
@@ -225,6 +325,7 @@ def segments_frame(segments: xr.Dataset) -> pd.DataFrame:
         raise ValueError("segments must be the output of survey_segments (with segment_start and limit_class)")
     columns = list(CSV_COLUMNS) + ["chord_max", "profile_std", "inferred_fraction"]
     columns += [f"actual_{n}" for n in _STATS] + ["actual_limit_class"] + [f"{n}_error" for n in _STATS[:4]]
+    columns += list(DRAW_COLUMNS)
     df = pd.DataFrame(index=range(segments.sizes["segment"]))
     for name in columns:
         if name not in segments.variables:
@@ -232,8 +333,12 @@ def segments_frame(segments: xr.Dataset) -> pd.DataFrame:
                 raise ValueError(f"segments has no {name!r}: use the output of survey_segments")
             continue
         values = np.asarray(segments[name].values)
-        if name.endswith("limit_class"):
+        if name.endswith("limit_class") or name.endswith("_class") and not name.startswith("P_"):
             df[name] = values.astype(str)
+        elif name == "at_risk":
+            df[name] = values.astype(bool)
+        elif name.startswith("P_"):
+            df[name] = np.round(values.astype(float), 3) + 0.0
         elif name in ("segment_start", "segment_end"):
             df[name] = np.round(values.astype(float), 1) + 0.0  # + 0.0: no "-0.0"
         elif name == "inferred_fraction":

@@ -79,6 +79,32 @@ def _actual_steps(ax, segments, name, km, long: bool = False):
     ax.plot(xs, np.repeat(values, 2), color="k", lw=0.6 if long else 1.0, label="actual")
 
 
+def _interval_shades(ax, segments, name, km):
+    """The draws' 90 % interval of ``name`` per segment as a grey band over its bar (segments with draws only)."""
+    if f"{name}_lo" not in segments:
+        return
+    start, end = (km * v for v in _inferred_extent(segments))
+    lo = MM_PER_M * np.asarray(segments[f"{name}_lo"].values, dtype=float)
+    hi = MM_PER_M * np.asarray(segments[f"{name}_hi"].values, dtype=float)
+    ax.bar(start, hi - lo, bottom=lo, width=end - start, align="edge", color="0.2", alpha=0.3, linewidth=0,
+           label="90 % interval of the draws")
+
+
+def _risk_marks(axes, segments, km):
+    """A marker above each segment at risk (a class's probability at the risk level)."""
+    if "at_risk" not in segments:
+        return
+    flagged = np.asarray(segments["at_risk"].values, dtype=bool)
+    if not flagged.any():
+        return
+    start, end = _inferred_extent(segments)
+    centres = km * 0.5 * (start + end)[flagged]
+    for ax in axes:
+        ax.plot(centres, np.full(centres.size, 0.97), "v", color="k", ms=5, ls="none",
+                transform=ax.get_xaxis_transform(), clip_on=False,
+                label=f"at risk (P >= {float(segments.attrs['risk']):g})")
+
+
 def fig_strip_map(line, segments, *, limits=None) -> Figure:
     """The strip map of a line: profile with its posterior band, D1 std and D1 peak per segment.
 
@@ -98,7 +124,8 @@ def fig_strip_map(line, segments, *, limits=None) -> Figure:
         posterior band and the actual profile when known; b) D1 standard deviation per
         segment, bars coloured by limit class (:data:`CLASS_COLOURS`), with the alert limit;
         c) D1 mean to peak per segment with the isolated-defect limits (the actual values
-        as black steps when known). Grey spans mark what was not inferred, dotted lines
+        as black steps when known). With posterior draws, the 90 % interval of each as a
+        dark band and the segments at risk marked by a triangle. Grey spans mark what was not inferred, dotted lines
         the defects. Profiles longer than ``2 PLOT_BINS`` samples are drawn as the min and
         max of :data:`PLOT_BINS` bins; a line longer than
         :data:`~railmc.reporting.strip_profile.ENVELOPE_LENGTH` (10 km) as its envelope, the
@@ -120,6 +147,7 @@ def fig_strip_map(line, segments, *, limits=None) -> Figure:
     long = x[-1] - x[0] > ENVELOPE_LENGTH  # drawn as its envelope, its bars narrow
 
     _segment_bars(ax_s, segments, "D1_std", km, classes, long)
+    _interval_shades(ax_s, segments, "D1_std", km)
     _actual_steps(ax_s, segments, "D1_std", km, long)
     ax_s.axhline(MM_PER_M * limits.d1_std_alert, color=CLASS_COLOURS["alert"], ls="--", lw=1.2,
                  label=f"alert limit {MM_PER_M * limits.d1_std_alert:g} mm")
@@ -128,7 +156,9 @@ def fig_strip_map(line, segments, *, limits=None) -> Figure:
                    loc="left", fontsize="medium")
 
     _segment_bars(ax_m, segments, "D1_max", km, classes, long)
+    _interval_shades(ax_m, segments, "D1_max", km)
     _actual_steps(ax_m, segments, "D1_max", km, long)
+    _risk_marks((ax_s, ax_m), segments, km)
     for name in ("alert", "intervention", "immediate_action"):
         value = MM_PER_M * getattr(limits, f"d1_{name}")
         ax_m.axhline(value, color=CLASS_COLOURS[name], ls="--", lw=1.2,
@@ -282,6 +312,7 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
                      "the elevations, the band of the inferred profile; no interval of D1 std is given (it needs "
                      "the posterior correlation between elevations, which the line does not hold)."),
                ("table", _mm_table(worst, rename), False)]
+    blocks += _draw_blocks(segments)
     blocks += [("h2", "Strip map"), ("p", "![Track quality along the line](strip_map.png)")]
     if detection is not None:
         blocks += [("h2", "Detection against the actual profile"),
@@ -301,7 +332,41 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
     return blocks
 
 
-def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool = False) -> dict:
+def _draw_blocks(segments) -> list[Block]:
+    """The section on the posterior draws: what the probabilities are, the EN 13848-6 classes, the segments at
+    risk."""
+    if "P_alert" not in segments:
+        return []
+    attrs = segments.attrs
+    blocks: list[Block] = [("h2", "Probabilities from the posterior draws"), (
+        "p", f"Each segment graded in each of {int(attrs['samples'])} posterior draws of the profile (the inference's "
+             "exact draws, with the vehicle and track drawn per draw when a property uncertainty was given): "
+             "P_alert, P_intervention and P_immediate_action are the shares of draws at or past each class; "
+             "D1_std_lo/hi and D1_max_lo/hi the 5 % and 95 % quantiles of the draws (a 90 % interval; shaded on the "
+             "strip map). With few draws a probability is coarse: 1 / draws apart.")]
+    if "en_13848_6_source" in attrs:
+        blocks.append(("p", f"EN 13848-6 class A-E of the D1 standard deviation per segment (en_13848_6_class, "
+                            f"with the share of draws in it): boundaries {attrs['en_13848_6_boundaries_mm']} mm for "
+                            f"{attrs['en_13848_6_band_kmh']} km/h. Source: {attrs['en_13848_6_source']}."))
+    else:
+        blocks.append(("p", f"EN 13848-6 class left empty: {attrs.get('en_13848_6_note', '')}."))
+    if "at_risk" in segments:
+        df = segments_frame(segments)
+        flagged = df[df["at_risk"]]
+        rename = {"segment_start": "start (m)", "segment_end": "end (m)", "limit_class": "class",
+                  "risk_class": "risk class", "P_alert": "P alert", "P_intervention": "P intervention",
+                  "P_immediate_action": "P immediate action", "D1_std_lo": "D1 std 5 % (mm)",
+                  "D1_std_hi": "D1 std 95 % (mm)", "D1_max_lo": "D1 max 5 % (mm)", "D1_max_hi": "D1 max 95 % (mm)"}
+        text = (f"{len(flagged)} of {len(df)} segments at risk: the probability of a class (alert or worse) "
+                f"reaches {float(attrs['risk']):g} (risk_class the worst such class; at_risk in segments.csv; "
+                "marked on the strip map): better a visit than a miss.")
+        blocks.append(("p", text))
+        if len(flagged):
+            blocks.append(("table", _mm_table(flagged, rename), False))
+    return blocks
+
+
+def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool = False, risk=None) -> dict:
     """Write the survey of a line: ``segments.csv``, ``strip_map.png`` and ``survey.md``.
 
     Parameters
@@ -312,7 +377,7 @@ def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool 
         Directory, created if missing. The three files are written beside it first and
         moved in together once complete (:func:`railmc.io.atomic_output` with
         ``merge=True``); other files in it are left alone.
-    limits, speed_kmh
+    limits, speed_kmh, risk
         See :func:`railmc.reporting.survey.survey_segments`.
     overwrite : bool
         Replace the survey's files when they exist (else refused before anything is
@@ -334,7 +399,7 @@ def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool 
     paths = {key: out_dir / name for key, name in SURVEY_FILES.items()}
     if not overwrite:
         check_new_files(paths.values())
-    segments = survey_segments(line, limits=limits, speed_kmh=speed_kmh)
+    segments = survey_segments(line, limits=limits, speed_kmh=speed_kmh, risk=risk)
     limits = segments_limits(segments)
     notes = []
     detection = defects = None

@@ -76,7 +76,7 @@ from ..seeding import LINE_SEGMENT_KEY, child_seed
 from . import store as _store
 from .cluster import CONNECT_TIMEOUT, check_workers, client_for, local_workers, map_parts, scatter
 from .progress import Progress, RunEstimate, wants_estimate
-from .schema import LINE, SEGMENT_STATUS, RecordWriter
+from .schema import LINE, SEGMENT_STATUS, RecordWriter, line_schema
 
 __all__ = ["LINE_STORE_VERSION", "SEGMENT_LENGTH", "BLEND_SHARE", "SEGMENT_STATUS", "LineSettings", "SegmentPlan",
            "plan_segments", "segment_recording", "infer_segment", "infer_line", "TRIAL_LENGTH", "TIME_EXPONENT",
@@ -130,6 +130,10 @@ class LineSettings:
     #: whether the stitched line aligns the segments' axle comb through their overlaps (see line_profile); the
     #: segments' inference does not depend on it
     align_comb: bool = True
+    #: posterior draws of each segment (railmc.infer's ``samples``; 0: none), stored and stitched as the means are
+    samples: int = 0
+    #: relative std of the vehicle and track each draw runs under (railmc.infer's ``property_uncertainty``)
+    property_uncertainty: float = 0.0
 
     def __post_init__(self):
         for name in ("segment_length", "settling"):
@@ -156,6 +160,15 @@ class LineSettings:
         if not isinstance(self.align_comb, (bool, np.bool_)):
             raise ValueError(f"align_comb must be True or False, got {self.align_comb!r}")
         object.__setattr__(self, "align_comb", bool(self.align_comb))
+        if isinstance(self.samples, bool) or not isinstance(self.samples, (int, np.integer)) or self.samples < 0:
+            raise ValueError(f"samples must be an integer >= 0, got {self.samples!r}")
+        object.__setattr__(self, "samples", int(self.samples))
+        from ..params import check_fraction
+
+        object.__setattr__(self, "property_uncertainty",
+                           check_fraction("property_uncertainty", self.property_uncertainty, high_open=True))
+        if self.property_uncertainty and not self.samples:
+            raise ValueError("property_uncertainty is for the posterior draws: give samples > 0 with it")
         resolve_params(self.vehicle, self.track, self.contact, self.sim)
         if not isinstance(self.ls, LSParams):
             raise TypeError(f"ls must be an LSParams, got {type(self.ls).__name__}")
@@ -170,7 +183,10 @@ class LineSettings:
                 "segment_length": float(self.segment_length), "overlap": float(self.overlap),
                 "settling_length": float(self.settling), "seed": int(self.seed),
                 "regularisation": self.regularisation, "segment_start": self.start,
-                "align_comb": bool(self.align_comb)}
+                "align_comb": bool(self.align_comb),
+                # only with draws: a store without them keeps its fingerprint
+                **({"samples": self.samples, "property_uncertainty": self.property_uncertainty} if self.samples
+                   else {})}
 
 
 @dataclass(frozen=True)
@@ -245,7 +261,8 @@ def infer_segment(recording: xr.Dataset, settings: LineSettings, plan: SegmentPl
     """Infer segment ``k`` (a serial run, the same a worker makes); returns its record for the store."""
     t0 = time.perf_counter()
     result = _infer_part(segment_recording(recording, plan, k), settings, k)
-    return {"status": "ok", "error": "", "profile": result["inferred_profile"].values,
+    drawn = {"profile_samples": result["inferred_profile_samples"].values} if settings.samples else {}
+    return {"status": "ok", "error": "", "profile": result["inferred_profile"].values, **drawn,
             "profile_std": result["inferred_profile_std"].values,
             "regularisation_weight": float(result["regularisation_weight"]),
             "noise_level_estimate": float(result["noise_level_estimate"].values[0]),
@@ -256,9 +273,11 @@ def infer_segment(recording: xr.Dataset, settings: LineSettings, plan: SegmentPl
 def _infer_part(part: xr.Dataset, settings: LineSettings, k: int) -> xr.Dataset:
     """Least squares on one segment's recording ``part``, as every segment of a line is inferred: every channel the
     recording holds stacked (``infer``'s default for a recording)."""
+    drawn: dict[str, Any] = (dict(samples=settings.samples, property_uncertainty=settings.property_uncertainty)
+                             if settings.samples else {})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=RuntimeWarning)
-        return infer(part, method="least_squares", vehicle=settings.vehicle, track=settings.track,
+        return infer(part, method="least_squares", vehicle=settings.vehicle, track=settings.track, **drawn,
                      contact=settings.contact, sim=settings.sim, ls=settings.ls, settling=settings.settling,
                      start=settings.start,
                      regularisation=settings.regularisation, seed=child_seed(settings.seed, LINE_SEGMENT_KEY + int(k)))
@@ -380,6 +399,7 @@ def _check_recording(recording) -> None:
 def _template(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, truth=None,
               defects=None) -> xr.Dataset:
     n, m = plan.n_segments, plan.max_scans
+    schema = line_schema(settings.samples)
     # the recording's DataArrays, and (dims, values, attrs) tuples of the variables made here
     recorded: dict[str, Any] = {name: recording[name].drop_vars([c for c in recording[name].coords if c != "scan"])
                 for name in (*recording_channels(recording), "speed") if name in recording}
@@ -391,12 +411,16 @@ def _template(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, 
         recorded["actual_profile"] = ("scan", truth, {"units": "m", "long_name": "actual rail elevation"})
     coords = {"scan": recording["scan"].values, "x": recording["x"], "time": recording["time"],
               "segment": np.arange(n), "offset": np.arange(m)}
-    sizes = {"segment": n, "offset": m}
+    sizes = {"segment": n, "offset": m, "sample": settings.samples}
+    if settings.samples:
+        coords["sample"] = np.arange(settings.samples)
     plan_values = {"segment_first_scan": plan.first, "segment_last_scan": plan.last,
                    "keep_first_scan": plan.keep_first, "keep_last_scan": plan.keep_last}
     data = dict(recorded)  # the recording's variables keep the attributes they were read with
     data.update({name: ("segment", values, LINE.variables[name].attrs()) for name, values in plan_values.items()})
-    data.update({name: LINE.empty(name, sizes, lazy=False) for name in LINE.record_names()})
+    # the draws (samples times the segments' elevations) lazily: written chunk by chunk, never held whole
+    data.update({name: schema.empty(name, sizes, lazy=name == "segment_profile_samples")
+                 for name in schema.record_names()})
     ds = xr.Dataset(data, coords=coords)
     ds.attrs.update(settings.to_attrs())
     ds.attrs.update({f"recording_{k}" if not k.startswith("recording") else k: v for k, v in recording.attrs.items()
@@ -412,7 +436,7 @@ def _template(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, 
 
 
 def _create(path: Path, template: xr.Dataset, overwrite: bool) -> None:
-    encoding = LINE.encoding(template.sizes)
+    encoding = line_schema(template.sizes.get("sample", 0)).encoding(template.sizes)
     with atomic_output(path, overwrite=overwrite) as target:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", category=UserWarning)
@@ -467,11 +491,12 @@ def line_profile(store) -> xr.Dataset:
     ``comb_sigma_difference`` and ``comb_sigma_segment`` (m; NaN when none)
     and ``comb_overlaps`` say what was done. ``inferred_profile_std`` is the segments' as they
     give it: it does not count the alignment.
+
+    A store with posterior draws (``LineSettings.samples``) gives ``inferred_profile_samples``
+    over (``sample``, ``x``) (m): each draw stitched as the mean is, moved by the mean's comb
+    correction, and the attr ``samples``.
     """
     ds = open_line(store) if not isinstance(store, xr.Dataset) else store
-    n_scans = ds.sizes["scan"]
-    profile = np.full(n_scans, np.nan)
-    std = np.full(n_scans, np.nan)
     status = _texts(ds["status"].values)
     first, last, keep_first, keep_last = (ds[v].values for v in ("segment_first_scan", "segment_last_scan",
                                                                  "keep_first_scan", "keep_last_scan"))
@@ -486,32 +511,23 @@ def line_profile(store) -> xr.Dataset:
             n = int(last[j] - first[j]) + 1
             rows[j, :n] -= alignment.correction(j, x[int(first[j]):int(last[j]) + 1])
     blend = float(ds.attrs.get("overlap", 0.0)) * BLEND_SHARE
-    for k in range(ds.sizes["segment"]):
-        if status[k] != "ok":
-            continue
-        a, b = int(keep_first[k]), int(keep_last[k])
-        profile[a:b + 1] = rows[k, a - first[k]:b - first[k] + 1]
-        std[a:b + 1] = rows_std[k, a - first[k]:b - first[k] + 1]
-        if k == 0 or status[k - 1] != "ok" or blend <= 0:
-            continue
-        # from the previous segment to this one gradually: their levels differ (an unknown start leaves the
-        # level and the longest waves to each segment's prior), and a step would read as a short wave
-        end = min(b, int(last[k - 1]), int(np.searchsorted(x, x[a] + blend)) - 1)
-        if end <= a:
-            continue
-        w = 0.5 * (1.0 - np.cos(np.pi * (x[a:end + 1] - x[a]) / (x[end] - x[a] if end > a else 1.0)))
-        before = rows[k - 1, a - first[k - 1]:end - first[k - 1] + 1]
-        before_std = rows_std[k - 1, a - first[k - 1]:end - first[k - 1] + 1]
-        here = profile[a:end + 1]
-        mixed = (1.0 - w) * before + w * here
-        profile[a:end + 1] = np.where(np.isfinite(mixed), mixed, here)
-        mixed_std = (1.0 - w) * before_std + w * std[a:end + 1]
-        std[a:end + 1] = np.where(np.isfinite(mixed_std), mixed_std, std[a:end + 1])
+    stitch = _Stitching(status, first, last, keep_first, keep_last, x, blend)
+    profile, std = stitch(rows), stitch(rows_std)
     out = xr.Dataset(
         {"inferred_profile": ("x", profile, {"units": "m", "long_name": "inferred rail elevation"}),
          "inferred_profile_std": ("x", std, {"units": "m", "long_name": "posterior standard deviation"})},
         coords={"x": ("x", ds["x"].values, ds["x"].attrs), "time": ("x", ds["time"].values, ds["time"].attrs)},
         attrs={k: v for k, v in ds.attrs.items() if k != "provenance"})
+    if "segment_profile_samples" in ds:
+        # each draw stitched as the mean is, moved by the mean's comb correction (a draw is the mean plus the
+        # posterior's deviation, whose comb error the overlaps do not align)
+        drawn = np.asarray(ds["segment_profile_samples"].values, dtype=float)
+        if alignment is not None and alignment.overlaps:
+            drawn = drawn - (np.asarray(ds["segment_profile"].values, dtype=float) - rows)[:, None, :]
+        out["inferred_profile_samples"] = (("sample", "x"), np.stack([stitch(drawn[:, j])
+                                                                      for j in range(drawn.shape[1])]),
+                                           {"units": "m", "long_name": "posterior draws of the rail elevation"})
+        out.attrs["samples"] = int(drawn.shape[1])
     for name in ("speed", "actual_profile"):
         if name in ds:
             out[name] = ("x", ds[name].values, ds[name].attrs)
@@ -534,6 +550,42 @@ def line_profile(store) -> xr.Dataset:
                      comb_overlaps=alignment.overlaps if alignment is not None else 0)
     out.attrs.update(_convergence_attrs(ds, status))
     return out
+
+
+@dataclass(frozen=True)
+class _Stitching:
+    """How :func:`line_profile` stitches rows over (segment, offset) into one series over the line's scans: each ok
+    segment's kept scans, the previous one's blended in over the first ``blend`` metres by a raised cosine."""
+
+    status: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    keep_first: np.ndarray
+    keep_last: np.ndarray
+    x: np.ndarray
+    blend: float
+
+    def __call__(self, rows: np.ndarray) -> np.ndarray:
+        status, first, last, x = self.status, self.first, self.last, self.x
+        out = np.full(x.size, np.nan)
+        for k in range(status.size):
+            if status[k] != "ok":
+                continue
+            a, b = int(self.keep_first[k]), int(self.keep_last[k])
+            out[a:b + 1] = rows[k, a - first[k]:b - first[k] + 1]
+            if k == 0 or status[k - 1] != "ok" or self.blend <= 0:
+                continue
+            # from the previous segment to this one gradually: their levels differ (an unknown start leaves the
+            # level and the longest waves to each segment's prior), and a step would read as a short wave
+            end = min(b, int(last[k - 1]), int(np.searchsorted(x, x[a] + self.blend)) - 1)
+            if end <= a:
+                continue
+            w = 0.5 * (1.0 - np.cos(np.pi * (x[a:end + 1] - x[a]) / (x[end] - x[a] if end > a else 1.0)))
+            before = rows[k - 1, a - first[k - 1]:end - first[k - 1] + 1]
+            here = out[a:end + 1]
+            mixed = (1.0 - w) * before + w * here
+            out[a:end + 1] = np.where(np.isfinite(mixed), mixed, here)
+        return out
 
 
 def line_channels(ds: xr.Dataset) -> list[str]:
@@ -642,7 +694,7 @@ def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = No
     check_line_target(path, resume, overwrite)
     report = check_line_plausibility(recording, settings, plausibility)
     plan = _plan(recording, settings)
-    check_line_memory(recording, plan, _local_copies(client, scheduler, workers))
+    check_line_memory(recording, plan, _local_copies(client, scheduler, workers), settings.samples)
     template = _template(recording, settings, plan, truth, defects)
     template.attrs.update(plausibility_attrs(report, plausibility))
     todo = list(range(plan.n_segments))
@@ -669,7 +721,7 @@ def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = No
             if not todo:
                 run.wall_time = time.perf_counter() - t0
                 return run
-            writer = RecordWriter(path, LINE)
+            writer = RecordWriter(path, line_schema(settings.samples))
             t_submit = time.perf_counter()
             run.startup_time = t_submit - t0
             if wants_estimate(progress):  # the trial only when its estimate is said
@@ -720,17 +772,20 @@ def _local_copies(client, scheduler, workers) -> int:
     return 0 if client is not None or scheduler else local_workers(workers)
 
 
-def check_line_memory(recording: xr.Dataset, plan: SegmentPlan, copies: int = 0) -> None:
+def check_line_memory(recording: xr.Dataset, plan: SegmentPlan, copies: int = 0, samples: int = 0) -> None:
     """Refuse (ValueError) a line whose store template and recording copies exceed this machine's free memory.
 
     The template holds each segment's profile and its std over the longest segment's scans
     (8 bytes each) and four variables over the line's scans; ``copies`` more recordings are
-    held by local workers. Checked before the template is allocated
-    (:func:`railmc.resources.check_memory`).
+    held by local workers; with ``samples`` posterior draws per segment, the stitched line
+    (:func:`line_profile`) holds that many more profiles over the line's scans (the store's
+    draws are written chunk by chunk, one segment each, never held whole). Checked before
+    the template is allocated (:func:`railmc.resources.check_memory`).
     """
     from ..resources import check_memory
 
     n_bytes = 8.0 * (2 * plan.n_segments * plan.max_scans + 4 * recording.sizes["scan"]) + copies * recording.nbytes
+    n_bytes += 8.0 * samples * recording.sizes["scan"]  # the stitched draws (line_profile) over the line's scans
     x = recording["x"].values
     check_memory(n_bytes, f"a line of {(x[-1] - x[0]) / 1e3:.6g} km in {plan.n_segments} segments")
 
@@ -791,7 +846,7 @@ def infer_pieces(pieces, out, *, settings: LineSettings | None = None, client=No
         plans.append(_plan(recording, settings))
     copies = _local_copies(client, scheduler, workers)
     for recording, plan in zip(pieces, plans):
-        check_line_memory(recording, plan, copies)
+        check_line_memory(recording, plan, copies, settings.samples)
         check_line_plausibility(recording, settings, plausibility)
     total = sum(plan.n_segments for plan in plans)
     runs: list[LineRun] = []

@@ -38,6 +38,7 @@ from ..io import ZARR_FORMAT
 from ..model.vehicle import CHANNELS
 
 __all__ = ["Variable", "StoreSchema", "STUDY", "LINE", "STATUS", "SEGMENT_STATUS", "RecordWriter", "study_schema",
+           "line_schema",
            "CELL_FIXED"]
 
 #: Status of a study's case: ``unused`` cells of a level with fewer tests than the largest.
@@ -335,6 +336,28 @@ LINE = StoreSchema(
     },
     redo="infer the line again with --overwrite",
 )
+
+
+def line_schema(samples: int = 0) -> StoreSchema:
+    """The layout of a line store: :data:`LINE`, and with ``samples`` > 0 each segment's posterior draws.
+
+    ``segment_profile_samples`` over (segment, sample, offset) (m), each segment's draws
+    (:func:`railmc.infer`'s ``samples``) as its ``segment_profile`` is stored: the store
+    grows by ``samples`` times the segments' elevations. A store without draws is :data:`LINE`
+    itself, of the same version.
+    """
+    if not samples:
+        return LINE
+    variables = dict(LINE.variables)
+    status = variables.pop("status")
+    error = variables.pop("error")
+    variables["segment_profile_samples"] = Variable(_SEGMENT + ("sample", "offset"), "posterior draws of the "
+                                                    "segment's rail elevation", "m", key="profile_samples")
+    variables.update(error=error, status=status)
+    attrs = {**LINE.attrs, "samples": "posterior draws of each segment (absent: none)",
+             "property_uncertainty": "relative std of the properties each draw ran under (absent: 0)"}
+    return StoreSchema(kind=LINE.kind, version_attr=LINE.version_attr, version=LINE.version, record_dims=_SEGMENT,
+                       variables=variables, attrs=attrs, redo=LINE.redo)
 
 
 class RecordWriter:
