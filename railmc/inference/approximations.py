@@ -265,6 +265,8 @@ class StationaryModel:
         self.lam = float(lam)
         self.symbol = np.sum(np.abs(self.spectra) ** 2, axis=0) + lam * self.prior_symbol
         self._dense = None
+        self._start_block: tuple | None = None
+        self._start_block_built = False
         if self.n <= self.dense_limit:
             # few enough unknowns that the matrix itself is cheaper than iterating on it
             normal = self._data_normal() + self.lam * _dense_from_band(self.Q)
@@ -318,6 +320,74 @@ class StationaryModel:
     def _circulant_solve(self, r: np.ndarray) -> np.ndarray:
         return fft.irfft(fft.rfft(r, self.size, axis=-1) / self.symbol, self.size, axis=-1)[..., :self.n]
 
+    #: The start block of :meth:`_build_start_block` reaches this much past the last row weighted below 1
+    #: (as a share of the rows up to it): on 300 m at 150 km/h with an open start (413 rows of weight 0)
+    #: its conjugate gradients took 13 iterations with none, 8 with 25 % and 7 with 70 % (75 with the
+    #: circulant alone).
+    start_block_margin = 0.25
+    #: The most unknowns of the start block (factored as a dense matrix).
+    start_block_limit = 3000
+
+    def _corrects_start(self) -> bool:
+        """Whether :meth:`solve` amends its circulant preconditioner at a start of rows weighted below 1."""
+        return True
+
+    def _build_start_block(self) -> tuple | None:
+        """The exact normal matrix at the record's start, where its rows weigh less than 1 (or None).
+
+        The circulant weighs every data row as 1. A recording's open start gives its first rows
+        (the track before the first sample) weight 0: there the unknowns are held by the prior
+        and the later rows alone, which the circulant does not know, and its conjugate gradients
+        took 3 to 7 times the iterations of a start at rest. The first ``m`` unknowns (past the
+        last such row by :attr:`start_block_margin`) are then solved exactly, before and after
+        the circulant (a symmetric block Gauss-Seidel step, :meth:`_precondition`). Returns
+        ``(m, columns, factor)``: the normal matrix's first m columns cut where they end (the
+        kernel's length and the prior's band past m), and the Cholesky factor of their top block.
+        """
+        if self.row_weight is None or self._dense is not None or not self._corrects_start():
+            return None
+        rows = np.flatnonzero(self.row_weight != 1.0)
+        if rows.size == 0:
+            return None
+        m = min(self.n, int(math.ceil((1.0 + self.start_block_margin) * (rows[-1] + 1))))
+        if m > self.start_block_limit:
+            return None
+        reach = min(self.n, m + self.kernels.shape[1] + self.Q.shape[0])
+        columns = self.normal(np.eye(m, self.n))[:, :reach].T  # (reach, m): N[:reach, :m]
+        try:
+            factor = sla.cho_factor(columns[:m], lower=False, check_finite=False)
+        except np.linalg.LinAlgError:
+            return None
+        return m, columns, factor
+
+    def _start_block_at_weight(self) -> tuple | None:
+        """:meth:`_build_start_block` at the weight set, built at its first use."""
+        if not self._start_block_built:
+            self._start_block = self._build_start_block()
+            self._start_block_built = True
+        return self._start_block
+
+    def _precondition(self, r: np.ndarray) -> np.ndarray:
+        """The preconditioner of :meth:`solve` applied to r (one right side per row).
+
+        The circulant's inverse ``A``; at a start of rows weighted below 1, with ``B`` the exact
+        inverse of the start block (:meth:`_build_start_block`), the symmetric block Gauss-Seidel
+        ``B + (I - B N) A (I - N B)``: symmetric positive definite, exact on the start block.
+        """
+        block = self._start_block_at_weight()
+        if block is None:
+            return self._circulant_solve(r)
+        m, columns, factor = block
+        r = np.atleast_2d(r)
+        reach = columns.shape[0]
+        z1 = sla.cho_solve(factor, r[:, :m].T, check_finite=False).T  # (batch, m)
+        r1 = r.copy()
+        r1[:, :reach] -= z1 @ columns.T
+        z = self._circulant_solve(r1)
+        z[:, :m] += z1
+        z[:, :m] += sla.cho_solve(factor, (r[:, :m] - z[:, :reach] @ columns).T, check_finite=False).T
+        return z
+
     def solve(self, rhs: np.ndarray, tolerance: float = 1e-4, max_iterations: int = 500,
               full_output: bool = False):
         """Solve ``(G_s^T W^2 G_s + lam Q) x = rhs`` (one right side per row) by conjugate gradients.
@@ -329,9 +399,9 @@ class StationaryModel:
         if self._dense is not None:
             x = sla.cho_solve(self._dense, rhs.T, check_finite=False).T
             return (x, SolveInfo(0, max_iterations, 0.0, tolerance)) if full_output else x
-        x = self._circulant_solve(rhs)
+        x = self._precondition(rhs)
         r = rhs - self.normal(x)
-        z = self._circulant_solve(r)
+        z = self._precondition(r)
         p = z.copy()
         rz = np.sum(r * z, axis=-1)
         target = tolerance * np.linalg.norm(rhs, axis=-1)
@@ -344,7 +414,7 @@ class StationaryModel:
             alpha = rz / np.sum(p * Ap, axis=-1)
             x += alpha[:, None] * p
             r -= alpha[:, None] * Ap
-            z = self._circulant_solve(r)
+            z = self._precondition(r)
             rz_new = np.sum(r * z, axis=-1)
             p = z + (rz_new / rz)[:, None] * p
             rz = rz_new
@@ -359,6 +429,10 @@ class StationaryModel:
     #: little spread. With the circulant preconditioner 1e-2 leaves the standard deviations within 0.2 %
     #: of 1e-4's (600 m at 130 km/h, open start: 8 iterations against 174).
     sample_tolerance = 1e-2
+    #: The same with the start block's preconditioner (:meth:`_build_start_block`), which stops a loose
+    #: solve earlier: on 300 m at 150 km/h with an open start the standard deviations were 0.975 of the
+    #: converged ones at 1e-2 (2 iterations), 1.002 at 3e-3 (5), 1.0002 at 1e-3 (7).
+    start_block_sample_tolerance = 1e-3
 
     def posterior_samples(self, n_samples: int, rng: np.random.Generator, tolerance: float | None = None,
                           full_output: bool = False):
@@ -366,9 +440,12 @@ class StationaryModel:
 
         ``x = N^-1 (G_s^T W e1 + sqrt(lam) U^T e2)`` with e1, e2 standard normal and
         ``Q = U^T U`` has exactly that covariance. The solve stops at ``tolerance`` (default
-        :attr:`sample_tolerance`). With ``full_output`` also the solve's :class:`SolveInfo`.
+        :attr:`sample_tolerance`, or :attr:`start_block_sample_tolerance` where the start block
+        preconditions). With ``full_output`` also the solve's :class:`SolveInfo`.
         """
-        tolerance = self.sample_tolerance if tolerance is None else tolerance
+        if tolerance is None:
+            tolerance = (self.sample_tolerance if self._start_block_at_weight() is None
+                         else self.start_block_sample_tolerance)
         n_ch = self.spectra.shape[0]
         e1 = rng.standard_normal((n_samples, n_ch, self.n_data))
         e2 = rng.standard_normal((n_samples, self.n))
@@ -405,10 +482,6 @@ class WheelModel(StationaryModel):
         0.11 after 500).
     """
 
-    #: The banded preconditioner brings the draws' residual under 1e-2 in one or two iterations, long
-    #: before they spread as far as the posterior does: on 600 m at 110-150 km/h (a 10 Hz odometer) their
-    #: standard deviations were 0.29 of the converged ones at 1e-2 (1 iteration), 1.004 at 1e-3 (10).
-    sample_tolerance = 1e-3
 
     def __init__(self, kernels: np.ndarray, reads, weights: np.ndarray, n_unknowns: int, n_data: int, Q: np.ndarray,
                  dense_limit: int = 0, row_weight=None, columns=None):
@@ -480,6 +553,14 @@ class WheelModel(StationaryModel):
         x = np.ascontiguousarray(r.T)
         band_cholesky_solve(self._band_factor.U, 1.0 / self._band_factor.U[-1], x)
         return x.T
+
+    #: The banded preconditioner brings the draws' residual under 1e-2 in one or two iterations, long
+    #: before they spread as far as the posterior does: on 600 m at 110-150 km/h (a 10 Hz odometer) their
+    #: standard deviations were 0.29 of the converged ones at 1e-2 (1 iteration), 1.004 at 1e-3 (10).
+    sample_tolerance = 1e-3
+
+    def _corrects_start(self) -> bool:
+        return self._band_factor is None  # the band holds the rows' weights itself
 
     def set_weight(self, lam: float) -> None:
         super().set_weight(lam)
