@@ -192,13 +192,25 @@ class RecordResponse:
         return grad[0, 1:1 + self.n_unknowns]
 
     def dense(self, batch: int = 256) -> np.ndarray:
-        """G itself, (n_channels * n_data, N) channel by channel: one unit response per unknown."""
+        """G itself, (n_channels * n_data, N) channel by channel: one unit response per unknown.
+
+        Built once per response (one run per ``batch`` unknowns) and kept, read-only, while the
+        response's rows, channels and weights stay as they were: least squares' later passes
+        and solves of the same record read the same matrix.
+        """
+        key = (self.first, self.last, self.data_last, self.channels,
+               None if self.row_weight is None else self.row_weight.tobytes())
+        kept = getattr(self, "_dense_matrix", None)
+        if kept is not None and kept[0] == key:
+            return kept[1]
         G = np.empty(self.shape)
         for k0 in range(0, self.n_unknowns, batch):
             k1 = min(self.n_unknowns, k0 + batch)
             unit = np.zeros((k1 - k0, self.n_unknowns))
             unit[np.arange(k1 - k0), np.arange(k0, k1)] = 1.0
             G[:, k0:k1] = self.matvec(unit).reshape(k1 - k0, -1).T
+        G.flags.writeable = False
+        self._dense_matrix = (key, G)
         return G
 
     def phases(self) -> np.ndarray:
