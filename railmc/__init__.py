@@ -52,6 +52,9 @@ _LAYERS = {
     "reporting": {
         "write_report": "reporting.report", "write_survey": "reporting.survey_report",
     },
+    "history": {
+        "History": "history", "PassInfo": "history", "HistoryError": "history", "DuplicatePassError": "history",
+    },
 }
 _PUBLIC = {name: module for names in _LAYERS.values() for name, module in names.items()}
 

@@ -74,6 +74,13 @@ from .studies.convergence import (
 # reporting
 from .reporting.report import write_report as write_report
 from .reporting.survey_report import write_survey as write_survey
+# history
+from .history import (
+    History as History,
+    PassInfo as PassInfo,
+    HistoryError as HistoryError,
+    DuplicatePassError as DuplicatePassError,
+)
 
 __version__: str
 __all__: list[str]

@@ -7,7 +7,8 @@ with exit status 130 and one line saying what was kept.
 
 One module per family of sub-commands: :mod:`.simulate`, :mod:`.infer` (simulations),
 :mod:`.line` (recordings: ``survey`` and the line branches of ``infer``, ``run`` and
-``report``), :mod:`.study` (``run``, ``sensitivity``, ``reproduce``, ``report`` of a study);
+``report``), :mod:`.study` (``run``, ``sensitivity``, ``reproduce``, ``report`` of a study),
+:mod:`.history` (``history``, and the history options of ``survey``);
 :mod:`.methods` holds the table of the inference methods' flags, :mod:`.common` what they share,
 :mod:`.messages` the library's keywords spoken as flags in the messages of ``infer``, ``survey`` and ``report``.
 """

@@ -23,6 +23,7 @@ from .common import (
     refuse_given,
     stored_line,
 )
+from .history import SurveyHistory, add_survey_history_args
 from .methods import method_options
 from .plausibility import add_plausibility_args, check_recording
 
@@ -120,6 +121,7 @@ def add_survey_parser(sub) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing store and survey files")
     add_recording_args(p)
     add_plausibility_args(p)
+    add_survey_history_args(p)
     p.set_defaults(func=cmd_survey)
 
 
@@ -570,6 +572,7 @@ def cmd_survey(args) -> int:
     check_directory("--out", out)
     check_store("--store" if args.store else "--out", store, args)
     limits = survey_limits(args)  # a bad limits file or line speed
+    history = SurveyHistory.from_args(args)  # --history: the database, the line's name, a pass already there
     if args.split_at_gaps:
         check_piece_surveys(out, args.overwrite)
     else:
@@ -579,6 +582,8 @@ def cmd_survey(args) -> int:
     recording = read_recording_file(args, args.recording)
     # and a top speed no band covers, before the line is inferred
     check_top_speed(max(recording, key=top_speed) if args.split_at_gaps else recording, limits, args)
+    if history is not None:
+        history.describe(recording, settings, args)  # the pass's date
     if args.split_at_gaps:
         pieces = inferable_pieces(recording, settings, args.recording)
         plausibility = check_pieces(args, pieces, settings)
@@ -586,13 +591,14 @@ def cmd_survey(args) -> int:
         print(f"railmc survey: {args.recording} ({len(recording)} pieces, {len(pieces)} inferred)")
         describe_pieces(runs, pieces)
         complete = survey_pieces(args, runs, pieces, out)
-        return 0 if complete and all(run.ok for run in runs) else 1
+        code = 0 if complete and all(run.ok for run in runs) else 1
+        return history.append(out, code) if history is not None else code
     plausibility = check_recording(args, recording, settings)
     run = run_line(args, store, "segments", infer_line_job(recording, store, settings, plausibility))
     print(f"railmc survey: {args.recording} ({recording.sizes['scan']} scans)")
     describe_line(run, store)
     print_survey(*write_line_survey(store, out, args))
-    return 0 if run.ok else 1
+    return history.append(out, 0 if run.ok else 1) if history is not None else 0 if run.ok else 1
 
 
 def report_line(args, t0: float) -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import infer, line, simulate, study
+from . import history, infer, line, simulate, study
 from .common import EXIT_INTERRUPTED, EXIT_USAGE, Interrupted, Parser, UsageError
 from .messages import TRANSLATED, cli_message
 
@@ -19,6 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
     infer.add_parser(sub)
     line.add_survey_parser(sub)
     study.add_parsers(sub)
+    history.add_parser(sub)
     return parser
 
 
