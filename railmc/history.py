@@ -667,7 +667,8 @@ class History:
             ``pass_id``, ``line``, ``date`` (datetime64, the day), ``vehicle_name`` and
             ``segment`` (its row in its pass, from 0), then the passes' own columns in the order
             they were appended (the union over the passes, in order of first appearance; NaN
-            where a pass lacks one), as ``pd.read_csv`` reads them from ``segments.csv``.
+            where a pass lacks one), as ``pd.read_csv`` reads them from ``segments.csv``. No
+            segment: an empty table of these columns and of :data:`SEGMENT_COLUMNS`.
         """
         sa, p, s = self._sa, self._passes.c, self._segments.c
         clauses = self._where(line, since, until)
@@ -686,7 +687,7 @@ class History:
             ids = sorted({r["pass_id"] for r in rows})
             order = {int(r[0]): r[1] for r in conn.execute(sa.select(p.pass_id, p.columns)
                                                            .where(p.pass_id.in_(ids)))} if ids else {}
-        names: list[str] = []
+        names: list[str] = [] if rows else list(SEGMENT_COLUMNS)  # none: an empty table of the typed columns
         for pass_id in dict.fromkeys(r["pass_id"] for r in rows):  # the passes in the order of their rows
             names += [c for c in order[pass_id] if c not in names]
         data: dict[str, list] = {name: [] for name in (*SEGMENT_PASS_FIELDS, "segment", *names)}

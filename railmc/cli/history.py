@@ -232,7 +232,7 @@ class SurveyHistory:
                   "survey it again (--resume) to append it")
             return code
         assert self.info is not None, "describe() comes first"
-        segments = pd.read_csv(out / SURVEY_FILES["segments"], float_precision="round_trip")
+        segments = pd.read_csv(out / SURVEY_FILES["segments"])  # as a reader of the file reads it
         history = open_history(self.target, create=True)
         try:
             pass_id = history.append(segments, self.info, replace=self.replace)
