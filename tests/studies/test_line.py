@@ -661,3 +661,41 @@ def test_survey_and_report(line_store, rec_file, tmp_path, capsys, dask_client):
     # and so is inferring into an existing line store
     assert main(["infer", str(rec_file), "--out", str(store), *LINE_ARGS, "--workers", "1"]) == 2
     one_line_error(capsys, re.escape(str(store)), "--resume", "--overwrite")
+
+
+def test_the_survey_appends_its_pass_to_the_history(line_store, rec_file, tmp_path, capsys, dask_client):
+    """``survey --history``: the pass's rows are its ``segments.csv`` (read back through railmc.History, and counted in
+    the file with sqlite3); the same pass again is refused before any work, and replaced with ``--replace``."""
+    import hashlib
+    import sqlite3
+
+    store = shutil.copytree(line_store, tmp_path / "line.zarr")
+    db = tmp_path / "history.sqlite"
+    survey = ["survey", str(rec_file), "--store", str(store), "--resume", *LINE_ARGS,
+              "--scheduler", dask_client.scheduler.address]
+    history = ["--history", str(db), "--line-name", "Down Main", "--date", "2024-05-01"]
+    assert main([*survey, "--out", str(tmp_path / "a"), *history, "--vehicle-name", "DMU 101"]) == 0
+    assert "  history          pass 1 of line 'Down Main' on 2024-05-01 (" in capsys.readouterr().out
+    table = pd.read_csv(tmp_path / "a" / "segments.csv")
+    assert {"actual_D1_std", "D1_std_error"} <= set(table.columns)  # a simulated line's truth is kept too
+    with railmc.History(db, create=False) as h:
+        passes, segments = h.passes(), h.segments()
+    pd.testing.assert_frame_equal(segments[list(table.columns)], table)
+    row = passes.iloc[0]
+    assert row["recording_sha256"] == hashlib.sha256(rec_file.read_bytes()).hexdigest()
+    assert (row["line"], row["date"], row["vehicle_name"]) == ("Down Main", pd.Timestamp("2024-05-01"), "DMU 101")
+    assert row["mean_speed_kmh"] == pytest.approx(150.0, abs=0.5)  # simulated at 150 km/h throughout
+    assert row["vehicle"] == railmc.VehicleParams().to_dict() and row["info"]["segment_length"] == SEGMENT_LENGTH
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT count(*), sum(D1_std) FROM railmc_segments").fetchone() == (
+            len(table), pytest.approx(table["D1_std"].sum(), rel=1e-12))
+    # the same pass again: refused before the recording is read
+    assert main([*survey, "--out", str(tmp_path / "b"), *history]) == 2
+    one_line_error(capsys, r"this recording is pass 1 of line 'Down Main' already: replace it with --replace$")
+    assert not (tmp_path / "b").exists()
+    assert main([*survey, "--out", str(tmp_path / "b"), *history, "--replace"]) == 0
+    assert "  history          pass 2 of line 'Down Main'" in capsys.readouterr().out
+    with railmc.History(db, create=False) as h:
+        passes, segments = h.passes(), h.segments()
+    assert passes["pass_id"].tolist() == [2] and pd.isna(passes["vehicle_name"].iloc[0])
+    pd.testing.assert_frame_equal(segments[list(table.columns)], pd.read_csv(tmp_path / "b" / "segments.csv"))
