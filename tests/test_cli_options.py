@@ -15,9 +15,11 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import xarray as xr
 
+import railmc.history
 import railmc.inference
 import railmc.inference.measurement
 import railmc.io
@@ -52,10 +54,16 @@ VALUES = {
     "band": "2,40", "max_gap": "0.01", "min_speed": "2", "max_acceleration": "100", "start_chainage": "1000",
     "until": "0.2", "max_tests": "40",
     "speed_smoothing": "1.5", "segment_start": "rest", "units": "axle_box_acceleration_1=g",
+    "history": "{tmp}/history.sqlite", "line_name": "Down Main", "date": "2024-05-01", "vehicle_name": "DMU 101",
+    "line": "Down Main", "since_date": "2024-01-01", "until_date": "2024-12-31", "chainage_from": "100",
+    "chainage_to": "900", "export": "{tmp}/export.csv",
 }
+#: A survey's history that the options of the history change.
+SURVEY_HISTORY = ["--history", "{tmp}/history.sqlite", "--line-name", "Up Main", "--date", "2023-01-01"]
 #: Options that act only beside another: given to the command with and without the option.
 CONTEXT = {"evaluator": ["--method", "ce"], "band": ["--method", "double_integration"],
-           "connect_timeout": ["--scheduler", ADDRESS], "max_tests": ["--until", "0.2"]}
+           "connect_timeout": ["--scheduler", ADDRESS], "max_tests": ["--until", "0.2"],
+           **{dest: SURVEY_HISTORY for dest in ("line_name", "date", "vehicle_name", "replace")}}
 #: An output's suffix by branch, for --out.
 OUT_SUFFIX = {"simulate": ".nc", "infer simulation": ".nc", "infer recording": ".zarr", "run study": ".zarr",
               "run line study": ".zarr", "sensitivity": ".zarr"}
@@ -71,6 +79,7 @@ BRANCHES = {
     "report study": ("report", ["{tmp}/study.zarr", "--out", "{tmp}/report"]),
     "report line": ("report", ["{tmp}/line_store.zarr", "--out", "{tmp}/report"]),
     "reproduce": ("reproduce", [str(REPO / "studies" / "quick.toml")]),
+    "history": ("history", ["{tmp}/history.sqlite"]),
 }
 
 
@@ -191,6 +200,34 @@ def work(monkeypatch, files):
                             coords={"x": ("scan", [0.0, 600.0])},
                             attrs={"segment_length": 600.0, "overlap": 120.0, "settling_length": 60.0})
     real_perturb = railmc.inference.perturb
+
+    class History:
+        """The history's reads and appends, recorded; a database of no pass."""
+
+        def __init__(self, target, create=True):
+            self.target = target
+
+        def close(self):
+            pass
+
+        def find_pass(self, recording_sha256, line):
+            return None
+
+        def append(self, segments, info, replace=False):
+            calls.append(("History.append", _normalise(segments.to_dict("list")), repr(info), replace))
+            return 1
+
+        def passes(self, **filters):
+            calls.append(("History.passes", _normalise(filters)))
+            return pd.DataFrame({name: [] for name in railmc.history.PASS_COLUMNS})
+
+        def segments(self, **filters):
+            calls.append(("History.segments", _normalise(filters)))
+            return pd.DataFrame({name: [] for name in ("pass_id", "line", "date")})
+
+        def export(self, path, **options):
+            calls.append(("History.export", str(path), _normalise(options)))
+            return path
     patches = {
         (railmc.simulation, "simulate"): fake("simulate", lambda *a, **k: _sim_dataset()),
         (railmc.model.irregularity, "fra_profile"): fake("fra_profile", "profile"),
@@ -218,6 +255,7 @@ def work(monkeypatch, files):
         (railmc.studies.sensitivity, "open_sensitivity"): fake("open_sensitivity", lambda *a: _sensitivity()),
         (railmc.reporting.report, "write_report"): fake("write_report",
                                                         lambda store, out, **k: Path(out) / "report.md"),
+        (railmc.history, "History"): History,
     }
     for (module, name), replacement in patches.items():
         monkeypatch.setattr(module, name, replacement)
@@ -237,7 +275,7 @@ def test_an_option_reaches_the_work_or_is_refused(branch, dest, files, work, cap
     base = [command, *(a.format(tmp=files) for a in base)]
     action = next(a for a in options_of(command) if a.dest == dest)
     option = [a.format(tmp=files) for a in argv_for(branch, action)]
-    context = CONTEXT.get(dest, [])
+    context = [a.format(tmp=files) for a in CONTEXT.get(dest, [])]
     code, baseline, err = _run(base + context, work, capsys)
     if code == EXIT_USAGE:  # the context itself is refused here: the option alone
         context = []

@@ -40,9 +40,9 @@ def add_parser(sub) -> None:
                         "railmc survey --history wrote it")
     p.add_argument("--segments", action="store_true", help="list the passes' segments instead of the passes")
     p.add_argument("--line", default=None, help="only the passes of this line")
-    p.add_argument("--since", type=date_text, default=None, metavar="YYYY-MM-DD",
+    p.add_argument("--since", dest="since_date", type=date_text, default=None, metavar="YYYY-MM-DD",
                    help="only the passes on or after this day")
-    p.add_argument("--until", type=date_text, default=None, metavar="YYYY-MM-DD",
+    p.add_argument("--until", dest="until_date", type=date_text, default=None, metavar="YYYY-MM-DD",
                    help="only the passes on or before this day")
     p.add_argument("--from", dest="chainage_from", type=_finite, default=None, metavar="METRES",
                    help="with --segments: only the segments that end past this chainage (m)")
@@ -91,8 +91,8 @@ def count(n: int, word: str) -> str:
 
 def filters_text(args) -> str:
     words = [f"line {args.line!r}" if args.line is not None else "",
-             f"since {args.since}" if args.since is not None else "",
-             f"until {args.until}" if args.until is not None else "",
+             f"since {args.since_date}" if args.since_date is not None else "",
+             f"until {args.until_date}" if args.until_date is not None else "",
              f"from {args.chainage_from:g} m" if args.chainage_from is not None else "",
              f"to {args.chainage_to:g} m" if args.chainage_to is not None else ""]
     return ", ".join(w for w in words if w)
@@ -107,8 +107,8 @@ def cmd_history(args) -> int:
         raise UsageError(f"{', '.join(chainage_flags)}: a chainage filters the segments: give --segments")
     if args.export is None:
         refuse_given(args, ("overwrite",), "replaces an existing --export file, and none is given")
-    if args.since is not None and args.until is not None and args.since > args.until:
-        raise UsageError(f"--since {args.since} is after --until {args.until}: no day between them")
+    if args.since_date is not None and args.until_date is not None and args.since_date > args.until_date:
+        raise UsageError(f"--since {args.since_date} is after --until {args.until_date}: no day between them")
     if args.chainage_from is not None and args.chainage_to is not None and args.chainage_from > args.chainage_to:
         raise UsageError(f"--from {args.chainage_from:g} is past --to {args.chainage_to:g}")
     if args.export is not None:
@@ -116,7 +116,7 @@ def cmd_history(args) -> int:
     history = open_history(args.db, create=False)
     chainage = None if args.chainage_from is None and args.chainage_to is None else (args.chainage_from,
                                                                                      args.chainage_to)
-    filters = {"line": args.line, "since": args.since, "until": args.until}
+    filters = {"line": args.line, "since": args.since_date, "until": args.until_date}
     try:
         if args.segments:
             table = history.segments(**filters, chainage=chainage)
@@ -220,8 +220,9 @@ class SurveyHistory:
                                             vehicle_name=self.vehicle_name, vehicle=settings.vehicle,
                                             track=settings.track, info=info, recording_sha256=self.checksum)
 
-    def append(self, out: Path, code: int) -> int:
-        """Append the survey's ``segments.csv`` as the pass when the survey succeeded (``code`` 0); returns ``code``."""
+    def append(self, out: Path, code: int, segments=None) -> int:
+        """Append the survey's segment table (``segments``, by default ``OUT/segments.csv``) as the pass when the
+        survey succeeded (``code`` 0); returns ``code``."""
         import pandas as pd
 
         from ..history import DuplicatePassError
@@ -232,10 +233,10 @@ class SurveyHistory:
                   "survey it again (--resume) to append it")
             return code
         assert self.info is not None, "describe() comes first"
-        segments = pd.read_csv(out / SURVEY_FILES["segments"])  # as a reader of the file reads it
+        table = pd.read_csv(segments if segments is not None else out / SURVEY_FILES["segments"])  # as a reader does
         history = open_history(self.target, create=True)
         try:
-            pass_id = history.append(segments, self.info, replace=self.replace)
+            pass_id = history.append(table, self.info, replace=self.replace)
         except DuplicatePassError as exc:
             raise UsageError(f"--history: {exc}") from None
         except ValueError as exc:
@@ -243,5 +244,5 @@ class SurveyHistory:
         finally:
             history.close()
         print(f"  history          pass {pass_id} of line {self.line!r} on {self.info.date} "
-              f"({len(segments)} segments) in {self.target}")
+              f"({len(table)} segments) in {self.target}")
         return code

@@ -597,8 +597,9 @@ def cmd_survey(args) -> int:
     run = run_line(args, store, "segments", infer_line_job(recording, store, settings, plausibility))
     print(f"railmc survey: {args.recording} ({recording.sizes['scan']} scans)")
     describe_line(run, store)
-    print_survey(*write_line_survey(store, out, args))
-    return history.append(out, 0 if run.ok else 1) if history is not None else 0 if run.ok else 1
+    paths, segment_length = write_line_survey(store, out, args)
+    print_survey(paths, segment_length)
+    return history.append(out, 0 if run.ok else 1, paths["segments"]) if history is not None else 0 if run.ok else 1
 
 
 def report_line(args, t0: float) -> int:
