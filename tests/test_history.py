@@ -83,7 +83,7 @@ def own_columns(frame, appended):
 
 def test_a_pass_appended_reads_back_as_it_was_with_its_extra_columns(tmp_path, recordings):
     db = tmp_path / "history.sqlite"
-    table = segments_table(6)
+    table = segments_table(6).assign(piece=[0, 0, 0, 1, 1, 1])  # a survey of pieces (--split-at-gaps) numbers them
     vehicle = railmc.VehicleParams(Lb=2.5)
     with History(db) as history:
         pass_id = history.append(table, info(recordings[0], vehicle_name="DMU 101", vehicle=vehicle,
@@ -95,6 +95,7 @@ def test_a_pass_appended_reads_back_as_it_was_with_its_extra_columns(tmp_path, r
     assert (back["line"] == "Down Main").all() and (back["date"] == pd.Timestamp("2024-05-01")).all()
     assert (back["vehicle_name"] == "DMU 101").all()
     pd.testing.assert_frame_equal(own_columns(back, table), table)
+    assert back["piece"].dtype == np.int64
     assert len(passes) == 1
     row = passes.iloc[0]
     assert row["recording_sha256"] == hashlib.sha256(recordings[0].read_bytes()).hexdigest()
