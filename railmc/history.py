@@ -55,7 +55,7 @@ from .errors import RailmcError
 
 __all__ = ["SCHEMA_VERSION", "SEGMENT_COLUMNS", "PASS_COLUMNS", "EXPORT_SUFFIXES", "History", "PassInfo",
            "HistoryError", "DuplicatePassError", "file_sha256", "params_fingerprint", "recording_date",
-           "parse_date", "database_url"]
+           "parse_date", "database_url", "database_name"]
 
 #: The version of the tables' layout; a database of a later version is refused, not misread.
 SCHEMA_VERSION = 1
@@ -308,6 +308,19 @@ def database_url(target) -> str:
     return f"sqlite:///{Path(text).expanduser().resolve()}"
 
 
+def database_name(target) -> str:
+    """``target`` as messages name it: a URL with its password hidden (``***``), a path as given."""
+    text = str(target)
+    if database_url(text) != text:
+        return text
+    import sqlalchemy as sa
+
+    try:
+        return sa.engine.make_url(text).render_as_string(hide_password=True)
+    except sa.exc.ArgumentError:
+        return text
+
+
 def _tables(sa):
     meta = sa.MetaData()
     schema = sa.Table(_SCHEMA_TABLE, meta,
@@ -445,6 +458,13 @@ class History:
         a target that holds no history is refused (:class:`HistoryError`), so that reading a
         mistyped path creates nothing.
 
+    Attributes
+    ----------
+    url : str
+        The SQLAlchemy URL.
+    name : str
+        The database as messages name it: the path, or the URL with its password hidden.
+
     Raises
     ------
     HistoryError
@@ -463,22 +483,23 @@ class History:
         import sqlalchemy as sa
 
         self.url = database_url(target)
+        self.name = database_name(target)
         self._sa = sa
         if self.url.startswith("sqlite:///") and not create:
             path = Path(self.url[len("sqlite:///"):])
             if not path.is_file():
-                raise HistoryError(f"{target}: no such history database (a railmc history is made by "
+                raise HistoryError(f"{self.name}: no such history database (a railmc history is made by "
                                    "railmc survey --history, or railmc.History)")
         if self.url.startswith("sqlite:///") and create:
             parent = Path(self.url[len("sqlite:///"):]).parent
             if not parent.is_dir():
-                raise HistoryError(f"{target}: its directory {parent} does not exist")
+                raise HistoryError(f"{self.name}: its directory {parent} does not exist")
         try:
             self._engine = sa.create_engine(self.url)
         except (sa.exc.ArgumentError, sa.exc.NoSuchModuleError, ImportError) as exc:
-            raise HistoryError(f"{target}: not a database URL SQLAlchemy can open: {exc}") from None
+            raise HistoryError(f"{self.name}: not a database URL SQLAlchemy can open: {exc}") from None
         self._meta, self._schema, self._passes, self._segments = _tables(sa)
-        self._target = str(target)
+        self._target = database_name(target)
         self._check(create)
 
     def __repr__(self) -> str:

@@ -205,7 +205,7 @@ def work(monkeypatch, files):
         """The history's reads and appends, recorded; a database of no pass."""
 
         def __init__(self, target, create=True):
-            self.target = target
+            self.target = self.name = target
 
         def close(self):
             pass

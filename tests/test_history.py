@@ -289,6 +289,10 @@ def test_a_database_that_is_not_a_history_of_this_version_is_refused(tmp_path, r
     assert History(f"sqlite:///{tmp_path / 'by_url.sqlite'}").url.endswith("by_url.sqlite")
     with pytest.raises(HistoryError, match="not a database URL"):
         History("nosuchdialect://somewhere/db")
+    # a server's URL is passed on as it is (no server here: refused, its password left out of the message)
+    with pytest.raises(HistoryError, match=r"postgresql://bob:\*\*\*@127\.0\.0\.1:1/rail") as caught:
+        History("postgresql://bob:secret@127.0.0.1:1/rail", create=False)
+    assert "secret" not in str(caught.value)
 
 
 def test_a_pass_s_date_is_the_recording_s_when_it_states_one(tmp_path):

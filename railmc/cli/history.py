@@ -125,7 +125,7 @@ def cmd_history(args) -> int:
         where = f" ({filters_text(args)})" if filters_text(args) else ""
         span = (f", {table['date'].min():%Y-%m-%d} to {table['date'].max():%Y-%m-%d}" if len(table) else "")
         of = f" of {count(table['pass_id'].nunique(), 'pass')}" if args.segments else ""
-        print(f"railmc history: {args.db}: {count(len(table), 'segment' if args.segments else 'pass')}{where}" +
+        print(f"railmc history: {history.name}: {count(len(table), 'segment' if args.segments else 'pass')}{where}" +
               (f"{of} on {count(table['line'].nunique(), 'line')}{span}" if len(table) else ""))
         if args.export is not None:
             path = history.export(args.export, segments=args.segments, overwrite=args.overwrite, chainage=chainage,
@@ -167,9 +167,9 @@ class SurveyHistory:
     """The pass a survey appends to ``--history``: checked before the work, appended after it."""
 
     def __init__(self, args, recording_path) -> None:
-        from ..history import database_url, file_sha256
+        from ..history import database_name, database_url, file_sha256
 
-        self.target, self.replace = args.history, bool(args.replace)
+        self.target, self.name, self.replace = args.history, database_name(args.history), bool(args.replace)
         self.info: PassInfo | None = None
         if args.line_name is None or not args.line_name.strip():
             raise UsageError("--history needs --line-name NAME: the line or route the pass surveyed (with the "
@@ -178,7 +178,6 @@ class SurveyHistory:
             raise UsageError("--vehicle-name must be a non-empty name")
         self.line, self.date, self.vehicle_name = args.line_name.strip(), args.date, args.vehicle_name
         self.checksum = file_sha256(recording_path)
-        self.path = Path(args.history)
         url = database_url(args.history)
         if url.startswith("sqlite:///") and not Path(url[len("sqlite:///"):]).exists():
             parent = Path(url[len("sqlite:///"):]).parent
@@ -193,7 +192,7 @@ class SurveyHistory:
         finally:
             history.close()
         if existing is not None and not self.replace:
-            raise UsageError(f"--history {args.history}: this recording is pass {existing} of line {self.line!r} "
+            raise UsageError(f"--history {self.name}: this recording is pass {existing} of line {self.line!r} "
                              "already: replace it with --replace")
 
     @classmethod
@@ -229,7 +228,7 @@ class SurveyHistory:
         from ..reporting.survey_files import SURVEY_FILES
 
         if code != 0:
-            print(f"note: the pass is not appended to {flag('history')} {self.target}: its survey is not complete; "
+            print(f"note: the pass is not appended to {flag('history')} {self.name}: its survey is not complete; "
                   "survey it again (--resume) to append it")
             return code
         assert self.info is not None, "describe() comes first"
@@ -240,9 +239,9 @@ class SurveyHistory:
         except DuplicatePassError as exc:
             raise UsageError(f"--history: {exc}") from None
         except ValueError as exc:
-            raise UsageError(f"--history {self.target}: {exc}") from None
+            raise UsageError(f"--history {self.name}: {exc}") from None
         finally:
             history.close()
         print(f"  history          pass {pass_id} of line {self.line!r} on {self.info.date} "
-              f"({len(table)} segments) in {self.target}")
+              f"({len(table)} segments) in {self.name}")
         return code
