@@ -4,6 +4,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from report_helpers import write_placeholder_figures
 
 from railmc.reporting import report as R
 from railmc.reporting.methods import estimation_table, methods_table
@@ -21,7 +22,9 @@ def trio(tmp_path_factory, dask_client):
     root = tmp_path_factory.mktemp("trio")
     store = root / "trio.zarr"
     run_study(study_from_dict(SPEC), dask_client, out=store)
-    return store, R.write_report(store, root / "report")
+    with pytest.MonkeyPatch.context() as patch:  # its text and tables are read, not its figures
+        write_placeholder_figures(patch)
+        return store, R.write_report(store, root / "report")
 
 
 def test_methods_table_summarises_each_method_from_the_store(trio):
