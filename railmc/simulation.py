@@ -9,7 +9,7 @@ import xarray as xr
 from .model.coupled import VTIModel
 from .model.integrate import reference_vti
 from .model.layout import RunLayout
-from .model.vehicle import CHANNELS, RECORDED_DOFS
+from .model.vehicle import CHANNELS, RECORDED_DOFS, is_rate, rate_from_rest
 from .numerics import FRACTION_TOLERANCE
 from .params import (
     SIMULATION_METHODS,
@@ -147,7 +147,10 @@ def simulate(profile, *, vehicle: VehicleParams | None = None, track: TrackParam
         ``time``, s) and ``wheel``: every channel of :data:`railmc.model.vehicle.CHANNELS`
         (``bogie_acceleration``, ``body_acceleration``, the axle boxes'
         ``axle_box_acceleration_1`` .. ``_4``, m/s^2, numbered from the front, and the
-        pitch accelerations, rad/s^2), ``profile`` (m, under the leading wheel), ``speed``
+        pitch accelerations, rad/s^2, and the gyros' ``bogie_pitch_rate`` and
+        ``trailing_bogie_pitch_rate``, rad/s, the pitch accelerations' cumulative trapezoid
+        in time from the run's start at rest, :func:`railmc.model.vehicle.rate_from_rest`:
+        the integrator's own velocity), ``profile`` (m, under the leading wheel), ``speed``
         (m/s), ``contact_force`` (N).
     """
     if method not in METHODS:
@@ -185,9 +188,11 @@ def simulation_dataset(run: PreparedRun, acc, force, method: str) -> xr.Dataset:
     model, lay = run.model, run.layout
     n = lay.n_scans
     first = lay.profile_scans
-    channels = {name: ("scan", acc[:, RECORDED_DOFS.index(dof)], {"units": units, "long_name": long_name})
-                for name, (dof, units, long_name) in CHANNELS.items()}
     sim = model.sim
+    # a gyro's rate: the pitch acceleration's cumulative trapezoid from the run's start at rest (its first row, 0)
+    channels = {name: ("scan", rate_from_rest(acc[:, RECORDED_DOFS.index(dof)], sim.dt) if is_rate(name)
+                       else acc[:, RECORDED_DOFS.index(dof)], {"units": units, "long_name": long_name})
+                for name, (dof, units, long_name) in CHANNELS.items()}
     times = sim.dt * np.arange(n)
     if lay.varies:
         under_lead = np.interp(lay.scan_x, lay.grid_x, run.elevations, left=0.0, right=0.0)

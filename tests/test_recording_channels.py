@@ -94,6 +94,9 @@ def test_the_units_of_a_channel_from_the_call_override_the_file(several, tmp_pat
     ("axle_box_acceleration_2", "mg", "the acceleration units allowed are 'm s-2', 'm/s^2', 'm/s2', 'm s^-2', 'g'"),
     ("body_pitch_acceleration", "g", "the angular acceleration units allowed are 'rad s-2', 'rad/s^2', 'rad/s2', "
                                      "'rad s^-2'"),
+    # a gyro's rate in an acceleration's unit, or in degrees
+    ("bogie_pitch_rate", "rad s-2", "the angular rate units allowed are 'rad/s', 'rad s-1', 'rad s^-1'"),
+    ("trailing_bogie_pitch_rate", "deg/s", "the angular rate units allowed are 'rad/s', 'rad s-1', 'rad s^-1'"),
 ])
 def test_a_channel_in_an_unknown_unit_is_refused_naming_the_column_and_the_units(tmp_path, column, unit, allowed):
     t, a, v = logger(100)
@@ -107,6 +110,22 @@ def test_a_channel_in_an_unknown_unit_is_refused_naming_the_column_and_the_units
     assert allowed in message
     with pytest.raises(DataFileError, match=f"column {column!r} .* \\(from units=\\{{"):
         read_recording(path, units={column: "furlongs"})
+
+
+def test_a_gyro_s_pitch_rate_is_read_in_rad_per_s(tmp_path):
+    """A pitch-rate column is the channel ``bogie_pitch_rate`` (rad/s), resampled as the bounce is."""
+    t, a, v = logger(200)
+    rate = 0.02 * tone(t, 2.0)
+    path = write_csv(tmp_path / "gyro.csv", {"time": t, "acceleration": a, "bogie_pitch_rate": rate, "speed": v},
+                     "time=s; acceleration=m s-2; speed=m/s; bogie_pitch_rate=rad s-1")
+    rec = read_recording(path)
+    assert rec.attrs["recording_channels"] == "bogie_acceleration bogie_pitch_rate"
+    assert "bogie_pitch_rate=rad s-1" in rec.attrs["recording_units"]
+    assert rec["bogie_pitch_rate"].attrs["units"] == "rad/s"
+    np.testing.assert_array_equal(rec["sample_bogie_pitch_rate"].values, rate)
+    # the grid coincides with the samples here: the rate's scans are its samples, as the bounce's are
+    np.testing.assert_array_equal(rec["bogie_acceleration"].values, a[:rec.sizes["scan"]])
+    np.testing.assert_array_equal(rec["bogie_pitch_rate"].values, rate[:rec.sizes["scan"]])
 
 
 def test_a_channel_without_units_or_beside_a_second_bounce_is_refused(tmp_path):
@@ -200,6 +219,8 @@ def test_write_recording_refuses_bad_channels(simulation, tmp_path):
                         channels=["bogie_acceleration"])
     with pytest.raises(ValueError, match="units of bogie_pitch_acceleration 'g' unknown; allowed: 'rad s-2'"):
         write_recording(simulation, tmp_path / "a.csv", channels="all", units={"bogie_pitch_acceleration": "g"})
+    with pytest.raises(ValueError, match="units of bogie_pitch_rate 'rad s-2' unknown; allowed: 'rad/s'"):
+        write_recording(simulation, tmp_path / "a.csv", channels="all", units={"bogie_pitch_rate": "rad s-2"})
     with pytest.raises(ValueError, match=r"units= names channel\(s\) \['axle_box_acceleration_1'\] not written"):
         write_recording(simulation, tmp_path / "a.csv", units={"axle_box_acceleration_1": "g"})
     with pytest.raises(ValueError, match=r"the simulation lacks the channel\(s\) \['axle_box_acceleration_1'\]"):

@@ -248,7 +248,7 @@ def test_axle_box_accelerations_converge_to_the_ode(oracle, ode):
     t, _, sol = oracle
     a_ode = ode.accelerations(sol.t, sol.y, AXLE_BOX_DOFS)  # (n_t, 4)
     names = [f"axle_box_acceleration_{k}" for k in range(1, 5)]
-    assert list(CHANNELS)[-4:] == names and AXLE_BOX_CHANNELS == tuple(names)
+    assert [c for c in CHANNELS if c.startswith("axle_box")] == names and AXLE_BOX_CHANNELS == tuple(names)
     rms_ode = np.sqrt(np.mean(a_ode**2, axis=0))
     assert np.all(rms_ode > 1.0)  # the profile drives every wheel (2.1-2.3 m/s^2 RMS measured)
     # the front wheelset meets the profile first, the others Lb, Lv and Lv + Lb later: numbered from the front
@@ -306,3 +306,37 @@ def test_substeps_converge_to_the_ode(linear_profile_oracle, integrator):
     fitted = -np.polyfit(np.log(SUBSTEPS), np.log(gaps), 1)[0]
     low, high = SUBSTEP_ORDER[integrator]
     assert low <= fitted <= high, f"fitted order {fitted:.2f}; {report}"
+
+
+# -- the gyros (each bogie's pitch rate), against the ODE's own velocities ---------------------------
+# The ODE integrates the state (u, u') itself: its pitch velocity is the oracle, not an integral of
+# railmc's accelerations. railmc's rate is the cumulative trapezoid of its pitch acceleration from the
+# run's start at rest, which Wilson-theta's velocity update is exactly. The harmonic (3 m, the axle
+# spacing) leaves each bogie's pitch only the taper's and the sleepers' excitation: 0.017 and 0.012
+# rad/s RMS. Measured (leading, trailing bogie): RMS gaps 0.79, 0.96 % at 2 ms; 0.032, 0.045 % at
+# 0.25 ms; orders per halving 1.3-1.7 (the pitch accelerations' own gaps: 2.7, 3.7 % to 0.15, 0.21 %).
+PITCH_RATE_FINEST_RMS_GAP = 1e-3
+PITCH_DOFS = {"bogie_pitch_rate": 3, "trailing_bogie_pitch_rate": 5}  # phi_b1, phi_b2 of MODEL.md section 1
+
+
+def test_pitch_rates_converge_to_the_ode_velocities(oracle, ode):
+    from railmc.model.vehicle import RATE_CHANNELS
+
+    _, _, sol = oracle
+    assert set(PITCH_DOFS) == set(RATE_CHANNELS)
+    v_ode = np.stack([sol.y[ode.n + ode.nt + dof] for dof in PITCH_DOFS.values()], axis=1)  # the state's velocity
+    rms_ode = np.sqrt(np.mean(v_ode**2, axis=0))
+    assert np.all(rms_ode > 5e-3)  # the bogies pitch (0.012-0.017 rad/s RMS measured)
+    dts, gaps = [], []
+    for q in REFINEMENTS:
+        ds = railmc_run(DT_COARSE / q)
+        ours = np.stack([ds[n].values for n in PITCH_DOFS], axis=1)
+        assert all(ds[n].attrs["units"] == "rad/s" for n in PITCH_DOFS)
+        assert np.all(ours[0] == 0.0)  # the run starts at rest
+        dts.append(DT_COARSE / q)
+        gaps.append(np.sqrt(np.mean((ours - v_ode[::REFINEMENTS[-1] // q]) ** 2, axis=0)) / rms_ode)
+    gaps = np.array(gaps)
+    report = "; ".join(f"dt {dt:.5f}: " + ", ".join(f"{100 * g:.3g} %" for g in row) for dt, row in zip(dts, gaps))
+    orders = np.log2(gaps[:-1] / gaps[1:])
+    assert np.all((orders >= PAIR_ORDERS[0]) & (orders <= PAIR_ORDERS[1])), f"orders {orders}; {report}"
+    assert np.all(gaps[-1] < PITCH_RATE_FINEST_RMS_GAP), report

@@ -75,7 +75,8 @@ def add_recording_args(p) -> None:
 
     p.add_argument("--units", type=units_type, default=None, metavar="'COLUMN=UNIT; ...'",
                    help="recording: the units of channel columns (a column named as a railmc channel, e.g. "
-                        "axle_box_acceleration_1: 'm s-2' or 'g'; a pitch acceleration: 'rad s-2'), over the file's")
+                        "axle_box_acceleration_1: 'm s-2' or 'g'; a pitch acceleration: 'rad s-2'; a pitch rate: "
+                        "'rad/s'), over the file's")
     p.add_argument("--spacing", type=positive, default=None, metavar="METRES",
                    help="recording: scan spacing (m; default mean speed x the median time step)")
     p.add_argument("--max-gap", type=positive, default=None, metavar="SECONDS",

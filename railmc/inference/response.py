@@ -22,6 +22,16 @@ whose unknowns are the elevations at scans ``first .. last`` and whose data are 
   and its columns cut short, for :class:`~.approximations.WheelModel` and the weight's search).
 
 Rows of the data are laid out channel by channel: ``(n_channels, n_data_scans)``.
+
+A gyro's channel (a pitch rate, :data:`railmc.model.vehicle.RATE_CHANNELS`) is its pitch
+acceleration's run integrated in time from the run's start at rest
+(:func:`railmc.model.vehicle.rate_from_rest`, the integrator's own velocity): every run
+here records the acceleration's column and integrates it, and the adjoint run is given the
+rate's weights through the operator's transpose (a reverse cumulative sum). So ``G x``,
+``G^T y``, the dense G, the phase table, the stationary kernels and the per-wheel kernels
+all hold the rate exactly as :func:`railmc.simulate` records it, and every least-squares
+path (dense, conjugate gradients, the banded search, the stationary and per-wheel models of
+the preconditioner and the posterior samples) takes it as it takes an acceleration.
 """
 from __future__ import annotations
 
@@ -35,7 +45,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..model.coupled import VTIModel
-from ..model.vehicle import CHANNELS, RECORDED_DOFS
+from ..model.vehicle import CHANNELS, RECORDED_DOFS, is_rate, rate_from_rest, rate_from_rest_adjoint
 
 __all__ = ["RecordResponse", "channel_columns", "second_difference_band", "fra_prior_band", "KERNEL_PHASES",
            "SPEED_STEP", "STEADY_SPEED", "WheelTables"]
@@ -62,7 +72,7 @@ class WheelTables(NamedTuple):
 
 
 def channel_columns(channels) -> np.ndarray:
-    """Columns of a run's recorded accelerations for the named dataset channels."""
+    """Columns of a run's recorded accelerations for the named dataset channels (a rate: its pitch acceleration's)."""
     out = []
     for name in channels:
         if name not in CHANNELS:
@@ -108,6 +118,8 @@ class RecordResponse:
                              f"the record's {self.model.layout.n_scans} scans")
         self.columns = channel_columns(self.channels)
         self.channels = tuple(self.channels)
+        #: which channels are rates, integrated from each run's start at rest (:meth:`_rates`)
+        self.rates = np.array([is_rate(c) for c in self.channels], dtype=bool)
         self.start = self.first - 1  # the linear runs start from rest here: nothing moves before
         self.n_steps = self.data_last - self.start
         self.n_unknowns = self.last - self.first + 1
@@ -143,6 +155,23 @@ class RecordResponse:
     def _weighted(self, out: np.ndarray) -> np.ndarray:
         return out if self.row_weight is None else out * self.row_weight
 
+    def _rates(self, acc: np.ndarray) -> np.ndarray:
+        """A run's recorded columns (..., n_steps, n_channels), from its start at rest, with the rates' integrated."""
+        if not self.rates.any():
+            return acc
+        acc = np.array(acc, dtype=float)
+        acc[..., self.rates] = rate_from_rest(acc[..., self.rates], self.model.sim.dt, axis=-2)
+        return acc
+
+    def _rates_adjoint(self, weights: np.ndarray) -> np.ndarray:
+        """Weights (..., n_steps, n_channels) on the channels as weights on the run's accelerations (the transpose of
+        :meth:`_rates`)."""
+        if not self.rates.any():
+            return weights
+        weights = np.array(weights, dtype=float)
+        weights[..., self.rates] = rate_from_rest_adjoint(weights[..., self.rates], self.model.sim.dt, axis=-2)
+        return weights
+
     @property
     def shape(self) -> tuple[int, int]:
         """(number of data, number of unknowns)."""
@@ -175,18 +204,18 @@ class RecordResponse:
             elev = np.concatenate([elev, np.zeros(n_grid - elev.size)])
         acc, _ = model.run(U, np.zeros_like(U), np.zeros_like(U), D, elev[None, :n_grid], 0, self.data_last,
                            record=self.columns)
-        return self._weighted(acc[0][self.first - 1:].T.copy())
+        return self._weighted(self._rates(acc[0])[self.first - 1:].T.copy())
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
         """``G x`` (n_channels, n_data) for unknowns x (N,); (n_cand, n_channels, n_data) for x (n_cand, N)."""
         acc = self.model.linear_response(self._grid(x), self.start, self.n_steps, grid_offset=self.start,
                                          record=self.columns)
-        out = self._weighted(np.transpose(acc, (0, 2, 1)))
+        out = self._weighted(np.transpose(self._rates(acc), (0, 2, 1)))
         return out[0] if np.ndim(x) == 1 else out
 
     def rmatvec(self, y: np.ndarray) -> np.ndarray:
         """``G^T y`` (N,) for data weights y (n_channels, n_data)."""
-        weights = np.ascontiguousarray(self._weighted(np.asarray(y, dtype=float)).T[None])
+        weights = np.ascontiguousarray(self._rates_adjoint(self._weighted(np.asarray(y, dtype=float)).T[None]))
         grad = self.model.adjoint_response(weights, self.start, self.n_steps, self.start, self._n_grid,
                                            record=self.columns)
         return grad[0, 1:1 + self.n_unknowns]
@@ -247,7 +276,8 @@ class RecordResponse:
         n_steps = int(chosen.max()) + length
         grid = np.zeros((n_phases, max(n_steps + 2, self._n_grid)))
         grid[np.arange(n_phases), 1 + chosen] = 1.0
-        acc = self.model.linear_response(grid, self.start, n_steps, grid_offset=self.start, record=self.columns)
+        acc = self._rates(self.model.linear_response(grid, self.start, n_steps, grid_offset=self.start,
+                                                     record=self.columns))
         table = np.stack([acc[b][chosen[b]:chosen[b] + length].T for b in range(n_phases)],
                          axis=1)
         position = phases * n_phases
@@ -331,7 +361,7 @@ class RecordResponse:
         for j in range(4):
             for b in range(n_phases):
                 grid[j * n_phases + b, j * stretch + chosen[j, b] - self.start] = 1.0
-        acc = model.isolated_wheel_response(grid, self.start, n_steps, stretch, record=self.columns)
+        acc = self._rates(model.isolated_wheel_response(grid, self.start, n_steps, stretch, record=self.columns))
         out = np.empty((4, len(self.columns), n_phases, length))
         for j in range(4):
             for b in range(n_phases):

@@ -22,7 +22,8 @@ WHEEL_DOFS = (6, 7, 8, 9)
 #: DOFs whose accelerations a run records: the car body's and both bogies' bounce and pitch, then the four
 #: wheelsets' bounce (the axle boxes' vertical accelerations, the leading wheelset first).
 RECORDED_DOFS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9)
-#: The recorded accelerations as dataset variables: name -> (DOF, units, long name).
+#: The recorded channels as dataset variables: name -> (DOF, units, long name): the DOFs' accelerations, and the
+#: bogies' pitch rates (:data:`RATE_CHANNELS`), their pitch DOF's velocity.
 CHANNELS = {
     "bogie_acceleration": (2, "m s-2", "leading bogie vertical acceleration"),
     "trailing_bogie_acceleration": (4, "m s-2", "trailing bogie vertical acceleration"),
@@ -34,10 +35,47 @@ CHANNELS = {
     "axle_box_acceleration_2": (7, "m s-2", "axle box vertical acceleration, wheelset 2"),
     "axle_box_acceleration_3": (8, "m s-2", "axle box vertical acceleration, wheelset 3"),
     "axle_box_acceleration_4": (9, "m s-2", "axle box vertical acceleration, wheelset 4 (the trailing)"),
+    "bogie_pitch_rate": (3, "rad/s", "leading bogie pitch rate"),
+    "trailing_bogie_pitch_rate": (5, "rad/s", "trailing bogie pitch rate"),
 }
+#: The gyros' channels, each a bogie's pitch rate (rad/s: a gyro measures the rate, not the acceleration), by the
+#: channel whose acceleration it integrates. Both integrators step the velocity by the trapezoid of the
+#: accelerations, ``v' = v + h (a + a') / 2`` (model specification, section 4), and every run starts at rest, so the
+#: rate at a run's scans is the cumulative trapezoid of the pitch acceleration recorded there
+#: (:func:`rate_from_rest`): exactly the integrator's velocity with one step per scan (``sim.substeps = 1``, the
+#: default), its trapezoid over the scans with sub-steps.
+RATE_CHANNELS = {"bogie_pitch_rate": "bogie_pitch_acceleration",
+                 "trailing_bogie_pitch_rate": "trailing_bogie_pitch_acceleration"}
 #: The variable of a recording (:func:`railmc.read_recording`) holding the logger's own samples of the leading
 #: bogie's bounce; every other channel's is ``sample_<channel>`` (:func:`sample_variable`).
 BOUNCE_SAMPLES = "sample_acceleration"
+
+
+def rate_from_rest(acc: np.ndarray, dt: float, axis: int = 0) -> np.ndarray:
+    """The rate of a run from rest: the cumulative trapezoid of its accelerations ``acc`` along ``axis``.
+
+    ``acc`` holds the accelerations at the scans ``1 .. n`` (``dt`` s apart) after a start
+    at rest (rate 0, acceleration 0 at scan 0; a row of zeros for scan 0 itself changes
+    nothing): ``v_k = dt * sum_{i <= k} (a_{i-1} + a_i) / 2 = dt * (sum_{i <= k} a_i - a_k / 2)``.
+    A linear operator in time, whose transpose is :func:`rate_from_rest_adjoint`.
+    """
+    acc = np.asarray(acc, dtype=float)
+    return dt * (np.cumsum(acc, axis=axis) - 0.5 * acc)
+
+
+def rate_from_rest_adjoint(weights: np.ndarray, dt: float, axis: int = 0) -> np.ndarray:
+    """The transpose of :func:`rate_from_rest`: weights on the rates as weights on the accelerations.
+
+    ``(T^T w)_i = dt * (sum_{k >= i} w_k - w_i / 2)``, a reverse cumulative sum along ``axis``.
+    """
+    w = np.asarray(weights, dtype=float)
+    reverse = np.flip(np.cumsum(np.flip(w, axis=axis), axis=axis), axis=axis)
+    return dt * (reverse - 0.5 * w)
+
+
+def is_rate(channel: str) -> bool:
+    """Whether a channel (a key of :data:`CHANNELS`) is a rate (:data:`RATE_CHANNELS`), not an acceleration."""
+    return channel in RATE_CHANNELS
 
 
 def sample_variable(channel: str) -> str:

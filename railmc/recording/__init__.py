@@ -22,8 +22,9 @@ the columns; then one numeric row per sample. The columns are ``time`` (s),
 ``acceleration`` (m s-2, the leading bogie's bounce) and either ``speed`` (m/s) or
 ``position`` (m); other names are given to :func:`read_recording`. A column named as a
 channel of :data:`railmc.model.vehicle.CHANNELS` (``axle_box_acceleration_1`` .. ``_4``,
-``bogie_pitch_acceleration``, ...) is that channel, read and resampled as the bounce is, in
-its units (``m s-2`` or ``g``; ``rad s-2`` for a pitch acceleration); other columns are
+``bogie_pitch_acceleration``, a gyro's ``bogie_pitch_rate``, ...) is that channel, read and
+resampled as the bounce is, in its units (``m s-2`` or ``g``; ``rad s-2`` for a pitch
+acceleration; ``rad/s``, ``rad s-1`` or ``rad s^-1`` for a pitch rate); other columns are
 ignored (the recording's ``recording_ignored_columns`` names them). NetCDF files hold the
 columns as 1-D variables of one dimension with a ``units`` attribute each; Parquet files
 as columns whose field metadata ``units`` names the unit (or a file-level metadata key

@@ -34,6 +34,7 @@ UNITS = {
     "time": {"s": 1.0, "ms": 1e-3},
     "acceleration": {"m s-2": 1.0, "m/s^2": 1.0, "m/s2": 1.0, "m s^-2": 1.0, "g": GRAVITY},
     "angular_acceleration": {"rad s-2": 1.0, "rad/s^2": 1.0, "rad/s2": 1.0, "rad s^-2": 1.0},
+    "angular_rate": {"rad/s": 1.0, "rad s-1": 1.0, "rad s^-1": 1.0},
     "speed": {"m/s": 1.0, "m s-1": 1.0, "km/h": 1.0 / 3.6},
     "position": {"m": 1.0, "km": 1000.0},
 }
@@ -45,16 +46,17 @@ TIME_SINCE_UNITS = {"days": 86400.0, "day": 86400.0, "hours": 3600.0, "hour": 36
                     "nanoseconds": 1e-9, "nanosecond": 1e-9, "ns": 1e-9}
 
 #: The roles of a recording's columns, each with its ``<role>_units=`` keyword (the units of :data:`UNITS` but
-#: the angular acceleration's, which only a channel's column is in).
+#: the angular acceleration's and the angular rate's, which only a channel's column is in).
 COLUMN_ROLES = ("time", "acceleration", "speed", "position")
 #: The channel (:data:`railmc.model.vehicle.CHANNELS`) of a recording's acceleration column: the leading bogie's bounce.
 BOUNCE_CHANNEL = "bogie_acceleration"
 #: The units of each channel's SI unit (:data:`railmc.model.vehicle.CHANNELS`) as :data:`UNITS` names them.
-_CHANNEL_ROLES = {"m s-2": "acceleration", "rad s-2": "angular_acceleration"}
+_CHANNEL_ROLES = {"m s-2": "acceleration", "rad s-2": "angular_acceleration", "rad/s": "angular_rate"}
 
 
 def channel_role(channel: str) -> str:
-    """The quantity of :data:`UNITS` a channel is in: ``"acceleration"`` (m s-2) or ``"angular_acceleration"``."""
+    """The quantity of :data:`UNITS` a channel is in: ``"acceleration"`` (m s-2), ``"angular_acceleration"``
+    (rad s-2, a pitch acceleration) or ``"angular_rate"`` (rad/s, a gyro's pitch rate)."""
     from ..model.vehicle import CHANNELS  # here: railmc.model loads scipy, which reading does not need
     return _CHANNEL_ROLES[CHANNELS[channel][1]]
 
@@ -475,9 +477,10 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
 
     The acceleration column is the leading bogie's bounce (``bogie_acceleration``); every
     column named as a channel of :data:`railmc.model.vehicle.CHANNELS` (e.g.
-    ``axle_box_acceleration_1`` .. ``_4``, ``bogie_pitch_acceleration``) is that channel,
-    read, checked and resampled as the bounce is; a column named as no channel is ignored
-    (the result's ``recording_ignored_columns`` lists them).
+    ``axle_box_acceleration_1`` .. ``_4``, ``bogie_pitch_acceleration``, a gyro's
+    ``bogie_pitch_rate``) is that channel, read, checked and resampled as the bounce is (a
+    rate is not held to ``max_acceleration``); a column named as no channel is ignored (the
+    result's ``recording_ignored_columns`` lists them).
 
     The file is checked row by row, converted to SI, its position taken from the position
     column or integrated from the speed (trapezoidal, from 0; a held speed, an odometer's
@@ -507,7 +510,8 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
     units : dict, optional
         Units by column name (a channel's above all, e.g. ``{"axle_box_acceleration_1": "g"}``):
         ``m s-2`` (and its spellings) or ``g`` for an acceleration, ``rad s-2`` (``rad/s^2``,
-        ``rad/s2``, ``rad s^-2``) for a pitch acceleration; they override the file's. A
+        ``rad/s2``, ``rad s^-2``) for a pitch acceleration, ``rad/s`` (``rad s-1``,
+        ``rad s^-1``) for a pitch rate; they override the file's. A
         column the recording does not read is refused, and so is one given another unit by
         its ``*_units=`` keyword.
     spacing : float, optional
@@ -543,8 +547,8 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
     -------
     xarray.Dataset, or a list of them with ``split_at_gaps``
         Over dim ``scan`` (coords ``scan``, ``x``, m, uniform, and ``time``, s, at each
-        scan): ``bogie_acceleration`` (m s-2), every other channel the file holds (m s-2 or
-        rad s-2) and ``speed`` (m/s); over dim ``sample`` the logger's own samples in SI
+        scan): ``bogie_acceleration`` (m s-2), every other channel the file holds (m s-2,
+        rad s-2 or rad/s) and ``speed`` (m/s); over dim ``sample`` the logger's own samples in SI
         units, ``sample_time`` (s), ``sample_acceleration`` (the bounce, m s-2), each other
         channel's ``sample_<channel>`` (:func:`railmc.model.vehicle.sample_variable`) and
         ``sample_position`` (m, the frame of ``x``), which the inference reads in time

@@ -112,7 +112,8 @@ def write_recording(simulation: xr.Dataset, path, *, motion: str = "speed", chan
         :data:`railmc.model.vehicle.CHANNELS` the dataset has. Default: ``channel`` alone.
     units : dict, optional
         The units of the channels written by name (:data:`UNITS`: ``m s-2`` or ``g`` for an
-        acceleration, ``rad s-2`` for a pitch acceleration); default their SI units.
+        acceleration, ``rad s-2`` for a pitch acceleration, ``rad/s`` for a pitch rate);
+        default their SI units.
     overwrite : bool
         Replace an existing file.
     format : {"csv", "netcdf", "parquet"}, optional
