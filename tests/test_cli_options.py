@@ -181,7 +181,9 @@ def work(monkeypatch, files):
         return {"segments": path}
 
     def read_recording(*args, split_at_gaps=False, **kwargs):
-        recording = xr.Dataset(coords={"scan": np.arange(5), "x": ("scan", np.linspace(0.0, 600.0, 5))},
+        recording = xr.Dataset({"bogie_acceleration": ("scan", np.zeros(5)),
+                                "body_acceleration": ("scan", np.zeros(5))},
+                               coords={"scan": np.arange(5), "x": ("scan", np.linspace(0.0, 600.0, 5))},
                                attrs={"scan_spacing": 0.3})
         if not split_at_gaps:
             return recording
@@ -260,9 +262,16 @@ def test_a_recording_takes_the_regularisation_and_refuses_a_simulation_s_options
     assert main(["infer", rec, "--out", line, "--regularisation", "1e-3"]) == 0
     settings = railmc.studies.line.LineSettings(regularisation=1e-3)
     assert [c for c in work if c[0] == "infer_line"][0][2]["settings"] == repr(settings)
+    # the channels each segment stacks, of those the recording holds
+    assert main(["infer", rec, "--out", line, "--channels", "bogie_acceleration", "--overwrite"]) == 0
+    settings = railmc.studies.line.LineSettings(channels=("bogie_acceleration",))
+    assert [c for c in work if c[0] == "infer_line"][-1][2]["settings"] == repr(settings)
     for argv, pattern in ((["--noise", "0.03"], "--noise.*simulation"), (["--method", "ce"], "least squares"),
                           (["--ends", "known"], "--ends.*open"), (["--regularisation", "discrepancy"], "noise level"),
-                          (["--channels", "bogie_acceleration"], "stack every channel it holds")):
+                          (["--channels", "bogie_pitch_rate"], r"--channels: channels names \['bogie_pitch_rate'\], "
+                                                               r"which the recording does not hold; it holds "
+                                                               r"\['bogie_acceleration', 'body_acceleration'\]"),
+                          (["--channels", "nope"], r"--channels nope: unknown channel")):
         capsys.readouterr()
         assert main(["infer", rec, "--out", line, *argv]) == EXIT_USAGE
         lines = capsys.readouterr().err.strip().splitlines()

@@ -23,7 +23,7 @@ from .common import (
     refuse_given,
     stored_line,
 )
-from .methods import method_options
+from .methods import flag_options, method_options
 from .plausibility import add_plausibility_args, check_recording
 
 #: read_recording's keywords given by options of the same name (the columns' are ``--<role>-column``).
@@ -119,9 +119,34 @@ def add_survey_parser(sub) -> None:
     add_limits_args(p)
     p.add_argument("--seed", type=int, default=0, help="root seed of the posterior samples (default 0)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing store and survey files")
+    p.add_argument("--channels", default=None, metavar="CHANNEL,...",
+                   help="the recording's channels each segment stacks, comma-separated (default every channel it "
+                        "holds: the bounce and each column named as a railmc channel)")
     add_recording_args(p)
     add_plausibility_args(p)
     p.set_defaults(func=cmd_survey)
+
+
+def survey_channels(args) -> dict:
+    """``--channels`` of ``railmc survey`` as LineSettings' ``channels`` (checked as ``railmc infer`` checks it)."""
+    if args.channels is None:
+        return {}
+    option = next(o for o in flag_options() if o.name == "channels")
+    try:
+        return {"channels": option.parse(args.channels)}
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"--channels {args.channels}: {exc}") from None
+
+
+def check_channels_held(recording, settings) -> None:
+    """Refuse channels the recording (or any of its pieces) does not hold, before a cluster starts."""
+    from ..studies.line import segment_channels
+
+    for piece in recording if isinstance(recording, list) else [recording]:
+        try:
+            segment_channels(piece, settings)
+        except ValueError as exc:
+            raise UsageError(f"--channels: {exc}") from None
 
 
 def add_limits_args(p, prefix: str = "") -> None:
@@ -218,7 +243,7 @@ def check_store(flag: str, store: Path, args) -> None:
 
 
 def line_settings(args, method_options: dict | None = None):
-    """The line's settings from the flags; ``method_options`` are least squares' (``regularisation``)."""
+    """The line's settings from the flags; ``method_options`` are least squares' (``regularisation``, ``channels``)."""
     from ..errors import DataFileError
     from ..io import read_params
     from ..params import TrackParams, VehicleParams
@@ -378,13 +403,14 @@ def infer_recording(args) -> int:
     options = method_options(args, args.method, recording=True)
     if args.out is None or Path(args.out).suffix != ".zarr":
         raise UsageError("a recording is inferred into a line store: give --out LINE.zarr")
-    regularisation = {"regularisation": options["regularisation"]} if "regularisation" in options else {}
+    taken = {name: options[name] for name in ("regularisation", "channels") if name in options}
     # everything that can be refused before the recording is read and any cluster starts
     check_inputs(args, args.simulation)
     check_store("--out", Path(args.out), args)
     cluster_options(args)
-    settings = line_settings(args, regularisation)
+    settings = line_settings(args, taken)
     recording = read_recording_file(args, args.simulation)
+    check_channels_held(recording, settings)
     if args.split_at_gaps:
         pieces = inferable_pieces(recording, settings, args.simulation)
         plausibility = check_pieces(args, pieces, settings)
@@ -576,8 +602,9 @@ def cmd_survey(args) -> int:
     else:
         check_survey_files(out, args.overwrite)
     cluster_options(args)
-    settings = line_settings(args)
+    settings = line_settings(args, survey_channels(args))
     recording = read_recording_file(args, args.recording)
+    check_channels_held(recording, settings)
     # and a top speed no band covers, before the line is inferred
     check_top_speed(max(recording, key=top_speed) if args.split_at_gaps else recording, limits, args)
     if args.split_at_gaps:

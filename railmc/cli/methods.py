@@ -7,16 +7,15 @@ command line accepts and refuses what :func:`railmc.infer` and study files do.
 """
 from __future__ import annotations
 
-#: What a recording's inference allows of an option (it is least squares from every channel the recording
-#: holds, with open ends): the one value (None: none), and why. Other options a recording takes are in
+#: What a recording's inference allows of an option (it is least squares, with open ends): the one value (None:
+#: none), and why. Other options a recording takes are in
 #: RECORDING_TAKES; any other given option is refused.
 RECORDING_VALUES = {
-    "channels": (None, "a recording's segments stack every channel it holds (its columns named as channels: "
-                       "write the file with the channels to infer from)"),
     "ends": ("open", "a recording's ends are open: nothing is known beyond it"),
 }
-#: Options passed to every segment of a recording's inference (railmc.LineSettings takes them).
-RECORDING_TAKES = ("regularisation",)
+#: Options passed to every segment of a recording's inference (railmc.LineSettings takes them): ``channels``, of
+#: those the recording holds, which each segment stacks (default every one).
+RECORDING_TAKES = ("regularisation", "channels")
 
 
 def flag_options():

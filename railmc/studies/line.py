@@ -37,7 +37,8 @@ a serial inference of the same segments (:func:`infer_segment`).
 
 Store layout (version :data:`LINE_STORE_VERSION`): dims ``scan`` (the recording's: coords
 ``x``, ``time``; ``bogie_acceleration``, each other channel the recording holds, ``speed``;
-the ``channels`` attr names them when there are several: each segment stacks them all),
+the ``channels`` attr names those each segment stacks when they are more than the bounce:
+``LineSettings.channels``, by default every channel the recording holds),
 ``segment`` and ``offset`` (a scan within
 a segment): ``segment_first_scan``, ``segment_last_scan``, ``keep_first_scan``,
 ``keep_last_scan``, ``status``, ``error``, ``segment_profile`` and ``segment_profile_std``
@@ -75,12 +76,14 @@ from ..recording.plausibility import PLAUSIBILITY_MODES, check_plausibility, pla
 from ..seeding import LINE_SEGMENT_KEY, child_seed
 from . import store as _store
 from .cluster import CONNECT_TIMEOUT, check_workers, client_for, local_workers, map_parts, scatter
+from .methods import check_channels
 from .progress import Progress, RunEstimate, wants_estimate
 from .schema import LINE, SEGMENT_STATUS, RecordWriter
 
 __all__ = ["LINE_STORE_VERSION", "SEGMENT_LENGTH", "BLEND_SHARE", "SEGMENT_STATUS", "LineSettings", "SegmentPlan",
            "plan_segments", "segment_recording", "infer_segment", "infer_line", "TRIAL_LENGTH", "TIME_EXPONENT",
-           "estimate_line_time", "infer_pieces", "piece_path",
+           "estimate_line_time", "infer_pieces", "piece_path", "segment_channels",
+           "line_fingerprint",
            "open_line", "line_profile", "line_channels", "LineRun", "check_line_plausibility", "check_line_target",
            "check_line_memory"]
 
@@ -130,6 +133,9 @@ class LineSettings:
     #: whether the stitched line aligns the segments' axle comb through their overlaps (see line_profile); the
     #: segments' inference does not depend on it
     align_comb: bool = True
+    #: the recording's channels each segment stacks (names of railmc.model.vehicle.CHANNELS, stacked in that
+    #: table's order whatever the order given); None: every channel the recording holds (segment_channels)
+    channels: tuple[str, ...] | None = None
 
     def __post_init__(self):
         for name in ("segment_length", "settling"):
@@ -156,6 +162,10 @@ class LineSettings:
         if not isinstance(self.align_comb, (bool, np.bool_)):
             raise ValueError(f"align_comb must be True or False, got {self.align_comb!r}")
         object.__setattr__(self, "align_comb", bool(self.align_comb))
+        if self.channels is not None:
+            if isinstance(self.channels, str):
+                raise ValueError(f"channels must be a list of channel names, got {self.channels!r}")
+            object.__setattr__(self, "channels", tuple(check_channels(list(self.channels))))
         resolve_params(self.vehicle, self.track, self.contact, self.sim)
         if not isinstance(self.ls, LSParams):
             raise TypeError(f"ls must be an LSParams, got {type(self.ls).__name__}")
@@ -241,6 +251,21 @@ def segment_recording(recording: xr.Dataset, plan: SegmentPlan, k: int) -> xr.Da
     return part
 
 
+def segment_channels(recording: xr.Dataset, settings: LineSettings) -> list[str]:
+    """The channels each segment of ``recording`` stacks: ``settings.channels`` in the order of
+    :data:`railmc.model.vehicle.CHANNELS`, or every channel the recording holds when None.
+
+    A channel the recording does not hold is refused (ValueError) naming it and those it holds.
+    """
+    held = recording_channels(recording)
+    if settings.channels is None:
+        return held
+    missing = [c for c in settings.channels if c not in held]
+    if missing:
+        raise ValueError(f"channels names {missing}, which the recording does not hold; it holds {held}")
+    return [c for c in held if c in settings.channels]
+
+
 def infer_segment(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, k: int) -> dict:
     """Infer segment ``k`` (a serial run, the same a worker makes); returns its record for the store."""
     t0 = time.perf_counter()
@@ -254,13 +279,14 @@ def infer_segment(recording: xr.Dataset, settings: LineSettings, plan: SegmentPl
 
 
 def _infer_part(part: xr.Dataset, settings: LineSettings, k: int) -> xr.Dataset:
-    """Least squares on one segment's recording ``part``, as every segment of a line is inferred: every channel the
-    recording holds stacked (``infer``'s default for a recording)."""
+    """Least squares on one segment's recording ``part``, as every segment of a line is inferred: the channels of
+    :func:`segment_channels` stacked (by default every channel the recording holds, ``infer``'s default for a
+    recording)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=RuntimeWarning)
         return infer(part, method="least_squares", vehicle=settings.vehicle, track=settings.track,
                      contact=settings.contact, sim=settings.sim, ls=settings.ls, settling=settings.settling,
-                     start=settings.start,
+                     start=settings.start, channels=segment_channels(part, settings),
                      regularisation=settings.regularisation, seed=child_seed(settings.seed, LINE_SEGMENT_KEY + int(k)))
 
 
@@ -362,12 +388,22 @@ def _infer_segment_guarded(recording, settings, plan, k) -> dict:
         return {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
 
 
-def _fingerprint(recording: xr.Dataset, settings: LineSettings) -> str:
+def line_fingerprint(recording: xr.Dataset, settings: LineSettings) -> str:
+    """The fingerprint a line store of ``recording`` inferred with ``settings`` carries (its ``fingerprint`` attr),
+    which a resumed run must match.
+
+    It takes the recording's positions, times and channels and the settings the segments depend on: not those of
+    the stitching alone (``align_comb``), and the channels stacked only when they are fewer than the recording
+    holds (every one, the default, leaves the fingerprint as it was before the setting).
+    """
     h = hashlib.sha256()
     # the other channels only where the recording has them: a store of the bounce alone keeps its fingerprint
     for name in ("x", "time", *recording_channels(recording)):
         h.update(np.ascontiguousarray(recording[name].values, dtype=np.float64).tobytes())
     inference = {k: v for k, v in settings.to_attrs().items() if k not in _STITCHING_SETTINGS}
+    stacked = segment_channels(recording, settings)
+    if stacked != recording_channels(recording):  # fewer than every channel held changes the segments' results
+        inference["channels"] = stacked
     h.update(json.dumps(inference, sort_keys=True).encode())
     return h.hexdigest()[:16]
 
@@ -401,11 +437,11 @@ def _template(recording: xr.Dataset, settings: LineSettings, plan: SegmentPlan, 
     ds.attrs.update(settings.to_attrs())
     ds.attrs.update({f"recording_{k}" if not k.startswith("recording") else k: v for k, v in recording.attrs.items()
                      if isinstance(v, (str, int, float))})
-    ds.attrs.update({LINE.version_attr: LINE.version}, fingerprint=_fingerprint(recording, settings),
+    ds.attrs.update({LINE.version_attr: LINE.version}, fingerprint=line_fingerprint(recording, settings),
                     provenance=json.dumps(provenance()))
     if defects is not None:
         ds.attrs["defects"] = json.dumps(list(defects))
-    channels = recording_channels(recording)
+    channels = segment_channels(recording, settings)
     if channels != ["bogie_acceleration"]:  # each segment stacks them (the survey's observability reads them)
         ds.attrs["channels"] = ",".join(channels)
     return ds
@@ -637,6 +673,7 @@ def infer_line(recording: xr.Dataset, out, *, settings: LineSettings | None = No
     """
     _check_recording(recording)
     settings = settings or LineSettings()
+    segment_channels(recording, settings)  # a channel the recording lacks, refused before anything runs
     path = Path(out)
     check_workers(workers)
     check_line_target(path, resume, overwrite)
@@ -777,6 +814,7 @@ def infer_pieces(pieces, out, *, settings: LineSettings | None = None, client=No
     indices = []
     for recording in pieces:
         _check_recording(recording)
+        segment_channels(recording, settings)
         if "piece" not in recording.attrs:
             raise ValueError("pieces must be those of railmc.read_recording(..., split_at_gaps=True): a piece has no "
                              "'piece' attr")

@@ -3,7 +3,8 @@
 A line study file (``kind = "line"``, see ``studies/line.toml``) describes a line: an FRA
 profile with isolated defects added, a speed that varies along it, the sensor's noise,
 and how the survey cuts it into segments. :func:`run_line_study` simulates the car over
-it, writes the leading bogie's signal as a recording file (what a logger gives), reads
+it, writes the leading bogie's signal as a recording file (what a logger gives; with
+``[survey] channels``, those channels too, each segment stacking them), reads
 it back with :func:`railmc.read_recording` and infers the line on Dask
 (:func:`railmc.studies.line.infer_line`), keeping the truth in the line store so that
 ``railmc report`` scores the survey against it (hits and false alarms per limit class,
@@ -83,6 +84,15 @@ class SurveySpec(_Strict):
     overlap: float | None = Field(None, ge=0, description="overlap of segments (m), default 2 x settling")
     start: Literal["open", "rest"] = Field("open", description="what each segment's inference takes at its start: "
                                            "the track behind it unknown (open) or at rest on level track (rest)")
+    channels: list[str] | None = Field(None, description="the channels the logger records and each segment stacks "
+                                       "(railmc.model.vehicle.CHANNELS; default the leading bogie's bounce alone)")
+
+    @field_validator("channels")
+    @classmethod
+    def _channels(cls, v):
+        from .methods import check_channels
+
+        return check_channels(v)
 
 
 class LineStudy(_Strict):
@@ -188,15 +198,16 @@ def run_line_study(study: LineStudy, *, scheduler=None, workers=None, resume: bo
     sim = simulate(profile, sim=SimulationParams(speed=speed))
     measured = add_noise(sim, noise=spec.noise, seed=study.seed) if spec.noise > 0 else sim
     recording_path.parent.mkdir(parents=True, exist_ok=True)
-    if not resume:
-        write_recording(measured, recording_path, overwrite=overwrite)
+    s = study.survey
+    if not resume:  # the logger records the channels the survey stacks (the bounce in the acceleration column)
+        others = None if s.channels is None else [c for c in s.channels if c != "bogie_acceleration"]
+        write_recording(measured, recording_path, overwrite=overwrite, channels=others)
     recording = read_recording(recording_path)
     # the recording's x starts at its first sample, the simulation's first scan
     truth = np.interp(recording["x"].values + float(sim["x"].values[0]), sim["x"].values, sim["profile"].values)
     frame = [dict(d, start=d["start"] - float(sim["x"].values[0])) for d in defects]
-    s = study.survey
     settings = LineSettings(segment_length=s.segment_length, settling=s.settling, overlap=s.overlap, seed=study.seed,
-                            start=s.start)
+                            start=s.start, channels=None if s.channels is None else tuple(s.channels))
     out.parent.mkdir(parents=True, exist_ok=True)
     return infer_line(recording, out, settings=settings, scheduler=scheduler, workers=workers, resume=resume,
                       overwrite=overwrite, progress=progress, on_start=on_start, connect_timeout=connect_timeout,

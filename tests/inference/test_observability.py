@@ -189,3 +189,32 @@ def test_the_default_range_and_the_comb():
     assert default_range(SPEED * 0.002) == (0.5, 200.0)
     assert default_range(0.25) == (0.75, 200.0)  # 450 km/h at 2 ms: three scans, above the Nyquist wavelength
     np.testing.assert_allclose(comb_wavelengths(3.0, 0.9, 10.0), [1.0, 1.2, 1.5, 2.0, 3.0, 6.0])
+
+
+def test_a_gyro_s_gain_is_its_pitch_acceleration_s_divided_by_omega():
+    """A rate is the time integral of its acceleration: gain / omega, omega = 2 pi v / wavelength (rad/s).
+
+    The model's rate is the integrator's velocity, the trapezoid of its accelerations, whose
+    transfer function is ``dt / (2 tan(omega dt / 2))``: 1 / omega to 0.6 % at 2 m and longer at
+    150 km/h (measured 0.9943-1.0), 9 % under it at 0.5 m (three scans a wave). Then the gyro
+    fills the bounce's comb as the pitch acceleration does.
+    """
+    pairs = (("bogie_pitch_rate", "bogie_pitch_acceleration"),
+             ("trailing_bogie_pitch_rate", "trailing_bogie_pitch_acceleration"))
+    ds = railmc.observability([c for pair in pairs for c in pair], speed=SPEED)
+    lam = ds["wavelength"].values
+    omega = 2.0 * math.pi * SPEED / lam
+    dt = ds.attrs["dt"]
+    assert list(ds["channel_units"].values[::2]) == ["rad/s", "rad/s"]
+    for rate, acceleration in pairs:
+        ratio = ds["gain"].sel(channel=rate).values / (ds["gain"].sel(channel=acceleration).values / omega)
+        long = lam >= 2.0
+        assert np.all((ratio[long] > 0.993) & (ratio[long] < 1.0 + 1e-6)), (ratio[long].min(), ratio[long].max())
+        np.testing.assert_allclose(ratio, (omega * dt / 2) / np.tan(omega * dt / 2), rtol=1e-6)
+    alone = railmc.observability("bogie_acceleration", speed=SPEED)
+    gyro = railmc.observability(["bogie_acceleration", "bogie_pitch_rate"], speed=SPEED)
+    for wave in (6.0, 2.0):
+        assert float(alone["posterior_ratio"].sel(wavelength=wave)) > 0.99
+        assert float(gyro["posterior_ratio"].sel(wavelength=wave)) < 0.1  # measured 0.004 and 0.06
+    # D1 posterior std: 0.18 mm from the bounce alone, 0.039 mm with the gyro (FRA class 4, 3 % noise)
+    assert float(gyro["band_posterior_std"].sel(band="D1")) < 0.3 * float(alone["band_posterior_std"].sel(band="D1"))
