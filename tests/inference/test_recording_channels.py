@@ -95,3 +95,41 @@ def test_a_line_s_segments_keep_the_recording_s_channels(recorded):
         assert part[name].sizes == part["bogie_acceleration"].sizes
         assert part[f"sample_{name}"].sizes == part["sample_acceleration"].sizes
         np.testing.assert_array_equal(part[name].values, rec[name].values[plan.first[1]:plan.last[1] + 1])
+
+
+#: A gyro beside the bounce, on a recording cut from the middle of a simulated line (the car in motion on rough
+#: track at its first sample, as a real line gives it), 3 % noise on both channels.
+GYRO = ("bogie_acceleration", "bogie_pitch_rate")
+GYRO_CUT, GYRO_LENGTH = 60.0, 200.0  # m into 300 m of FRA class 4 (waves down to 0.3 m), and the recording's length
+
+
+@pytest.fixture(scope="module")
+def gyro_recorded(tmp_path_factory):
+    sim = railmc.simulate(railmc.fra_profile(300.0, track_class=4, seed=7, band=BAND))
+    noisy = railmc.add_noise(sim, 0.03, seed=107)
+    x = sim["x"].values
+    a, b = np.searchsorted(x, [GYRO_CUT, GYRO_CUT + GYRO_LENGTH])
+    path = railmc.write_recording(noisy.isel(scan=slice(int(a), int(b))), tmp_path_factory.mktemp("gyro") / "r.csv",
+                                  channels=["bogie_pitch_rate"])
+    rec = railmc.read_recording(path)
+    actual = np.interp(rec["x"].values + x[a], x, sim["profile"].values)
+    return rec, actual
+
+
+def test_a_gyro_s_pitch_rate_sees_the_axle_comb_the_bounce_misses(gyro_recorded):
+    """Bounce and pitch rate from an unknown start read the D1 band within the issue's 0.1 mm.
+
+    Measured on 400 m recordings cut so (profile seeds 1-8): the bounce alone 0.15-0.61 mm, the bounce and the
+    gyro 0.032-0.053 mm; here (200 m, seed 7) 0.048 mm, against 0.53 mm from the bounce alone, which leaves the
+    comb's 6 and 2 m waves to the prior; the pitch, ``r(x) - r(x - Lb)``, sees them.
+    """
+    rec, actual = gyro_recorded
+    assert rec.attrs["recording_channels"] == " ".join(GYRO)
+    result = railmc.infer(rec)
+    assert list(result["channel"].values) == list(GYRO)
+    inferred = result["inferred_profile"].values
+    ok = np.isfinite(inferred)
+    x = rec["x"].values
+    error = 1e3 * (inferred - actual)[ok]
+    d1 = float(np.std(band_pass(error, x[1] - x[0], (3.0, 25.0))))
+    assert d1 <= STACKED_D1_BOUND, d1

@@ -173,3 +173,31 @@ def test_the_posterior_draws_spread_as_the_factored_model_at_a_varying_speed(lon
     ratio = np.median(sampled.std / factored.std)
     print(f"\nsampled / factored std, median {ratio:.3f}")
     assert 0.9 < ratio < 1.1, ratio
+
+
+def test_a_gyro_s_rate_takes_the_per_wheel_model_at_a_varying_speed(varying):
+    """The bounce and the leading bogie's pitch rate (an integral in time of every run): the per-wheel model's
+    kernels, the preconditioner's and the posterior samples', hold the rate as the exact run does (measured 0.75 %
+    and 0.74 % off), and conjugate gradients converge on it."""
+    from railmc.inference.response import RecordResponse
+
+    bounce, _ = varying
+    channels = ("bogie_acceleration", "bogie_pitch_rate")
+    response = RecordResponse(bounce.model, bounce.known, bounce.first, bounce.last, bounce.data_last, channels,
+                              bounce.row_weight)
+    model, _ = per_wheel_model(response)
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal(response.n_unknowns)
+    exact = response.matvec(x)
+    np.testing.assert_array_equal(exact[0], bounce.matvec(x)[0])  # the bounce's row as the bounce alone gives it
+    error = np.linalg.norm(model.forward(x) - exact, axis=1) / np.linalg.norm(exact, axis=1)
+    assert np.all(error < 0.02), error
+    y = rng.standard_normal((2, response.n_steps))
+    assert float(np.sum(exact * y)) == pytest.approx(float(x @ response.rmatvec(y)), rel=1e-10)
+    # data from the exact response, 3 % noise: preconditioned by the per-wheel model, conjugate gradients converge
+    # in as few iterations as for the bounce alone (the dense oracle of the solve itself is the exact G^T G, which
+    # the adjoint's transpose above and test_response's dense columns give)
+    clean = response.offset() + response.matvec(1e-3 * np.sin(np.arange(response.n_unknowns) / 15.0))
+    data = response.weigh(clean + 0.03 * clean.std(axis=1, keepdims=True) * rng.standard_normal(clean.shape))
+    result = least_squares(response, data, anchored=False, regularisation=1e5)
+    assert result.converged and result.iterations <= 10, result.iterations
