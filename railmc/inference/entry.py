@@ -263,7 +263,8 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
     channels : list of str, optional
         Least squares: the measured channels stacked in the solve (default the leading
         bogie's bounce, the paper's sensor; for a recording every channel it holds, e.g. the
-        bounce and the axle boxes; see :data:`railmc.model.vehicle.CHANNELS`). Each
+        bounce and the axle boxes or a gyro's ``bogie_pitch_rate``, rad/s; see
+        :data:`railmc.model.vehicle.CHANNELS`). Each
         channel's noise is estimated on its own (``noise_std`` over ``channel``).
     regularisation : {"ml", "gcv", "discrepancy"} or float
         Least squares: how the prior's weight is chosen from the data, or the weight.

@@ -24,7 +24,7 @@ def _channel_seed(seed, index: int):
 
 @renamed_keywords(level="noise")
 def add_noise(simulation: xr.Dataset, noise: float = 0.03, seed=0, channels=None) -> xr.Dataset:
-    """Add Gaussian sensor noise to a simulation's recorded accelerations, each channel its own.
+    """Add Gaussian sensor noise to a simulation's recorded channels (accelerations and pitch rates), each its own.
 
     ``a_meas = a + noise * std(a) * N(0, 1)``, std over the whole record, channel by channel.
 

@@ -22,7 +22,8 @@ The axle comb: every vertical force on a bogie or on the body carries ``r(x) + r
 so waves of wavelength ``2 Lb / (2 k + 1)`` (6, 2, 1.2 m for Lb = 3 m) reach the bounce
 channels only through the track's flexibility (a notch of about 1e-4 of the gain beside
 it), while the bogie's pitch (``r(x) - r(x - Lb)``) sees them at full gain and has its own
-notches at ``Lb / k``.
+notches at ``Lb / k``; so does its rate (a gyro's), whose gain is the pitch acceleration's
+over the angular frequency ``2 pi v / wavelength``.
 """
 from __future__ import annotations
 
@@ -183,7 +184,11 @@ def observability(channels=("bogie_acceleration",), vehicle=None, track=None, *,
     channels : str or sequence of str
         Channels of :data:`railmc.model.vehicle.CHANNELS` (e.g. ``bogie_acceleration``,
         ``bogie_pitch_acceleration``, ``trailing_bogie_acceleration``,
-        ``body_acceleration``), stacked as least squares stacks them.
+        ``body_acceleration``, a gyro's ``bogie_pitch_rate``), stacked as least squares
+        stacks them. A rate's kernel is its pitch acceleration's integrated as the model's
+        runs integrate it (:func:`railmc.model.vehicle.rate_from_rest`), so its gain is the
+        pitch acceleration's over ``omega = 2 pi v / wavelength`` to the trapezoid's
+        ``(omega dt / 2) / tan(omega dt / 2)`` (0.6 % at 2 m and 150 km/h).
     vehicle, track, contact, sim : parameter sets, optional
         The believed model (railmc's defaults when None); ``sim`` gives the scan interval
         ``dt`` (the noise's sample rate) and the integrator.

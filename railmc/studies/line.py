@@ -113,8 +113,9 @@ _STITCHING_SETTINGS = ("align_comb",)
 
 @dataclass(frozen=True)
 class LineSettings:
-    """How a line is cut and inferred: segment length, overlap and settling (m), the model, the seed and the
-    regularisation of least squares."""
+    """How a line is cut and inferred: segment length, overlap and settling (m), the model, the seed, the
+    regularisation of least squares and the recording's channels each segment stacks (``channels``, default every
+    one it holds)."""
 
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     track: TrackParams = field(default_factory=TrackParams)
