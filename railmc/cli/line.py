@@ -23,7 +23,8 @@ from .common import (
     refuse_given,
     stored_line,
 )
-from .methods import method_options
+from .history import SurveyHistory, add_survey_history_args
+from .methods import flag_options, method_options
 from .plausibility import add_plausibility_args, check_recording
 
 #: read_recording's keywords given by options of the same name (the columns' are ``--<role>-column``).
@@ -75,7 +76,8 @@ def add_recording_args(p) -> None:
 
     p.add_argument("--units", type=units_type, default=None, metavar="'COLUMN=UNIT; ...'",
                    help="recording: the units of channel columns (a column named as a railmc channel, e.g. "
-                        "axle_box_acceleration_1: 'm s-2' or 'g'; a pitch acceleration: 'rad s-2'), over the file's")
+                        "axle_box_acceleration_1: 'm s-2' or 'g'; a pitch acceleration: 'rad s-2'; a pitch rate: "
+                        "'rad/s'), over the file's")
     p.add_argument("--spacing", type=positive, default=None, metavar="METRES",
                    help="recording: scan spacing (m; default mean speed x the median time step)")
     p.add_argument("--max-gap", type=positive, default=None, metavar="SECONDS",
@@ -127,9 +129,35 @@ def add_survey_parser(sub) -> None:
     p.add_argument("--risk", type=number, default=None, metavar="P",
                    help="with --samples: flag (at_risk) every segment whose probability of a class reaches P")
     p.add_argument("--overwrite", action="store_true", help="replace an existing store and survey files")
+    p.add_argument("--channels", default=None, metavar="CHANNEL,...",
+                   help="the recording's channels each segment stacks, comma-separated (default every channel it "
+                        "holds: the bounce and each column named as a railmc channel)")
     add_recording_args(p)
     add_plausibility_args(p)
+    add_survey_history_args(p)
     p.set_defaults(func=cmd_survey)
+
+
+def survey_channels(args) -> dict:
+    """``--channels`` of ``railmc survey`` as LineSettings' ``channels`` (checked as ``railmc infer`` checks it)."""
+    if args.channels is None:
+        return {}
+    option = next(o for o in flag_options() if o.name == "channels")
+    try:
+        return {"channels": option.parse(args.channels)}
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"--channels {args.channels}: {exc}") from None
+
+
+def check_channels_held(recording, settings) -> None:
+    """Refuse channels the recording (or any of its pieces) does not hold, before a cluster starts."""
+    from ..studies.line import segment_channels
+
+    for piece in recording if isinstance(recording, list) else [recording]:
+        try:
+            segment_channels(piece, settings)
+        except ValueError as exc:
+            raise UsageError(f"--channels: {exc}") from None
 
 
 def add_limits_args(p, prefix: str = "") -> None:
@@ -226,7 +254,7 @@ def check_store(flag: str, store: Path, args) -> None:
 
 
 def line_settings(args, method_options: dict | None = None):
-    """The line's settings from the flags; ``method_options`` are least squares' (``regularisation``)."""
+    """The line's settings from the flags; ``method_options`` are least squares' (``regularisation``, ``channels``)."""
     from ..errors import DataFileError
     from ..io import read_params
     from ..params import TrackParams, VehicleParams
@@ -389,13 +417,14 @@ def infer_recording(args) -> int:
     options = method_options(args, args.method, recording=True)
     if args.out is None or Path(args.out).suffix != ".zarr":
         raise UsageError("a recording is inferred into a line store: give --out LINE.zarr")
-    regularisation = {"regularisation": options["regularisation"]} if "regularisation" in options else {}
+    taken = {name: options[name] for name in ("regularisation", "channels") if name in options}
     # everything that can be refused before the recording is read and any cluster starts
     check_inputs(args, args.simulation)
     check_store("--out", Path(args.out), args)
     cluster_options(args)
-    settings = line_settings(args, regularisation)
+    settings = line_settings(args, taken)
     recording = read_recording_file(args, args.simulation)
+    check_channels_held(recording, settings)
     if args.split_at_gaps:
         pieces = inferable_pieces(recording, settings, args.simulation)
         plausibility = check_pieces(args, pieces, settings)
@@ -599,15 +628,19 @@ def cmd_survey(args) -> int:
     check_store("--store" if args.store else "--out", store, args)
     limits = survey_limits(args)  # a bad limits file or line speed
     check_draw_flags(args)
+    history = SurveyHistory.from_args(args)  # --history: the database, the line's name, a pass already there
     if args.split_at_gaps:
         check_piece_surveys(out, args.overwrite)
     else:
         check_survey_files(out, args.overwrite)
     cluster_options(args)
-    settings = line_settings(args)
+    settings = line_settings(args, survey_channels(args))
     recording = read_recording_file(args, args.recording)
+    check_channels_held(recording, settings)
     # and a top speed no band covers, before the line is inferred
     check_top_speed(max(recording, key=top_speed) if args.split_at_gaps else recording, limits, args)
+    if history is not None:
+        history.describe(recording, settings, args)  # the pass's date
     if args.split_at_gaps:
         pieces = inferable_pieces(recording, settings, args.recording)
         plausibility = check_pieces(args, pieces, settings)
@@ -615,13 +648,15 @@ def cmd_survey(args) -> int:
         print(f"railmc survey: {args.recording} ({len(recording)} pieces, {len(pieces)} inferred)")
         describe_pieces(runs, pieces)
         complete = survey_pieces(args, runs, pieces, out)
-        return 0 if complete and all(run.ok for run in runs) else 1
+        code = 0 if complete and all(run.ok for run in runs) else 1
+        return history.append(out, code) if history is not None else code
     plausibility = check_recording(args, recording, settings)
     run = run_line(args, store, "segments", infer_line_job(recording, store, settings, plausibility))
     print(f"railmc survey: {args.recording} ({recording.sizes['scan']} scans)")
     describe_line(run, store)
-    print_survey(*write_line_survey(store, out, args))
-    return 0 if run.ok else 1
+    paths, segment_length = write_line_survey(store, out, args)
+    print_survey(paths, segment_length)
+    return history.append(out, 0 if run.ok else 1, paths["segments"]) if history is not None else 0 if run.ok else 1
 
 
 def report_line(args, t0: float) -> int:
