@@ -57,13 +57,15 @@ VALUES = {
     "history": "{tmp}/history.sqlite", "line_name": "Down Main", "date": "2024-05-01", "vehicle_name": "DMU 101",
     "line": "Down Main", "since_date": "2024-01-01", "until_date": "2024-12-31", "chainage_from": "100",
     "chainage_to": "900", "export": "{tmp}/export.csv",
+    "samples": "4", "property_uncertainty": "0.05", "risk": "0.2",
 }
 #: A survey's history that the options of the history change.
 SURVEY_HISTORY = ["--history", "{tmp}/history.sqlite", "--line-name", "Up Main", "--date", "2023-01-01"]
 #: Options that act only beside another: given to the command with and without the option.
 CONTEXT = {"evaluator": ["--method", "ce"], "band": ["--method", "double_integration"],
            "connect_timeout": ["--scheduler", ADDRESS], "max_tests": ["--until", "0.2"],
-           **{dest: SURVEY_HISTORY for dest in ("line_name", "date", "vehicle_name", "replace")}}
+           **{dest: SURVEY_HISTORY for dest in ("line_name", "date", "vehicle_name", "replace")},
+           "property_uncertainty": ["--samples", "4"], "risk": ["--samples", "4"]}
 #: An output's suffix by branch, for --out.
 OUT_SUFFIX = {"simulate": ".nc", "infer simulation": ".nc", "infer recording": ".zarr", "run study": ".zarr",
               "run line study": ".zarr", "sensitivity": ".zarr"}

@@ -24,7 +24,7 @@ from .common import (
     stored_line,
 )
 from .history import SurveyHistory, add_survey_history_args
-from .methods import flag_options, method_options
+from .methods import RECORDING_TAKES, flag_options, method_options
 from .plausibility import add_plausibility_args, check_recording
 
 #: read_recording's keywords given by options of the same name (the columns' are ``--<role>-column``).
@@ -417,7 +417,7 @@ def infer_recording(args) -> int:
     options = method_options(args, args.method, recording=True)
     if args.out is None or Path(args.out).suffix != ".zarr":
         raise UsageError("a recording is inferred into a line store: give --out LINE.zarr")
-    taken = {name: options[name] for name in ("regularisation", "channels") if name in options}
+    taken = {name: options[name] for name in RECORDING_TAKES if name in options}
     # everything that can be refused before the recording is read and any cluster starts
     check_inputs(args, args.simulation)
     check_store("--out", Path(args.out), args)
