@@ -112,7 +112,10 @@ def test_infer_refuses_settings_of_the_wrong_kind():
 def test_declarations_give_the_command_line_its_flags():
     flags = {o.flag: o for o in option_declarations() if o.help}
     assert {"--evaluator", "--channels", "--ends", "--regularisation", "--assumed-noise", "--solver",
-            "--band"} == set(flags)
+            "--band", "--samples", "--property-uncertainty"} == set(flags)
+    assert flags["--samples"].parse("16") == 16 and flags["--property-uncertainty"].parse("0.05") == 0.05
+    with pytest.raises(ValueError, match="samples"):
+        flags["--samples"].parse("-1")
     assert flags["--ends"].choices == ("open", "known") and flags["--ends"].default == "open"
     assert flags["--channels"].parse(" bogie_acceleration, body_acceleration ") == ["bogie_acceleration",
                                                                                   "body_acceleration"]
