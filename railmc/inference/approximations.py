@@ -253,7 +253,7 @@ class StationaryModel:
         self.dense_limit = int(dense_limit)
         self._dense = None
         # long enough that neither product wraps round: rows reach max(n, n_data) + L lags
-        self.size = 1 << int(math.ceil(math.log2(max(self.n, self.n_data) + g.shape[1] + 1)))
+        self.size = fft.next_fast_len(max(self.n, self.n_data) + g.shape[1] + 1, real=True)
         self.spectra = fft.rfft(g, self.size, axis=-1)  # (n_channels, size // 2 + 1)
         column = Q[:, Q.shape[1] // 2]  # an inside column of the banded prior: its symbol
         omega = 2.0 * math.pi * np.arange(self.size // 2 + 1) / self.size
@@ -501,7 +501,7 @@ class WheelModel(StationaryModel):
         self.reads = [r.tocsr() for r in reads]
         self.reads_t = [r.T.tocsr() for r in self.reads]
         self.n_inputs = self.reads[0].shape[0]
-        self.term_size = 1 << int(math.ceil(math.log2(max(self.n_inputs, n_data + 1) + self.terms.shape[-1] + 1)))
+        self.term_size = fft.next_fast_len(max(self.n_inputs, n_data + 1) + self.terms.shape[-1] + 1, real=True)
         self.term_spectra = fft.rfft(self.terms, self.term_size, axis=-1)  # (n_terms, n_ch, F)
         self.n, self.n_data = int(n_unknowns), int(n_data)
         self.row_weight = None if row_weight is None or np.all(np.asarray(row_weight) == 1.0) else (
