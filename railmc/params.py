@@ -21,6 +21,7 @@ __all__ = [
     "EvaluatorName", "SIMULATION_METHODS",
     "INTEGRATORS", "CONTACT_LAWS", "AUTO_TRACK_WINDOW", "VehicleParams", "TrackParams", "ContactParams",
     "SimulationParams", "CEParams", "LSParams", "DoubleIntegrationParams", "SpeedProfile", "SPEED_AXES",
+    "LoggerParams", "LOGGER_FILTERS", "LOGGER_PHASES", "DRIFT_TREATMENTS", "DRIFT_ORDER",
     "parameter_info", "parameter_range", "check_fraction", "MethodOption", "METHOD_PARAMS", "METHOD_OPTIONS",
     "FORMER_OPTION_NAMES",
     "method_options",
@@ -60,6 +61,14 @@ CONTACT_LAWS = ("linear", "hertz")
 #: whole track's on 200 m of FRA class-4 track at 150 km/h (Newmark, which does not damp what the
 #: window's ends reflect, needs more).
 AUTO_TRACK_WINDOW = {"wilson": 70.0, "newmark": 120.0}
+
+
+#: A logger's anti-alias filters (:class:`LoggerParams`), the default first.
+LOGGER_FILTERS = ("butterworth", "none")
+#: How a logger runs its anti-alias filter: in time as it samples (with a phase lag), or forward and backward.
+LOGGER_PHASES = ("causal", "zero-phase")
+#: How railmc's inference treats the sensors' bias and slow drift (:class:`LoggerParams`), the default first.
+DRIFT_TREATMENTS = ("high-pass", "none")
 
 
 #: What a :class:`SpeedProfile` gives the speed over: the time from the run's start, or the position.
@@ -487,6 +496,113 @@ class DoubleIntegrationParams(_Params):
     """
 
 
+@dataclass(frozen=True)
+class LoggerParams(_Params):
+    """The recording path: the logger's anti-alias filter and quantisation, and how bias and drift are treated.
+
+    A logger low-passes each channel before it samples it, usually causally (so with a
+    phase lag: a 4th-order Butterworth at 100 Hz delays the band by 4.2 ms, 15 cm at
+    130 km/h), then quantises it. railmc's forward model passes its predicted channels
+    through the same filter, a linear time-invariant operator in time
+    (:func:`railmc.model.logger.logger_filter`): the Butterworth of ``order`` at
+    ``cutoff_hz``, discretised at the model's step by the bilinear transform (prewarped at
+    the cut-off, ``scipy.signal.butter(order, cutoff_hz, fs=1 / dt)``), run from each run's
+    start at rest. Least squares takes its adjoint (the time-reversed filter). Quantisation
+    is noise to the inference (a step ``q`` adds ``q / sqrt(12)`` RMS), so only
+    :func:`railmc.log_channels` applies it.
+
+    A sensor's bias and slow drift integrate twice into long waves (0.02 m s-2 over 2 km
+    reads as 3.2 mm RMS). With ``drift = "high-pass"`` (the default) railmc high-passes
+    the data and its model alike, in time, at the recording's mean speed over
+    ``drift_wavelength`` (a causal Butterworth of order :data:`DRIFT_ORDER`, which takes a
+    constant and a ramp to zero): waves longer than that are then read from the prior alone.
+    Chosen over nuisance unknowns (a constant and a trend per segment) because the high-pass
+    is one more time-invariant operator on every channel, exact in every least-squares path
+    (the approximations' kernels included), and it takes out the pink noise's slow wander
+    too, which a trend does not. ``"none"``: the data as they are.
+
+    One logger for every channel of a recording; ``quantisation_step`` is in each channel's
+    SI unit (m s-2, rad/s). 16 bits over +-2 g: ``2 * 2 * 9.81 / 2**16 = 6.0e-4`` m s-2.
+    """
+
+    filter: str = _param("butterworth", "-", "anti-alias filter: 'butterworth' or 'none'", choices=LOGGER_FILTERS)
+    order: int = _param(4, "-", "order of the Butterworth low-pass", integer=True, low=1, high=12)
+    cutoff_hz: float = _param(100.0, "Hz", "cut-off (-3 dB) of the anti-alias low-pass", **_POS)
+    phase: str = _param("causal", "-", "'causal' (run in time as the logger samples: a phase lag) or "
+                        "'zero-phase' (forward and backward)", choices=LOGGER_PHASES)
+    sample_rate: float | None = _param(None, "Hz", "the logger's sample rate (checked against a recording's; "
+                                       "None: the recording's own)", optional=True, **_POS)
+    quantisation_step: float = _param(0.0, "SI", "quantisation step in the channel's SI unit (0: none)",
+                                      **_NONNEG)
+    drift: str = _param("high-pass", "-", "how bias and slow drift are treated: 'high-pass' (data and model "
+                        "high-passed below drift_wavelength) or 'none'", choices=DRIFT_TREATMENTS)
+    drift_wavelength: float = _param(150.0, "m", "waves longer than this are high-passed out of data and model "
+                                     "(at the mean speed; 150 m: the D3 band's longest)", **_POS)
+
+    def _check(self) -> None:
+        if self.sample_rate is not None and self.filter != "none" and self.cutoff_hz >= 0.5 * self.sample_rate:
+            raise ValueError(f"LoggerParams.cutoff_hz must be below half the sample_rate ({0.5 * self.sample_rate:g} "
+                             f"Hz), got {self.cutoff_hz!r}")
+
+    @property
+    def filters(self) -> bool:
+        """Whether the logger filters at all (an anti-alias filter or a drift high-pass)."""
+        return self.filter != "none" or self.drift != "none"
+
+    @classmethod
+    def from_toml(cls, path) -> LoggerParams:
+        """A logger from a TOML file of its fields (a ``[logger]`` table, or the fields at the top level)."""
+        import sys
+
+        if sys.version_info >= (3, 11):
+            import tomllib
+        else:  # pragma: no cover
+            import tomli as tomllib
+
+        with open(path, "rb") as fh:
+            data: Mapping[str, Any] = tomllib.load(fh)
+        if set(data) == {"logger"} and isinstance(data["logger"], Mapping):
+            data = data["logger"]
+        return cls.from_dict(data)
+
+    @classmethod
+    def from_text(cls, text: str) -> LoggerParams:
+        """A logger from ``"field=value; field=value"`` (a recording's ``# logger:`` line)."""
+        data: dict[str, Any] = {}
+        for pair in text.split(";"):
+            if not pair.strip():
+                continue
+            name, sep, value = pair.partition("=")
+            name, value = name.strip(), value.strip()
+            if not sep or not name or not value:
+                raise ValueError(f"logger settings must be 'field=value' pairs separated by ';', got {pair.strip()!r}")
+            if name in data:
+                raise ValueError(f"logger setting {name!r} given twice")
+            data[name] = _logger_value(value)
+        return cls.from_dict(data)
+
+    def to_text(self) -> str:
+        """The logger as ``"field=value; ..."`` (:meth:`from_text` reads it back)."""
+        return "; ".join(f"{k}={v}" for k, v in self.to_dict().items())
+
+
+#: Order of the high-pass that takes bias and drift out of data and model (:class:`LoggerParams`): two zeros at
+#: 0 Hz, so a constant and a ramp both decay to zero.
+DRIFT_ORDER = 2
+
+
+def _logger_value(text: str):
+    """A ``# logger:`` value: None, an integer, a number, or the word itself."""
+    if text in ("None", "null"):  # the word "none" is a filter's or drift's value
+        return None
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 # ---- the options of each inference method, declared once -------------------------------------------------------
 # railmc.infer()'s keywords, the [methods.<label>] tables of study files (railmc.studies.methods.MethodSpec) and
 # the command line's flags are all read from these declarations, and so accept and refuse the same values.
@@ -786,7 +902,7 @@ def check_method_options(method: str, given: Mapping[str, Any]) -> None:
 
 
 PARAMETER_CLASSES = (VehicleParams, TrackParams, ContactParams, SimulationParams, CEParams, LSParams,
-                     DoubleIntegrationParams)
+                     DoubleIntegrationParams, LoggerParams)
 
 
 def parameter_info(name: str, cls=None) -> tuple[str, str]:

@@ -352,6 +352,9 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
             raise ValueError(f"the recording covers {length:.4g} m: less than its settling ({settling:g} m) plus the "
                              f"{MIN_INFERRED_LENGTH:g} m an inference needs past it; give a shorter settling or a "
                              "longer recording")
+    if problem.logger is not None and method != "least_squares":
+        raise ValueError(f"a logger's channels (the measurement's 'logger' attribute) are inferred by method "
+                         f"'least_squares' only, got {method!r}: the others do not model its filter")
     t_start = time.perf_counter()
     if method == "ce":
         estimate, data, method_attrs = _solve_ce(problem, ce=options["ce"], evaluator=options["evaluator"],

@@ -5,6 +5,7 @@ recording's set-up, on the model's time steps, is :mod:`railmc.inference.recordi
 """
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 
@@ -13,10 +14,12 @@ import xarray as xr
 
 from ..model.coupled import VTIModel
 from ..model.layout import RunLayout
-from ..params import ENDS, SimulationParams, method_options, params_from_attrs, resolve_params
+from ..model.logger import drift_sos, level_samples, model_filter
+from ..params import ENDS, LoggerParams, SimulationParams, method_options, params_from_attrs, resolve_params
 from .response import RecordResponse
 
-__all__ = ["LS_CHANNEL", "InferenceProblem", "check_measurement", "simulation_problem"]
+__all__ = ["LS_CHANNEL", "InferenceProblem", "check_measurement", "simulation_problem", "LOGGER_ATTR",
+           "logger_from_attrs"]
 
 _REQUIRED = ("bogie_acceleration",)
 #: The channel of the paper's sensor, the default of least squares.
@@ -38,6 +41,17 @@ class InferenceProblem:
     recording: bool = False
     #: a recording's channels at the model's steps, by name (the bounce's is ``acceleration``); None for a simulation
     channel_data: dict | None = None
+    #: the recording path (:class:`railmc.LoggerParams`) the model passes its channels through (None: none)
+    logger: LoggerParams | None = None
+
+    def filters(self) -> dict:
+        """The recording path's operators on the model's steps, as :class:`RecordResponse` takes them: the logger's
+        ``time_filter`` (:func:`railmc.model.logger.model_filter`), the ``drift_filter`` and its ``drift_level``."""
+        if self.logger is None:
+            return {}
+        dt, speed = self.model.sim.dt, self.model.sim.reference_speed
+        return dict(time_filter=model_filter(self.logger, dt, speed), drift_filter=drift_sos(self.logger, dt, speed),
+                    drift_level=level_samples(self.logger, dt, speed))
 
     @classmethod
     def from_measurement(cls, measured: xr.Dataset, vehicle=None, track=None, contact=None,
@@ -70,11 +84,12 @@ class InferenceProblem:
                 raise ValueError("a recording's ends are open: nothing is known beyond it (ends='open')")
             self.data(channels, self.first, self.first)  # refuses a channel the recording lacks
             return RecordResponse(self.model, np.zeros(self.acceleration.size), self.first, self.last, self.last,
-                                  tuple(channels), self.row_weight)
+                                  tuple(channels), self.row_weight, **self.filters())
         n_scans = self.acceleration.size
         data_last = n_scans - 1
         last_unknown = data_last if ends == "open" else self.last
-        return RecordResponse(self.model, np.zeros(n_scans), self.first, last_unknown, data_last, tuple(channels))
+        return RecordResponse(self.model, np.zeros(n_scans), self.first, last_unknown, data_last, tuple(channels),
+                              **self.filters())
 
 
 
@@ -117,5 +132,23 @@ def simulation_problem(measured, vehicle, track, contact, sim) -> InferenceProbl
     layout = RunLayout.build(float(attrs["profile_length"]), vehicle, track, sim)
     layout = layout.with_grid(float(x[0] - attrs["profile_start"]), n_scans)
     model = VTIModel(layout, vehicle, track, contact, sim)
-    return InferenceProblem(model, measured["bogie_acceleration"].values.astype(float), first, last)
+    return InferenceProblem(model, measured["bogie_acceleration"].values.astype(float), first, last,
+                            logger=logger_from_attrs(measured.attrs))
+
+
+#: The attribute of a simulation (:func:`railmc.log_channels`) or a recording (:func:`railmc.read_recording`)
+#: holding the logger its channels passed through, as JSON (:meth:`railmc.LoggerParams.to_dict`).
+LOGGER_ATTR = "logger"
+
+
+def logger_from_attrs(attrs) -> LoggerParams | None:
+    """The logger a dataset's channels passed through (its :data:`LOGGER_ATTR` attribute), or None."""
+    text = attrs.get(LOGGER_ATTR)
+    if text is None:
+        return None
+    try:
+        data = json.loads(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"the dataset's {LOGGER_ATTR!r} attribute is not a logger's JSON: {text!r}") from None
+    return LoggerParams.from_dict(data)
 

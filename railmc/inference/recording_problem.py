@@ -35,7 +35,7 @@ from ..model.layout import RunLayout
 from ..model.vehicle import CHANNELS, sample_variable
 from ..numerics import RELATIVE_TOLERANCE, WHOLE_NUMBER_TOLERANCE, whole_steps
 from ..params import SimulationParams, resolve_params
-from .problem import InferenceProblem
+from .problem import InferenceProblem, logger_from_attrs
 
 __all__ = ["STARTS", "SETTLING_LENGTH", "REST_SETTLING_LENGTH", "OPEN_START_RUN", "START_SPEED_TIME",
            "MIN_INFERRED_LENGTH", "START_TAPER", "RECORDING_LEAD_IN", "is_recording", "check_recording",
@@ -195,4 +195,4 @@ def recording_problem(measured, vehicle, track, contact, sim, sleeper_phase: flo
         row_weight = np.where(along < START_TAPER, 0.5 * (1.0 - np.cos(np.pi * np.clip(along / START_TAPER, 0, 1))),
                               1.0)
     return InferenceProblem(model, data["bogie_acceleration"], first, last, row_weight, recording=True,
-                            channel_data=data)
+                            channel_data=data, logger=logger_from_attrs(measured.attrs))

@@ -32,6 +32,14 @@ rate's weights through the operator's transpose (a reverse cumulative sum). So `
 all hold the rate exactly as :func:`railmc.simulate` records it, and every least-squares
 path (dense, conjugate gradients, the banded search, the stationary and per-wheel models of
 the preconditioner and the posterior samples) takes it as it takes an acceleration.
+
+The recording path's filter ``F`` (``time_filter``, :mod:`railmc.model.logger`: a logger's
+anti-alias low-pass and the drift high-pass) is the same kind of operator on every channel,
+composed after the rate: each run's channels are integrated (the rates), then filtered,
+from the run's start at rest, and the adjoint run is given ``R^T F^T`` of its weights (the
+filter run backward in time, then the rate's transpose). It is causal and time-invariant,
+so the filtered kernels (phase table, stationary, per-wheel) are the kernels of the
+filtered response, and every least-squares path takes it as it takes the rate.
 """
 from __future__ import annotations
 
@@ -45,6 +53,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..model.coupled import VTIModel
+from ..model.logger import causal_filter, causal_filter_adjoint
 from ..model.vehicle import CHANNELS, RECORDED_DOFS, is_rate, rate_from_rest, rate_from_rest_adjoint
 
 __all__ = ["RecordResponse", "channel_columns", "second_difference_band", "fra_prior_band", "KERNEL_PHASES",
@@ -102,6 +111,18 @@ class RecordResponse:
         A weight of each datum, the same for every channel (default 1): a recording's first
         data, where the believed start is wrong by far more than the noise, are brought in
         gradually. :meth:`weigh` applies the same weights to the measurement.
+    time_filter : (n_sections, 6) array, optional
+        The recording path's filter ``F`` in second-order sections
+        (:func:`railmc.model.logger.model_filter`), applied to every channel after its rate,
+        causally from each run's start; None (the default): none.
+    drift_filter : (n_sections, 6) array, optional
+        The drift high-pass ``D`` (:func:`railmc.model.logger.drift_sos`), applied to the data
+        and the model alike (:meth:`weigh`, :meth:`offset`, :meth:`matvec`): the rows
+        without data set to 0, every channel's level (its mean over its first ``drift_level``
+        rows with data) taken out, then the high-pass from the first data row at rest. So
+        a constant bias leaves the data exactly, and data and model see the same operator
+        from the same start. The approximations' kernels take the high-pass alone (the
+        level and the start are a rank-one and a start correction they leave out).
     """
 
     model: VTIModel
@@ -111,6 +132,9 @@ class RecordResponse:
     data_last: int
     channels: tuple
     row_weight: np.ndarray | None = None
+    time_filter: np.ndarray | None = None
+    drift_filter: np.ndarray | None = None
+    drift_level: int = 1
 
     def __post_init__(self):
         if not (0 < self.first <= self.last <= self.data_last < self.model.layout.n_scans):
@@ -149,23 +173,52 @@ class RecordResponse:
         return self.n_steps if self.row_weight is None else int(np.count_nonzero(self.row_weight > 0.0))
 
     def weigh(self, data: np.ndarray) -> np.ndarray:
-        """The measurement's data (n_channels, n_data) weighted row by row as the response is."""
-        return self._weighted(np.asarray(data, dtype=float))
+        """The measurement's data (n_channels, n_data) through the drift high-pass and weighted row by row, as the
+        response is."""
+        return self._weighted(self._drift(np.asarray(data, dtype=float), axis=-1))
+
+    def _level_rows(self) -> np.ndarray:
+        """The data rows whose mean is each channel's level (:attr:`drift_filter`): the first ``drift_level`` with
+        data."""
+        return np.flatnonzero(self.observed)[:max(1, int(self.drift_level))]
+
+    def _drift(self, values: np.ndarray, axis: int) -> np.ndarray:
+        """``D`` of the data rows (``n_steps`` along ``axis``): masked, less their level, high-passed from rest."""
+        if self.drift_filter is None:
+            return values
+        v = np.moveaxis(np.asarray(values, dtype=float), axis, -1)
+        level = v[..., self._level_rows()].mean(axis=-1, keepdims=True)
+        v = (v - level) * self.observed
+        return np.moveaxis(causal_filter(self.drift_filter, v, axis=-1), -1, axis)
+
+    def _drift_adjoint(self, weights: np.ndarray, axis: int) -> np.ndarray:
+        """The transpose of :meth:`_drift`."""
+        if self.drift_filter is None:
+            return weights
+        u = np.moveaxis(causal_filter_adjoint(self.drift_filter, weights, axis=axis), axis, -1) * self.observed
+        rows = self._level_rows()
+        u[..., rows] -= u.sum(axis=-1, keepdims=True) / rows.size
+        return np.moveaxis(u, -1, axis)
+
+    def _kernel_drift(self, acc: np.ndarray) -> np.ndarray:
+        """A unit response's run (..., n_steps, n_channels) through the drift high-pass alone (the kernels)."""
+        return causal_filter(self.drift_filter, acc, axis=-2)
 
     def _weighted(self, out: np.ndarray) -> np.ndarray:
         return out if self.row_weight is None else out * self.row_weight
 
     def _rates(self, acc: np.ndarray) -> np.ndarray:
-        """A run's recorded columns (..., n_steps, n_channels), from its start at rest, with the rates' integrated."""
-        if not self.rates.any():
-            return acc
-        acc = np.array(acc, dtype=float)
-        acc[..., self.rates] = rate_from_rest(acc[..., self.rates], self.model.sim.dt, axis=-2)
-        return acc
+        """A run's recorded columns (..., n_steps, n_channels), from its start at rest, as the channels: the rates'
+        integrated, then every channel through the recording path's filter (``time_filter``)."""
+        if self.rates.any():
+            acc = np.array(acc, dtype=float)
+            acc[..., self.rates] = rate_from_rest(acc[..., self.rates], self.model.sim.dt, axis=-2)
+        return causal_filter(self.time_filter, acc, axis=-2)
 
     def _rates_adjoint(self, weights: np.ndarray) -> np.ndarray:
         """Weights (..., n_steps, n_channels) on the channels as weights on the run's accelerations (the transpose of
-        :meth:`_rates`)."""
+        :meth:`_rates`: the filter's, then the rates')."""
+        weights = causal_filter_adjoint(self.time_filter, weights, axis=-2)
         if not self.rates.any():
             return weights
         weights = np.array(weights, dtype=float)
@@ -204,18 +257,19 @@ class RecordResponse:
             elev = np.concatenate([elev, np.zeros(n_grid - elev.size)])
         acc, _ = model.run(U, np.zeros_like(U), np.zeros_like(U), D, elev[None, :n_grid], 0, self.data_last,
                            record=self.columns)
-        return self._weighted(self._rates(acc[0])[self.first - 1:].T.copy())
+        return self._weighted(self._drift(self._rates(acc[0])[self.first - 1:], axis=0).T.copy())
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
         """``G x`` (n_channels, n_data) for unknowns x (N,); (n_cand, n_channels, n_data) for x (n_cand, N)."""
         acc = self.model.linear_response(self._grid(x), self.start, self.n_steps, grid_offset=self.start,
                                          record=self.columns)
-        out = self._weighted(np.transpose(self._rates(acc), (0, 2, 1)))
+        out = self._weighted(np.transpose(self._drift(self._rates(acc), axis=-2), (0, 2, 1)))
         return out[0] if np.ndim(x) == 1 else out
 
     def rmatvec(self, y: np.ndarray) -> np.ndarray:
         """``G^T y`` (N,) for data weights y (n_channels, n_data)."""
-        weights = np.ascontiguousarray(self._rates_adjoint(self._weighted(np.asarray(y, dtype=float)).T[None]))
+        weights = self._drift_adjoint(self._weighted(np.asarray(y, dtype=float)).T[None], axis=-2)
+        weights = np.ascontiguousarray(self._rates_adjoint(weights))
         grad = self.model.adjoint_response(weights, self.start, self.n_steps, self.start, self._n_grid,
                                            record=self.columns)
         return grad[0, 1:1 + self.n_unknowns]
@@ -288,8 +342,8 @@ class RecordResponse:
         n_steps = int(chosen.max()) + length
         grid = np.zeros((n_phases, max(n_steps + 2, self._n_grid)))
         grid[np.arange(n_phases), 1 + chosen] = 1.0
-        acc = self._rates(self.model.linear_response(grid, self.start, n_steps, grid_offset=self.start,
-                                                     record=self.columns))
+        acc = self._kernel_drift(self._rates(self.model.linear_response(grid, self.start, n_steps,
+                                                                        grid_offset=self.start, record=self.columns)))
         table = np.stack([acc[b][chosen[b]:chosen[b] + length].T for b in range(n_phases)],
                          axis=1)
         position = phases * n_phases
@@ -373,7 +427,8 @@ class RecordResponse:
         for j in range(4):
             for b in range(n_phases):
                 grid[j * n_phases + b, j * stretch + chosen[j, b] - self.start] = 1.0
-        acc = self._rates(model.isolated_wheel_response(grid, self.start, n_steps, stretch, record=self.columns))
+        acc = self._kernel_drift(self._rates(model.isolated_wheel_response(grid, self.start, n_steps, stretch,
+                                                                           record=self.columns)))
         out = np.empty((4, len(self.columns), n_phases, length))
         for j in range(4):
             for b in range(n_phases):
