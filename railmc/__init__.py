@@ -16,6 +16,7 @@ _LAYERS = {
     "parameters": {
         "VehicleParams": "params", "TrackParams": "params", "ContactParams": "params",
         "SimulationParams": "params", "CEParams": "params", "LSParams": "params", "SpeedProfile": "params",
+        "LoggerParams": "params",
     },
     "errors": {
         "RailmcError": "errors", "StudyError": "errors", "StoreError": "errors",
@@ -31,7 +32,7 @@ _LAYERS = {
     },
     "recordings": {
         "read_recording": "recording.read", "write_recording": "recording.write",
-        "check_plausibility": "recording.plausibility",
+        "check_plausibility": "recording.plausibility", "log_channels": "recording.logger",
     },
     "inference": {
         "infer": "inference.entry", "add_noise": "inference.measurement", "perturb": "inference.uncertainty",

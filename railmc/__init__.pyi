@@ -10,6 +10,7 @@ from .params import (
     CEParams as CEParams,
     LSParams as LSParams,
     SpeedProfile as SpeedProfile,
+    LoggerParams as LoggerParams,
 )
 # errors
 from .errors import (
@@ -37,6 +38,7 @@ from .simulation import simulate as simulate
 from .recording.read import read_recording as read_recording
 from .recording.write import write_recording as write_recording
 from .recording.plausibility import check_plausibility as check_plausibility
+from .recording.logger import log_channels as log_channels
 # inference
 from .inference.entry import infer as infer
 from .inference.measurement import add_noise as add_noise

@@ -29,7 +29,8 @@ from .plausibility import add_plausibility_args, check_recording
 
 #: read_recording's keywords given by options of the same name (the columns' are ``--<role>-column``).
 READING_OPTIONS = ("format", "time_units", "acceleration_units", "speed_units", "position_units", "units", "spacing",
-                   "max_gap", "min_speed", "max_acceleration", "split_at_gaps", "start_chainage", "speed_smoothing")
+                   "max_gap", "min_speed", "max_acceleration", "split_at_gaps", "start_chainage", "speed_smoothing",
+                   "logger")
 #: The options of a recording and of its line; refused for a simulation.
 RECORDING_OPTIONS = ("vehicle", "track", "time_column", "acceleration_column", "speed_column", "position_column",
                      *READING_OPTIONS, "segment_length", "overlap", "settling", "segment_start",
@@ -78,6 +79,21 @@ def add_recording_args(p) -> None:
                    help="recording: the units of channel columns (a column named as a railmc channel, e.g. "
                         "axle_box_acceleration_1: 'm s-2' or 'g'; a pitch acceleration: 'rad s-2'; a pitch rate: "
                         "'rad/s'), over the file's")
+    def logger_type(text):
+        from ..params import LoggerParams
+
+        try:
+            return LoggerParams.from_toml(text)
+        except FileNotFoundError:
+            raise argparse.ArgumentTypeError(f"no such file {text!r}") from None
+        except (OSError, ValueError, TypeError) as exc:  # tomllib's decode error is a ValueError
+            raise argparse.ArgumentTypeError(f"{text}: {exc}") from None
+
+    p.add_argument("--logger", type=logger_type, default=None, metavar="FILE.toml",
+                   help="recording: the logger its channels passed through (TOML of LoggerParams fields: filter "
+                        "'butterworth' or 'none', order, cutoff_hz, phase 'causal', sample_rate, quantisation_step, "
+                        "drift 'high-pass' or 'none', drift_wavelength), over the file's own '# logger:' line; the "
+                        "model then passes its channels through the same filter")
     p.add_argument("--spacing", type=positive, default=None, metavar="METRES",
                    help="recording: scan spacing (m; default mean speed x the median time step)")
     p.add_argument("--max-gap", type=positive, default=None, metavar="SECONDS",

@@ -6,6 +6,7 @@ are :mod:`.checks`', the resampling onto the position grid :mod:`.resample`'s.
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import xarray as xr
 
 from ..errors import DataFileError
 from ..io import read_utf8
-from ..params import GRAVITY
+from ..params import GRAVITY, LoggerParams
 from ..resources import check_memory
 from .checks import MAX_ACCELERATION, MIN_SPEED, check_acceleration, check_length, check_rows, length_units
 from .resample import resample_piece
@@ -23,7 +24,43 @@ from .smoothing import SPEED_SMOOTHING
 __all__ = ["RECORDING_FORMATS", "SUFFIX_FORMATS", "UNITS", "TIME_SINCE_UNITS", "BOUNCE_CHANNEL", "channel_role",
            "COLUMN_ROLES", "normal_unit", "allowed_units", "parse_units",
            "format_of", "check_recording_path", "RecordingTable", "read_table", "check_reading_memory",
-           "read_recording"]
+           "read_recording", "LOGGER_WHERE", "LOGGER_RATE_TOLERANCE", "logger_of"]
+
+#: Where each format states the logger's settings (``field=value; ...`` of :class:`railmc.LoggerParams`).
+LOGGER_WHERE = {"csv": "a '# logger: field=value; ...' comment line before the header",
+                "netcdf": "the global attribute 'logger'", "parquet": "the file metadata 'logger'"}
+#: A logger's stated sample rate and the file's (from its median step) may differ by this fraction at most.
+LOGGER_RATE_TOLERANCE = 0.01
+
+
+def logger_of(logger) -> LoggerParams | None:
+    """``logger=`` of :func:`read_recording` as a :class:`railmc.LoggerParams`: one, a mapping of its fields, a TOML
+    file's path (``.toml``), or ``"field=value; ..."``; None for None."""
+    if logger is None or isinstance(logger, LoggerParams):
+        return logger
+    if isinstance(logger, dict):
+        return LoggerParams.from_dict(logger)
+    if isinstance(logger, Path) or (isinstance(logger, str) and logger.strip().lower().endswith(".toml")):
+        return LoggerParams.from_toml(logger)
+    if isinstance(logger, str):
+        return LoggerParams.from_text(logger)
+    raise TypeError(f"logger= must be a LoggerParams, a mapping of its fields, a .toml file or 'field=value; ...', "
+                    f"got {type(logger).__name__}")
+
+
+def _recording_logger(table, logger) -> tuple[LoggerParams | None, str | None]:
+    """The recording's logger and where it came from: ``logger=`` if given (it replaces the file's), else the
+    file's statement, else None."""
+    given = logger_of(logger)
+    if given is not None:
+        return given, "logger="
+    if table.logger is None:
+        return None, None
+    text, where = table.logger
+    try:
+        return LoggerParams.from_text(text), where
+    except (TypeError, ValueError) as exc:
+        raise DataFileError(f"{where}: {exc}") from None
 
 #: Formats of a recording file.
 RECORDING_FORMATS = ("csv", "netcdf", "parquet")
@@ -145,9 +182,11 @@ def parse_units(text: str) -> dict:
 class RecordingTable:
     """A recording file's columns as read: raw values by name, units stated in the file, row labels."""
 
-    def __init__(self, path: Path, format: str, columns: dict, units: dict, lines=None, dims=None):
+    def __init__(self, path: Path, format: str, columns: dict, units: dict, lines=None, dims=None, logger=None):
         self.path, self.format, self.columns, self.units = path, format, columns, units
         self.lines, self.dims = lines, dims  # CSV line of each data row; NetCDF dimension of each column
+        #: the logger's settings as the file states them (``field=value; ...``, :data:`LOGGER_WHERE`), or None
+        self.logger = logger
 
     def where(self, row: int) -> str:
         """The file and 0-based data row ``row`` as error messages name them (1-based; CSV: the line too)."""
@@ -244,6 +283,7 @@ def _read_csv(path: Path) -> RecordingTable:
     text = read_utf8(path, DataFileError)
     lines = text.splitlines()
     units: dict = {}
+    logger = None
     names = None
     for index, line in enumerate(lines):
         stripped = line.strip()
@@ -252,6 +292,10 @@ def _read_csv(path: Path) -> RecordingTable:
         if stripped.startswith("#"):
             if _is_units_line(stripped):
                 _parse_units_text(stripped[1:].strip()[len("units:"):], f"{path}:{index + 1}", units)
+            elif stripped[1:].strip().lower().startswith("logger:"):
+                if logger is not None:
+                    raise DataFileError(f"{path}:{index + 1}: a second '# logger:' line")
+                logger = (stripped[1:].strip()[len("logger:"):].strip(), f"{path}:{index + 1}")
             continue
         names = [field.strip() for field in next(csv.reader([line]))]
         header_line = index + 1
@@ -278,14 +322,14 @@ def _read_csv(path: Path) -> RecordingTable:
     kept = [lines[number - 1] for number in numbers]
     fast = _csv_numbers(kept, len(names))
     if fast is not None:
-        return RecordingTable(path, "csv", dict(zip(names, fast)), units, lines=np.asarray(numbers))
+        return RecordingTable(path, "csv", dict(zip(names, fast)), units, lines=np.asarray(numbers), logger=logger)
     rows = list(csv.reader(kept))
     for row, fields in enumerate(rows):
         if len(fields) != len(names):
             raise DataFileError(f"{path}:{numbers[row]}: data row {row + 1} has {len(fields)} field(s), the header "
                                 f"(line {header_line}) names {len(names)}: {kept[row].strip()!r}")
     columns = {name: [fields[j] for fields in rows] for j, name in enumerate(names)}
-    return RecordingTable(path, "csv", columns, units, lines=np.asarray(numbers))
+    return RecordingTable(path, "csv", columns, units, lines=np.asarray(numbers), logger=logger)
 
 
 def _read_netcdf(path: Path) -> RecordingTable:
@@ -297,8 +341,10 @@ def _read_netcdf(path: Path) -> RecordingTable:
         raise DataFileError(f"{path} is not a readable NetCDF file ({type(exc).__name__}: {reason})") from None
     variables = {name: var for name, var in ds.variables.items() if var.ndim == 1}
     units = {name: normal_unit(var.attrs["units"]) for name, var in variables.items() if "units" in var.attrs}
+    logger = ds.attrs.get("logger")
     return RecordingTable(path, "netcdf", {name: var.values for name, var in variables.items()}, units,
-                  dims={name: var.dims[0] for name, var in variables.items()})
+                          dims={name: var.dims[0] for name, var in variables.items()},
+                          logger=None if logger is None else (str(logger), f"{path} (global attribute 'logger')"))
 
 
 def _read_parquet(path: Path) -> RecordingTable:
@@ -317,7 +363,9 @@ def _read_parquet(path: Path) -> RecordingTable:
         if field.metadata and b"units" in field.metadata:
             units[field.name] = normal_unit(field.metadata[b"units"].decode("utf-8", "replace"))
     columns = {name: data.column(name).to_numpy() for name in data.column_names}
-    return RecordingTable(path, "parquet", columns, units)
+    logger = meta.get(b"logger")
+    return RecordingTable(path, "parquet", columns, units, logger=None if logger is None else (
+        logger.decode("utf-8", "replace"), f"{path} (file metadata 'logger')"))
 
 
 _READERS = {"csv": _read_csv, "netcdf": _read_netcdf, "parquet": _read_parquet}
@@ -472,7 +520,7 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
                    position_units: str | None = None, spacing: float | None = None, split_at_gaps: bool = False,
                    max_gap: float | None = None, min_speed: float = MIN_SPEED, max_acceleration: float | None = None,
                    format: str | None = None, start_chainage: float | None = None,
-                   speed_smoothing: float | None = None, units: dict | None = None):
+                   speed_smoothing: float | None = None, units: dict | None = None, logger=None):
     """A recording file as railmc's input: its accelerations on a uniform position grid.
 
     The acceleration column is the leading bogie's bounce (``bogie_acceleration``); every
@@ -542,6 +590,13 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
         (constant, or changing at nearly every row) is integrated as it is. 0 turns it off;
         default :data:`~railmc.recording.smoothing.SPEED_SMOOTHING` (0.5 s). Not for a
         position column.
+    logger : LoggerParams, mapping, str or Path, optional
+        The logger the channels passed through (:class:`railmc.LoggerParams`; a mapping of
+        its fields, a ``.toml`` file of them, or ``"field=value; ..."``), which the
+        inference's model then passes its channels through (:func:`railmc.infer`). It
+        replaces the file's own statement (:data:`LOGGER_WHERE`); default: the file's, and
+        none if it states none (the channels taken as the sensors gave them). A stated
+        ``sample_rate`` off the file's by more than :data:`LOGGER_RATE_TOLERANCE` is refused.
 
     Returns
     -------
@@ -567,7 +622,8 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
         ``start_chainage``), else the data row after a gap in time at which a speed
         column's integral starts again (the distance across the gap being unknown); with
         ``start_chainage``, ``start_chainage`` (m); for a time column of timestamps or in
-        units ``"<unit> since <date>"``, ``time_origin`` (its first sample as read). What the
+        units ``"<unit> since <date>"``, ``time_origin`` (its first sample as read); with a
+        logger, ``logger`` (its fields as JSON) and ``logger_source`` (where it was stated). What the
         speed's smoothing did: ``speed_smoothing`` (in words, "none: ..." where nothing
         was smoothed), ``speed_smoothing_length`` (s, the length in force; 0 for a position
         column), ``speed_steps`` (the steps of a held speed detected in the piece) and
@@ -621,6 +677,7 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
         raise ValueError(f"start_chainage must be a finite number of metres, got {start_chainage!r}")
     path = check_recording_path(path)
     table = read_table(path, fmt)
+    logger_params, logger_origin = _recording_logger(table, logger)
 
     motion, motion_name = _choose_motion(table, speed, position)
     other = "position" if motion == "speed" else "speed"
@@ -670,6 +727,10 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
     distance = sum(p.x[-1] - p.x[0] for p in pieces)
     duration = sum(p.t[-1] - p.t[0] for p in pieces)
     check_length(distance, duration, motion=motion, units=units, path=path)
+    if logger_params is not None and logger_params.sample_rate is not None and not math.isclose(
+            1.0 / step, logger_params.sample_rate, rel_tol=LOGGER_RATE_TOLERANCE):
+        raise DataFileError(f"{path}: the logger's sample_rate {logger_params.sample_rate:g} Hz (from "
+                            f"{logger_origin}) is not the file's {1.0 / step:.6g} Hz")
     if spacing is None:
         spacing = distance / duration * step
     n_scans = sum(math.floor((p.x[-1] - p.x[0]) / spacing) + 1 for p in pieces)
@@ -728,6 +789,9 @@ def read_recording(path, *, time: str = "time", acceleration: str = "acceleratio
             attrs["start_chainage"] = float(start_chainage)
         if time_first is not None:
             attrs["time_origin"] = time_first
+        if logger_params is not None:
+            attrs["logger"] = json.dumps(logger_params.to_dict())
+            attrs["logger_source"] = logger_origin
         out.append(xr.Dataset(
             {
                 "bogie_acceleration": ("scan", acc, {"units": "m s-2",

@@ -13,31 +13,52 @@ from .read import BOUNCE_CHANNEL, UNITS, allowed_units, channel_role, format_of,
 __all__ = ["write_recording"]
 
 
-def _write_csv(target: Path, columns: dict, note: str) -> None:
+def _write_csv(target: Path, columns: dict, note: str, logger: str | None) -> None:
     import pandas as pd
 
     units = "; ".join(f"{name}={unit}" for name, (_, unit) in columns.items())
     with open(target, "w", encoding="utf-8", newline="") as fh:
         fh.write(f"# railmc recording: {note}\n# units: {units}\n")
+        if logger is not None:
+            fh.write(f"# logger: {logger}\n")
         pd.DataFrame({name: values for name, (values, _) in columns.items()}).to_csv(
             fh, index=False, lineterminator="\n")
 
 
-def _write_netcdf(target: Path, columns: dict, note: str) -> None:
+def _write_netcdf(target: Path, columns: dict, note: str, logger: str | None) -> None:
+    attrs = {"title": "railmc recording", "source": note}
+    if logger is not None:
+        attrs["logger"] = logger
     ds = xr.Dataset({name: ("sample", values, {"units": unit}) for name, (values, unit) in columns.items()},
-                    attrs={"title": "railmc recording", "source": note})
+                    attrs=attrs)
     ds.to_netcdf(target, engine="netcdf4")
 
 
-def _write_parquet(target: Path, columns: dict, note: str) -> None:
+def _write_parquet(target: Path, columns: dict, note: str, logger: str | None) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     fields = [pa.field(name, pa.float64(), metadata={"units": unit}) for name, (_, unit) in columns.items()]
     units = "; ".join(f"{name}={unit}" for name, (_, unit) in columns.items())
-    schema = pa.schema(fields, metadata={"units": units, "railmc": f"railmc recording: {note}"})
+    metadata = {"units": units, "railmc": f"railmc recording: {note}"}
+    if logger is not None:
+        metadata["logger"] = logger
+    schema = pa.schema(fields, metadata=metadata)
     table = pa.table([pa.array(values, type=pa.float64()) for values, _ in columns.values()], schema=schema)
     pq.write_table(table, target)
+
+
+def _logger_text(simulation: xr.Dataset, logger) -> str | None:
+    """The logger's ``field=value; ...`` to state in the file: ``logger`` if given, else the simulation's, else None."""
+    from ..params import LoggerParams
+
+    if logger is None:
+        if "logger" not in simulation.attrs:
+            return None
+        logger = LoggerParams.from_dict(json.loads(simulation.attrs["logger"]))
+    if not isinstance(logger, LoggerParams):
+        raise TypeError(f"logger must be a LoggerParams or None, got {type(logger).__name__}")
+    return logger.to_text()
 
 
 _WRITERS = {"csv": _write_csv, "netcdf": _write_netcdf, "parquet": _write_parquet}
@@ -88,7 +109,7 @@ def _channels_written(simulation: xr.Dataset, channel: str, channels, units) -> 
 
 def write_recording(simulation: xr.Dataset, path, *, motion: str = "speed", channel: str = "bogie_acceleration",
                     acceleration_units: str = "m s-2", overwrite: bool = False, format: str | None = None,
-                    channels=None, units: dict | None = None) -> Path:
+                    channels=None, units: dict | None = None, logger=None) -> Path:
     """Write a simulation's channels as a recording file, as a logger on the train would.
 
     Parameters
@@ -114,6 +135,11 @@ def write_recording(simulation: xr.Dataset, path, *, motion: str = "speed", chan
         The units of the channels written by name (:data:`UNITS`: ``m s-2`` or ``g`` for an
         acceleration, ``rad s-2`` for a pitch acceleration, ``rad/s`` for a pitch rate);
         default their SI units.
+    logger : LoggerParams, optional
+        The logger stated in the file (:data:`railmc.recording.read.LOGGER_WHERE`), which
+        :func:`railmc.read_recording` reads back; default the simulation's own (its
+        ``logger`` attribute, :func:`railmc.log_channels`), else none. It states what the
+        channels passed through: it does not filter them (:func:`railmc.log_channels` does).
     overwrite : bool
         Replace an existing file.
     format : {"csv", "netcdf", "parquet"}, optional
@@ -164,7 +190,8 @@ def write_recording(simulation: xr.Dataset, path, *, motion: str = "speed", chan
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists: choose another path, or replace it with overwrite=True")
     note = f"written by railmc {__version__} from a simulation's {' '.join([channel] + [c for c, _ in written])}"
+    stated = _logger_text(simulation, logger)
     with atomic_output(path, overwrite=overwrite) as target:
-        _WRITERS[fmt](target, columns, note)
+        _WRITERS[fmt](target, columns, note, stated)
     return path
 

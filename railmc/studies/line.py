@@ -405,6 +405,8 @@ def line_fingerprint(recording: xr.Dataset, settings: LineSettings) -> str:
     stacked = segment_channels(recording, settings)
     if stacked != recording_channels(recording):  # fewer than every channel held changes the segments' results
         inference["channels"] = stacked
+    if "logger" in recording.attrs:  # its filter changes every segment's result (none: the fingerprint as before)
+        h.update(str(recording.attrs["logger"]).encode())
     h.update(json.dumps(inference, sort_keys=True).encode())
     return h.hexdigest()[:16]
 
