@@ -515,7 +515,13 @@ class LoggerParams(_Params):
     reads as 3.2 mm RMS). With ``drift = "high-pass"`` (the default) railmc high-passes
     the data and its model alike, in time, at the recording's mean speed over
     ``drift_wavelength`` (a causal Butterworth of order :data:`DRIFT_ORDER`, which takes a
-    constant and a ramp to zero): waves longer than that are then read from the prior alone.
+    constant and a ramp to zero), from the first sample, after each channel's level (its mean
+    over one period of the cut-off) is taken out: waves longer than that are then read from
+    the prior alone, which by default holds waves beyond ``LSParams.prior_length`` (50 m)
+    near zero anyway. 70 m, the D2 band's longest, by default: on 400 m of FRA class 5 at
+    130 km/h cut mid-line, gain +2 %, bias 0.02 m s-2 and 1 % pink noise left the RMS error
+    1.16 times the ideal recording's at 70 m, 1.40 at 100 m, 1.99 at 150 m (13.5 uncorrected);
+    give 150 m to keep the D3 band's waves in the data, at that cost.
     Chosen over nuisance unknowns (a constant and a trend per segment) because the high-pass
     is one more time-invariant operator on every channel, exact in every least-squares path
     (the approximations' kernels included), and it takes out the pink noise's slow wander
@@ -536,8 +542,8 @@ class LoggerParams(_Params):
                                       **_NONNEG)
     drift: str = _param("high-pass", "-", "how bias and slow drift are treated: 'high-pass' (data and model "
                         "high-passed below drift_wavelength) or 'none'", choices=DRIFT_TREATMENTS)
-    drift_wavelength: float = _param(150.0, "m", "waves longer than this are high-passed out of data and model "
-                                     "(at the mean speed; 150 m: the D3 band's longest)", **_POS)
+    drift_wavelength: float = _param(70.0, "m", "waves longer than this are high-passed out of data and model "
+                                     "(at the mean speed; 70 m: the D2 band's longest)", **_POS)
 
     def _check(self) -> None:
         if self.sample_rate is not None and self.filter != "none" and self.cutoff_hz >= 0.5 * self.sample_rate:

@@ -86,7 +86,7 @@ def test_the_filter_s_adjoint_is_its_transpose():
 def test_the_drift_high_pass_takes_a_bias_and_a_ramp_to_zero():
     speed = 36.0
     sos = drift_sos(LoggerParams(), DT, speed)
-    b, a = butter(DRIFT_ORDER, speed / 150.0, btype="high", fs=1.0 / DT)
+    b, a = butter(DRIFT_ORDER, speed / LoggerParams().drift_wavelength, btype="high", fs=1.0 / DT)
     n = 30000  # 60 s
     t = np.arange(n) * DT
     ramp = 0.02 + 1e-3 * t

@@ -105,7 +105,7 @@ def test_the_drift_treatment_s_adjoint_is_its_transpose_and_takes_a_bias_out_exa
     bias = np.full((len(CHANNELS), drifting.n_steps), 0.02)
     assert np.max(np.abs(drifting.weigh(bias))) < 1e-15
     # oracle of D on the data: scipy's high-pass of the observed rows less their mean over the first 100
-    b, a = butter(2, 41.7 / 150.0, btype="high", fs=500.0)
+    b, a = butter(2, 41.7 / LoggerParams().drift_wavelength, btype="high", fs=500.0)
     observed = np.flatnonzero(weight > 0)
     data = rng.standard_normal((len(CHANNELS), drifting.n_steps))
     expected = np.zeros_like(data)
