@@ -342,3 +342,24 @@ def test_a_recording_with_a_stop_is_surveyed_piece_by_piece_in_chainage(tmp_path
     # a second survey into the same place is refused before the recording is read
     assert main(args) == 2
     one_line_error(capsys, r"line_piece0\.zarr exists: continue it with --resume, or replace it with --overwrite$")
+
+
+def test_the_logger_option_reaches_read_recording_and_a_bad_one_is_refused_on_one_line(d, monkeypatch, capsys):
+    """``--logger FILE.toml``: LoggerParams fields, read before the recording; an unknown value names the allowed."""
+    seen = {}
+
+    def read(path, **kwargs):
+        seen.update(kwargs)
+        raise railmc.DataFileError("read")
+
+    monkeypatch.setattr(railmc.recording, "read_recording", read)
+    good = d / "logger.toml"
+    good.write_text("order = 2\ncutoff_hz = 110.0\ndrift = \"none\"\n")
+    assert main(["survey", str(d / "good.csv"), "--out", str(d / "o"), "--logger", str(good)]) == 2
+    assert seen["logger"] == railmc.LoggerParams(order=2, cutoff_hz=110.0, drift="none")
+    capsys.readouterr()
+    bad = d / "bad_logger.toml"
+    bad.write_text("filter = \"bessel\"\n")
+    assert main(["infer", str(d / "good.csv"), "--out", str(d / "o.zarr"), "--logger", str(bad)]) == EXIT_USAGE
+    one_line_error(capsys, r"--logger: .*bad_logger\.toml: LoggerParams\.filter must be one of \['butterworth', "
+                           r"'none'\], got 'bessel'$")
