@@ -187,6 +187,8 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
     attrs = {"regularisation": regularisation if isinstance(regularisation, str) else float(regularisation),
              "ends": ends, "solver": solver, "channels": " ".join(channels), "ls": json.dumps(settings.to_dict()),
              "converged": int(result.converged)}
+    if problem.logger is not None:  # the recording path the model passed its channels through
+        attrs["logger"] = json.dumps(problem.logger.to_dict())
     stopped = tuple(result.stopped_short) + (tuple(found.stopped_short) if found is not None else ())
     out["converged"] = _converged(stopped)
     attrs["convergence_note"] = "; ".join(stopped)

@@ -201,3 +201,31 @@ def test_a_gyro_s_rate_takes_the_per_wheel_model_at_a_varying_speed(varying):
     data = response.weigh(clean + 0.03 * clean.std(axis=1, keepdims=True) * rng.standard_normal(clean.shape))
     result = least_squares(response, data, anchored=False, regularisation=1e5)
     assert result.converged and result.iterations <= 10, result.iterations
+
+
+def test_a_logger_s_filter_and_drift_treatment_take_the_per_wheel_model_at_a_varying_speed(varying):
+    """The per-wheel model's kernels hold the logger's low-pass and the drift high-pass as the exact run does (its
+    start and level corrections aside), and conjugate gradients converge on the exact filtered problem."""
+    import dataclasses
+
+    from railmc import LoggerParams
+    from railmc.model.logger import drift_sos, level_samples, model_filter
+
+    bounce, _ = varying
+    dt, speed = bounce.model.sim.dt, bounce.model.sim.speed
+    logger = LoggerParams(order=4, cutoff_hz=60.0)
+    response = dataclasses.replace(bounce, time_filter=model_filter(logger, dt, speed),
+                                   drift_filter=drift_sos(logger, dt, speed),
+                                   drift_level=level_samples(logger, dt, speed))
+    model, _ = per_wheel_model(response)
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal(response.n_unknowns)
+    exact = response.matvec(x)
+    error = np.linalg.norm(model.forward(x) - exact) / np.linalg.norm(exact)
+    assert error < 0.02, error
+    assert np.linalg.norm(exact - bounce.matvec(x)) > 0.1 * np.linalg.norm(exact)  # the filter matters here
+    clean = response.offset() + response.matvec(1e-3 * np.sin(np.arange(response.n_unknowns) / 15.0))
+    data = clean + 0.03 * clean.std(axis=1, keepdims=True) * rng.standard_normal(clean.shape)
+    result = least_squares(response, data, anchored=False, regularisation=1e5)
+    # 15 (13 unfiltered, 13 with the low-pass alone): the preconditioner leaves out the level and the start
+    assert result.converged and result.iterations <= 25, result.iterations
