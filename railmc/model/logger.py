@@ -44,7 +44,8 @@ def anti_alias_sos(logger: LoggerParams, dt: float) -> np.ndarray | None:
     nyquist = 0.5 / dt
     if logger.cutoff_hz >= nyquist:
         raise ValueError(f"LoggerParams.cutoff_hz must be below the steps' Nyquist rate {nyquist:g} Hz (steps of "
-                         f"{dt:g} s), got {logger.cutoff_hz!r}")
+                         f"{dt:g} s), got {logger.cutoff_hz!r}: give filter='none' (a cut-off that far above the "
+                         "band barely acts on it) or a finer SimulationParams.dt")
     return np.asarray(butter(logger.order, logger.cutoff_hz, btype="low", fs=1.0 / dt, output="sos"))
 
 

@@ -30,6 +30,15 @@ columns as 1-D variables of one dimension with a ``units`` attribute each; Parqu
 as columns whose field metadata ``units`` names the unit (or a file-level metadata key
 ``units`` holding ``column=unit; ...``).
 
+The logger: a ``# logger:`` comment line before a CSV's header (``field=value`` pairs of
+:class:`railmc.LoggerParams` separated by semicolons, e.g. ``# logger: order=2;
+cutoff_hz=110; phase=causal; sample_rate=500``), a NetCDF global attribute ``logger`` or a
+Parquet file-level metadata key ``logger`` of the same text says what filter the channels
+passed through (``logger=`` of :func:`read_recording` replaces it); the inference's model
+then passes its channels through the same filter. A file that states none is read, and
+inferred, as the sensors gave it. :func:`log_channels` makes a simulation's channels a
+logger's (filter, then quantisation), and :func:`write_recording` states its logger.
+
 Units (a call's ``*_units`` override the file's): time ``s``, ``ms``; acceleration ``m s-2``
 (also ``m/s^2``, ``m/s2``, ``m s^-2``) or ``g`` (9.81 m s-2, :data:`railmc.params.GRAVITY`);
 speed ``m/s`` (``m s-1``), ``km/h``; position ``m``, ``km`` (:data:`UNITS`). A time column
@@ -55,10 +64,12 @@ units, and so is a grid larger than this machine's free memory, both before the 
 The package by job: :mod:`.read` (the formats and units, :func:`read_recording`),
 :mod:`.checks` (the row checks: time going back, ranges, gaps and stops), :mod:`.resample`
 (a piece onto the uniform position grid, by :func:`railmc.quality.resample_in_time`, passed
-on here), :mod:`.smoothing` (a held speed made smooth) and :mod:`.write` (:func:`write_recording`).
+on here), :mod:`.smoothing` (a held speed made smooth), :mod:`.write` (:func:`write_recording`) and
+:mod:`.logger` (:func:`log_channels`).
 """
 from ..quality.filters import ANTI_ALIAS_FRACTION, ANTI_ALIAS_ORDER, UNIFORM_STEPS, resample_in_time
 from .checks import GAP_FACTOR, MAX_ACCELERATION, MAX_LINE_LENGTH, MAX_SPEED, MIN_PIECE_LENGTH, MIN_ROWS, MIN_SPEED
+from .logger import log_channels
 from .read import (
            BOUNCE_CHANNEL,
            COLUMN_ROLES,
@@ -76,4 +87,4 @@ __all__ = ["BOUNCE_CHANNEL", "COLUMN_ROLES",
            "RECORDING_FORMATS", "SUFFIX_FORMATS", "UNITS", "TIME_SINCE_UNITS", "MIN_ROWS", "MIN_PIECE_LENGTH",
            "MAX_SPEED", "MAX_ACCELERATION", "GAP_FACTOR", "MIN_SPEED", "MAX_LINE_LENGTH", "ANTI_ALIAS_FRACTION",
            "ANTI_ALIAS_ORDER", "COINCIDENT", "UNIFORM_STEPS", "SPEED_SMOOTHING", "TRAIN_ACCELERATION", "read_recording",
-           "write_recording", "resample_in_time"]
+           "write_recording", "resample_in_time", "log_channels"]
