@@ -157,3 +157,16 @@ def test_a_recording_without_logger_settings_has_none_and_a_wrong_rate_is_refuse
     bad.write_text(text)
     with pytest.raises(DataFileError, match=r"bad.csv:2: LoggerParams.cutoff_hz must be a number"):
         railmc.read_recording(bad)
+
+
+def test_a_line_store_s_fingerprint_takes_the_recording_s_logger(simulation, tmp_path):
+    from railmc.studies.line import LineSettings, line_fingerprint
+
+    path = railmc.write_recording(simulation, tmp_path / "r.csv")
+    settings = LineSettings(segment_length=200.0, settling=30.0)
+    plain = railmc.read_recording(path)
+    logged = railmc.read_recording(path, logger=LoggerParams())
+    other = railmc.read_recording(path, logger=LoggerParams(cutoff_hz=90.0))
+    prints = {line_fingerprint(rec, settings) for rec in (plain, logged, other)}
+    assert len(prints) == 3
+    assert line_fingerprint(railmc.read_recording(path), settings) == line_fingerprint(plain, settings)
