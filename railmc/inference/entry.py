@@ -194,6 +194,8 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
     attrs = {"regularisation": regularisation if isinstance(regularisation, str) else float(regularisation),
              "ends": ends, "solver": solver, "channels": " ".join(channels), "ls": json.dumps(settings.to_dict()),
              "converged": int(result.converged)}
+    if problem.logger is not None:  # the recording path the model passed its channels through
+        attrs["logger"] = json.dumps(problem.logger.to_dict())
     stopped = tuple(result.stopped_short) + (tuple(found.stopped_short) if found is not None else ())
     if draws is not None:
         estimates, iterations, draws_stopped, drawn = draws
@@ -440,6 +442,9 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
             raise ValueError(f"the recording covers {length:.4g} m: less than its settling ({settling:g} m) plus the "
                              f"{MIN_INFERRED_LENGTH:g} m an inference needs past it; give a shorter settling or a "
                              "longer recording")
+    if problem.logger is not None and method != "least_squares":
+        raise ValueError(f"a logger's channels (the measurement's 'logger' attribute) are inferred by method "
+                         f"'least_squares' only, got {method!r}: the others do not model its filter")
     t_start = time.perf_counter()
     if method == "ce":
         estimate, data, method_attrs = _solve_ce(problem, ce=options["ce"], evaluator=options["evaluator"],
