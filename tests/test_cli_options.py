@@ -57,7 +57,7 @@ VALUES = {
     "history": "{tmp}/history.sqlite", "line_name": "Down Main", "date": "2024-05-01", "vehicle_name": "DMU 101",
     "line": "Down Main", "since_date": "2024-01-01", "until_date": "2024-12-31", "chainage_from": "100",
     "chainage_to": "900", "export": "{tmp}/export.csv",
-    "samples": "4", "property_uncertainty": "0.05", "risk": "0.2",
+    "samples": "4", "property_uncertainty": "0.05", "risk": "0.2", "logger": "{tmp}/logger.toml",
 }
 #: A survey's history that the options of the history change.
 SURVEY_HISTORY = ["--history", "{tmp}/history.sqlite", "--line-name", "Up Main", "--date", "2023-01-01"]
@@ -167,6 +167,7 @@ def files(tmp_path_factory):
     (tmp / "rec.csv").write_text("time,acceleration,speed\n0,0,40\n")
     (tmp / "vehicle.toml").write_text("mw = 1900.0\n")
     (tmp / "track.toml").write_text("mu_r = 61.0\n")
+    (tmp / "logger.toml").write_text('filter = "butterworth"\norder = 2\ncutoff_hz = 110.0\n')
     shutil.copy(REPO / "railmc" / "data" / "track_quality_limits.toml", tmp / "limits.toml")
     xr.Dataset(attrs={"line_store_version": 1}).to_zarr(tmp / "line_store.zarr", consolidated=False)
     return tmp
