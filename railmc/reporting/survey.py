@@ -66,7 +66,7 @@ __all__ = ["CSV_COLUMNS", "DRAW_COLUMNS", "INTERVAL_QUANTILES", "check_risk",
            "DETECTION_CLASSES", "DEFAULT_SPEED_KMH", "MM_PER_M", "NOT_INFERRED", "check_line",
            "line_quality", "segments_limits", "class_rank", "check_new_files", "survey_segments", "segments_frame",
            "write_segments_csv", "detection_table", "survey_limits", "limits_speed_kmh", "convergence_text",
-           "comb_text"]
+           "comb_text", "logger_text"]
 
 #: First columns of ``segments.csv``, in this order (positions in m, lengths in mm).
 CSV_COLUMNS = ("segment_start", "segment_end", "D1_std", "D2_std", "D1_max", "D2_max", "limit_class")
@@ -458,3 +458,25 @@ def comb_text(line) -> str | None:
                 "(turned off).")
     return ("The inference segments' errors at the axle comb's wavelengths were not aligned across segments: no "
             "overlap of two inferred segments was long enough.")
+
+
+def logger_text(line) -> str | None:
+    """The logger the recording's channels passed through, which every segment's model passed its own through, from
+    the line's ``logger`` attr (a :class:`railmc.LoggerParams` as JSON, see :func:`railmc.line_profile`); None for a
+    recording of no stated logger."""
+    import json
+
+    from ..params import LoggerParams
+
+    text = line.attrs.get("logger", "")
+    if not text:
+        return None
+    logger = LoggerParams.from_dict(json.loads(text))
+    if logger.filter == "none":
+        path = "no anti-alias filter"
+    else:
+        path = (f"a {logger.phase} Butterworth low-pass of order {logger.order} at {logger.cutoff_hz:g} Hz")
+    drift = ("bias and drift high-passed out of data and model alike below "
+             f"{logger.drift_wavelength:g} m (longer waves are the prior's)" if logger.drift != "none"
+             else "no treatment of bias and drift")
+    return (f"The recording's logger, modelled in every inference segment: {path}; {drift}.")

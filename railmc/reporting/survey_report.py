@@ -27,6 +27,7 @@ from .survey import (
     comb_text,
     convergence_text,
     detection_table,
+    logger_text,
     segments_frame,
     segments_limits,
     survey_segments,
@@ -259,6 +260,8 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
                            ("p", convergence_text(line))]
     if comb_text(line):
         blocks.append(("p", comb_text(line)))
+    if logger_text(line):
+        blocks.append(("p", logger_text(line)))
     blocks += [("p", n) for n in notes]
     if survey_lines(line.attrs):  # what the recording's plausibility checks found, before the grades
         blocks += [("h2", "Plausibility"), ("list", survey_lines(line.attrs))]

@@ -582,6 +582,8 @@ def line_profile(store) -> xr.Dataset:
     out.attrs["segments"] = int(status.size)
     out.attrs["align_comb"] = _align_comb(ds)
     out.attrs["channels"] = ",".join(channels)
+    if ds.attrs.get("recording_logger"):  # the recording path every segment modelled (survey_report says it)
+        out.attrs["logger"] = ds.attrs["recording_logger"]
     out.attrs["comb_blind"] = int(blind_to_comb(channels))  # 0: the channels see the comb, none aligned
     out.attrs.update(comb_alignment=alignment.method if alignment is not None else "none",
                      comb_sigma_difference=alignment.sigma_difference if alignment is not None else math.nan,

@@ -478,3 +478,29 @@ def test_the_survey_names_the_wavelengths_its_channels_barely_see(tmp_path):
     text = observability_text(line)
     assert "of bogie_acceleration, bogie_pitch_acceleration at 140 km/h" in text
     assert text.endswith("noise 5 % of the signal's std): none.")
+
+
+def test_the_survey_names_the_logger_its_segments_modelled(tmp_path):
+    """A line whose recording stated a logger (its store keeps it as ``recording_logger``; the stitched line as
+    ``logger``): survey.md says the filter and the drift treatment; a line of no logger says nothing of one."""
+    import json
+
+    import numpy as np
+    import xarray as xr
+
+    import railmc
+    from railmc.reporting import survey as S
+
+    x = np.arange(0.0, 400.0 + 1e-9, 0.1)
+    line = xr.Dataset({"inferred_profile": ("x", 0.2e-3 * np.sin(2 * np.pi * x / 11.0)),
+                       "inferred_profile_std": ("x", np.full(x.size, 0.3e-3)),
+                       "speed": ("x", np.full(x.size, 130 / 3.6))}, coords={"x": x})
+    assert S.logger_text(line) is None
+    plain = railmc.write_survey(line, tmp_path / "plain")["report"].read_text(encoding="utf-8")
+    assert "logger" not in plain
+    logged = line.assign_attrs(logger=json.dumps({"filter": "butterworth", "order": 2, "cutoff_hz": 110.0,
+                                                  "phase": "causal", "drift": "high-pass",
+                                                  "drift_wavelength": 80.0}))
+    report = railmc.write_survey(logged, tmp_path / "logged")["report"].read_text(encoding="utf-8")
+    assert ("causal Butterworth low-pass of order 2 at 110 Hz; bias and drift high-passed out of data and model "
+            "alike below 80 m") in report

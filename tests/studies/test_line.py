@@ -699,3 +699,15 @@ def test_the_survey_appends_its_pass_to_the_history(line_store, rec_file, tmp_pa
         passes, segments = h.passes(), h.segments()
     assert passes["pass_id"].tolist() == [2] and pd.isna(passes["vehicle_name"].iloc[0])
     pd.testing.assert_frame_equal(segments[list(table.columns)], pd.read_csv(tmp_path / "b" / "segments.csv"))
+
+
+def test_the_stitched_line_carries_the_recording_s_logger(line_store, tmp_path):
+    """A store of a recording that stated its logger keeps it as ``recording_logger`` (the recording's attrs, prefixed):
+    the stitched line gives it to the survey as ``logger``; a store of none gives none."""
+    import zarr
+
+    assert "logger" not in line_profile(line_store).attrs
+    store = shutil.copytree(line_store, tmp_path / "logged.zarr")
+    logger = '{"filter": "butterworth", "order": 2, "cutoff_hz": 110.0}'
+    zarr.open_group(str(store), mode="r+").attrs["recording_logger"] = logger
+    assert line_profile(store).attrs["logger"] == logger
