@@ -55,7 +55,8 @@ from .recording_problem import (
 )
 from .uncertainty import PROPERTY_OWNER, property_units, with_properties
 
-__all__ = ["METHODS", "METHOD_OPTIONS", "LS_CHANNEL", "SETTLING_LENGTH", "RECORDING_LEAD_IN", "MIN_INFERRED_LENGTH",
+__all__ = ["METHODS", "METHOD_OPTIONS", "DRAWS_PER_MODEL", "property_groups",
+           "LS_CHANNEL", "SETTLING_LENGTH", "RECORDING_LEAD_IN", "MIN_INFERRED_LENGTH",
            "STARTS", "InferenceProblem", "samples_at_steps", "is_recording", "check_method_options", "infer"]
 
 
@@ -209,8 +210,12 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
                 "units": "per property: see the drawn_property_units coordinate"})
             out["drawn_property"] = ("drawn_property", list(drawn.columns))
             out["drawn_property_units"] = ("drawn_property", property_units(list(drawn.columns)))
+            sizes = property_groups(samples)
+            out["sample_model"] = ("sample", np.repeat(np.arange(len(sizes)), sizes), {
+                "units": "1", "long_name": "the drawn vehicle and track each posterior draw ran under (0, 1, ...)"})
+            attrs.update(property_draws=len(sizes), draws_per_property_draw=DRAWS_PER_MODEL)
         attrs.update(samples=int(samples), property_uncertainty=float(property_uncertainty),
-                     samples_note=_SAMPLES_NOTE)
+                     samples_note=_SAMPLES_NOTE if drawn is None else _SAMPLES_NOTE + _MIXTURE_NOTE)
     out["converged"] = _converged(stopped)
     attrs["convergence_note"] = "; ".join(stopped)
     if ends == "known":
@@ -236,7 +241,28 @@ def _solve_least_squares(problem: InferenceProblem, *, measured: xr.Dataset, cha
 _SAMPLES_NOTE = ("each sample is one solve at the mean's prior weight and noise, warm-started from the mean, of the "
                  "data perturbed by their estimated (or assumed) noise and the prior's mean by a prior draw: an exact "
                  "posterior draw of the believed model (perturb-then-optimise); with property_uncertainty > 0 each "
-                 "runs under its own vehicle and track drawn from N(believed, (u believed)^2)")
+                 "runs under a vehicle and track drawn from N(believed, (u believed)^2)")
+#: What the draws under property uncertainty are, after :data:`_SAMPLES_NOTE`.
+_MIXTURE_NOTE = ("; the draws come in groups that share one vehicle and track (property_draws of them, "
+                 "draws_per_property_draw draws each, the last groups one fewer where samples do not divide; "
+                 "sample_model says which): each draw is then a draw of the mixture over the drawn models of "
+                 "each model's exact posterior, and draws of one group share their model")
+
+
+#: Posterior draws that share one draw of the vehicle and track (``property_uncertainty`` > 0): each model drawn
+#: carries this many draws of the data's noise and the prior, solved as one batch of its model's runs.
+DRAWS_PER_MODEL = 2
+
+
+def property_groups(samples: int, per_model: int | None = None) -> list[int]:
+    """How ``samples`` draws share their drawn models: the number of draws under each, in order.
+
+    ``ceil(samples / per_model)`` models (default :data:`DRAWS_PER_MODEL`), the draws split as
+    evenly as they go, the larger groups first: 16 draws 4 x 4, 10 draws 4, 3, 3.
+    """
+    per_model = DRAWS_PER_MODEL if per_model is None else int(per_model)
+    models = -(-int(samples) // per_model)
+    return [len(part) for part in np.array_split(np.arange(int(samples)), models)] if models else []
 
 
 def _posterior_draws(problem: InferenceProblem, result, data_for, *, channels, ends, settings, seed, samples: int,
@@ -259,17 +285,18 @@ def _posterior_draws(problem: InferenceProblem, result, data_for, *, channels, e
     else:
         noise_rng = as_generator(child_seed(seed, POSTERIOR_DRAWS_KEY, 0))
         property_rng = as_generator(child_seed(seed, POSTERIOR_DRAWS_KEY, 1))
-    response = problem.record_response(channels, ends)
+    assert result.state is not None and result.state.response is not None, "least squares keeps its solve state"
+    response = result.state.response  # the mean's: its preconditioner fits it
     drawn = None
     if property_uncertainty > 0:
         names = tuple(properties) if properties is not None else DEFAULT_PROPERTIES
         groups, values = [], []
-        for _ in range(samples):
+        for size in property_groups(samples):
             vehicle, track, record = perturb(problem.model.vehicle, problem.model.track, property_uncertainty,
                                              names, seed=property_rng)
             drawn_response = problem_for(vehicle, track).record_response(channels, ends)
-            groups.append((drawn_response, data_for(drawn_response), 1))
-            values.append(record.values)
+            groups.append((drawn_response, data_for(drawn_response), size))
+            values += [record.values] * size
         drawn = pd.DataFrame(np.asarray(values), columns=list(names))
     else:
         groups = [(response, data_for(response), samples)]

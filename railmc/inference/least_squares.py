@@ -59,6 +59,7 @@ with its cap and how far it got, and warned of as :class:`~railmc.errors.Converg
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -89,6 +90,8 @@ class SolveState:
     Q: np.ndarray  #: the prior's precision (upper banded)
     solver: str  #: "cg" or "dense"
     preconditioner: StationaryModel | None = None  #: the conjugate gradients' (None for the dense solver)
+    #: the response the mean was solved on: draws on another (a drawn vehicle and track) get their own preconditioner
+    response: RecordResponse | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass
@@ -405,8 +408,49 @@ def _solve_dense(response: RecordResponse, residual: np.ndarray, channel_std: np
         if done < passes:
             weights = 1.0 / noise_std
     result = _result(x, factor.diag_inverse(), s2, lam, weights, channel_std, noise_std, 0, search, notes)
-    result.state = SolveState(lam, weights, s2, Q, "dense")
+    result.state = SolveState(lam, weights, s2, Q, "dense", response=response)
     return result
+
+
+@dataclass
+class _PreconditionerParts:
+    """What a record's preconditioner is built from, whatever its weights: its kernels or its per-wheel terms."""
+
+    long_kernels: np.ndarray | None = None  #: the stationary model's kernels (constant speed)
+    wheel_terms: tuple[np.ndarray, list] | None = None  #: the per-wheel model's kernels and reads (varying speed)
+    columns: np.ndarray | None = None  #: the per-wheel model's columns (and their phase table's lo, w)
+    lo: np.ndarray | None = None
+    w: np.ndarray | None = None
+
+
+def _preconditioner_parts(response: RecordResponse, settings: LSParams) -> _PreconditionerParts:
+    """The stationary model's kernels of ``response``, or at a varying speed (:func:`uses_wheel_model`) the
+    per-wheel model's terms and columns."""
+    if uses_wheel_model(response):
+        # at a varying speed no one kernel fits the record: the per-wheel model follows the wheels
+        tables = response.wheel_tables(max(settings.kernel_length, WHEEL_BAND_LAGS), settings.kernel_phases)
+        columns, lo, w = response.wheel_columns(tables)
+        return _PreconditionerParts(wheel_terms=response.wheel_terms(tables), columns=columns, lo=lo, w=w)
+    # a recording's preconditioner's one kernel is the middle's
+    n = response.n_unknowns
+    return _PreconditionerParts(long_kernels=response.stationary_kernels(
+        pool_start=n // 2 if response.model.layout.varies else 0))
+
+
+def _preconditioner(parts: _PreconditionerParts, weights: np.ndarray, n: int, n_data: int, Q: np.ndarray,
+                    lam: float, settings: LSParams, row_weight) -> StationaryModel:
+    """The conjugate gradients' preconditioner (the stationary or per-wheel model) at its weights and ``lam``."""
+    stationary: StationaryModel
+    if parts.wheel_terms is not None:
+        kernels, reads = parts.wheel_terms
+        stationary = WheelModel(kernels, reads, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
+                                row_weight=row_weight, columns=parts.columns)
+    else:
+        assert parts.long_kernels is not None, "the stationary model's parts hold its kernels"
+        stationary = StationaryModel(parts.long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
+                                     row_weight=row_weight)
+    stationary.set_weight(lam)
+    return stationary
 
 
 def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.ndarray, Q: np.ndarray, *,
@@ -419,30 +463,18 @@ def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.nd
     n_observed = response.n_observed
     weights = _channel_weights(channel_std, assumed_noise)
     passes = _channel_passes(settings, residual.shape[0], assumed_noise)
-    per_wheel = uses_wheel_model(response)
-    if per_wheel:
-        # at a varying speed no one kernel fits the record: the per-wheel model follows the wheels
-        tables = response.wheel_tables(max(settings.kernel_length, WHEEL_BAND_LAGS), settings.kernel_phases)
-        columns, lo, w = response.wheel_columns(tables)
-        table = (np.ascontiguousarray(columns[:, :, :settings.kernel_length]), lo, w)
-        wheel_terms = response.wheel_terms(tables)
+    parts = _preconditioner_parts(response, settings)
+    if parts.wheel_terms is not None:
+        assert parts.columns is not None, "the per-wheel model's parts hold its columns"
+        table = (np.ascontiguousarray(parts.columns[:, :, :settings.kernel_length]), parts.lo, parts.w)
     else:
-        # the weight is searched where the record's kernels are tabled; a recording's preconditioner's
-        # one kernel is the middle's
+        # the weight is searched where the record's kernels are tabled
         table = response.phase_table(settings.kernel_length, settings.kernel_phases, pool_start=search_skip)
-        long_kernels = response.stationary_kernels(pool_start=n // 2 if response.model.layout.varies else 0)
     notes = []
     for done in range(1, passes + 1):
         problem = search_problem(response, residual, weights, settings, anchored, end, table, search_skip)
         lam, search, found = _weight(problem, regularisation, weights, channel_std, settings)
-        stationary: StationaryModel
-        if per_wheel:
-            stationary = WheelModel(*wheel_terms, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
-                                    row_weight=response.row_weight, columns=columns)
-        else:
-            stationary = StationaryModel(long_kernels, weights, n, n_data, Q, dense_limit=settings.dense_unknowns,
-                                         row_weight=response.row_weight)
-        stationary.set_weight(lam)
+        stationary = _preconditioner(parts, weights, n, n_data, Q, lam, settings, response.row_weight)
         c = response.rmatvec((weights**2)[:, None] * residual)
         x, iterations, capped = _pcg(response, c, weights, Q, lam, settings, stationary)
         notes += _in_pass(found + capped, done, passes)
@@ -463,7 +495,7 @@ def _solve_cg(response: RecordResponse, residual: np.ndarray, channel_std: np.nd
                          f"{info.relative_residual:.2g} (target {info.tolerance:.2g}): the standard deviations are "
                          f"those of inexact draws")
     result = _result(x, variance, s2, lam, weights, channel_std, noise_std, iterations, search, notes)
-    result.state = SolveState(lam, weights, s2, Q, "cg", stationary)
+    result.state = SolveState(lam, weights, s2, Q, "cg", stationary, response)
     return result
 
 
@@ -495,15 +527,13 @@ def _prior_factor(Q: np.ndarray) -> np.ndarray:
         return sla.cholesky_banded(raised, lower=False, check_finite=False)
 
 
-def _perturbations(response: RecordResponse, state: SolveState, n_draws: int, rng: np.random.Generator,
+def _perturbations(response: RecordResponse, state: SolveState, noise: np.ndarray, prior: np.ndarray,
                    U: np.ndarray) -> np.ndarray:
-    """The right sides' perturbations ``G^T W e + sqrt(lam) U^T z`` (n_draws, n): e the data's noise (weighted
-    variance ``s2``), ``U^T z`` the prior's, ``z`` standard normal times ``sqrt(s2)``."""
-    n_channels, n = state.weights.size, response.n_unknowns
-    noise = math.sqrt(state.s2) * rng.standard_normal((n_draws, n_channels, response.n_steps))
-    prior = math.sqrt(state.s2) * rng.standard_normal((n_draws, n))
-    data = response.rmatvec(state.weights[None, :, None] * noise)
-    return data + math.sqrt(state.lam) * _upper_banded_t(U, prior)
+    """The right sides' perturbations ``G^T W e + sqrt(lam) U^T z`` (n_draws, n) from standard normal ``noise``
+    (n_draws, n_channels, n_steps) and ``prior`` (n_draws, n): e the data's noise (weighted variance ``s2``),
+    ``U^T z`` the prior's, ``z`` the prior's standard normal times ``sqrt(s2)``."""
+    data = response.rmatvec(state.weights[None, :, None] * (math.sqrt(state.s2) * noise))
+    return data + math.sqrt(state.lam) * _upper_banded_t(U, math.sqrt(state.s2) * prior)
 
 
 def _upper_banded_t(U: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -584,8 +614,11 @@ def posterior_draws(result: LeastSquaresResult, draws, *, settings: LSParams | N
     posterior ``N(x, s2 (G^T W^2 G + lam Q)^-1)`` (model specification, section 12),
     whatever the solver. Each is warm-started from the mean and solved by the mean's solver:
     the dense factor of the draw's own matrix, or conjugate gradients on the exact normal
-    equations preconditioned by the mean's preconditioner (a batch of draws of one model in
-    one run of the model per product).
+    equations (a batch of draws of one model in one run of the model per product),
+    preconditioned by the mean's preconditioner, or under a drawn model by that model's own
+    of the same kind: the mean's fits a model drawn 5 % off so badly that a draw took 13-14
+    iterations where its own takes 2 (200 m recording at 150 km/h, open start; its own costs
+    0.35 s to build, about two of the model's iterations).
 
     Parameters
     ----------
@@ -594,12 +627,14 @@ def posterior_draws(result: LeastSquaresResult, draws, *, settings: LSParams | N
     draws : sequence of (RecordResponse, measured, n)
         Groups of ``n`` draws, each with the model's response and the measured channels as
         :func:`least_squares` takes them (weighted by that response's rows): the mean's
-        response and data for draws of the posterior alone, or one group per draw of the
-        vehicle and track (the same data laid on another model), whose unknowns must be the
-        mean's.
+        response and data for draws of the posterior alone, or one group per drawn vehicle
+        and track (the same data laid on another model), whose unknowns and steps must be
+        the mean's.
     settings : LSParams, optional
     seed : int, SeedSequence or Generator
-        The source of every group's perturbations, drawn group by group in order.
+        The source of the perturbations' standard normals, every draw's at once in the
+        groups' order: the same seed gives draws under drawn models the same normals as the
+        same number of draws under the believed model, however they are grouped.
     tolerance : float
         Each conjugate-gradient draw stops at this relative residual (:data:`DRAW_TOLERANCE`).
 
@@ -616,13 +651,23 @@ def posterior_draws(result: LeastSquaresResult, draws, *, settings: LSParams | N
     rng = as_generator(seed)
     U = _prior_factor(state.Q)
     n = result.estimate.size
+    draws = [(response, measured, int(count)) for response, measured, count in draws]
+    for response, _, _ in draws:
+        if response.n_unknowns != n or response.n_steps != draws[0][0].n_steps:
+            raise ValueError(f"a draw's model has {response.n_unknowns} unknowns and {response.n_steps} steps "
+                             f"where the mean's has {n} and {draws[0][0].n_steps}: draw properties that keep the "
+                             "record's geometry (its wheels' spacing and the car's length)")
+    # every draw's standard normals at once, whatever its group: draws under drawn models pair with the believed's
+    total = sum(count for _, _, count in draws)
+    noise = rng.standard_normal((total, state.weights.size, draws[0][0].n_steps)) if draws else None
+    prior = rng.standard_normal((total, n)) if draws else None
     out, iterations, notes = [], [], []
+    done = 0
     for response, measured, count in draws:
-        if response.n_unknowns != n:
-            raise ValueError(f"a draw's model has {response.n_unknowns} unknowns where the mean's has {n}: draw "
-                             "properties that keep the record's geometry (its wheels' spacing and the car's length)")
         measured = np.atleast_2d(np.asarray(measured, dtype=float))
-        delta = _perturbations(response, state, int(count), rng, U)
+        assert noise is not None and prior is not None
+        delta = _perturbations(response, state, noise[done:done + count], prior[done:done + count], U)
+        done += count
         with blas_threads_for(largest_matrix(n, state.solver, settings)):
             if state.solver == "dense":
                 residual = measured - response.offset()
@@ -631,8 +676,13 @@ def posterior_draws(result: LeastSquaresResult, draws, *, settings: LSParams | N
                 out.append(factor.solve(problem.c[:, None] + delta.T).T)
                 iterations.append(np.zeros(int(count), dtype=int))
                 continue
+            own = state
+            if response is not state.response:  # a drawn vehicle and track: its own preconditioner
+                own = dataclasses.replace(state, preconditioner=_preconditioner(
+                    _preconditioner_parts(response, settings), state.weights, n, measured.shape[1], state.Q,
+                    state.lam, settings, response.row_weight))
             c = response.rmatvec((state.weights**2)[:, None] * (measured - response.offset()))
-            x, its, found = _pcg_draws(response, c[None] + delta, result.estimate, state, settings, tolerance,
+            x, its, found = _pcg_draws(response, c[None] + delta, result.estimate, own, settings, tolerance,
                                        np.linalg.norm(delta, axis=1))
         out.append(x)
         iterations.append(its)

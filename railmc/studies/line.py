@@ -65,7 +65,7 @@ import xarray as xr
 
 from ..errors import PlausibilityWarning, StoreError
 from ..inference.comb import CombAlignment, blind_to_comb, comb_corrections
-from ..inference.entry import infer
+from ..inference.entry import DRAWS_PER_MODEL, infer
 from ..inference.least_squares import check_regularisation
 from ..inference.recording_problem import SETTLING_LENGTH, STARTS, check_start, is_recording, recording_channels
 from ..io import ZARR_FORMAT, atomic_output
@@ -197,6 +197,9 @@ class LineSettings:
                 "align_comb": bool(self.align_comb),
                 # only with draws: a store without them keeps its fingerprint
                 **({"samples": self.samples, "property_uncertainty": self.property_uncertainty} if self.samples
+                   else {}),
+                # only with drawn models: how many draws share each (railmc.inference.entry.DRAWS_PER_MODEL)
+                **({"draws_per_property_draw": DRAWS_PER_MODEL} if self.samples and self.property_uncertainty
                    else {})}
 
 
