@@ -391,7 +391,11 @@ def infer(measured: xr.Dataset, *, method: str = METHODS[0], vehicle=None, track
         Least squares with ``samples``: each draw also runs under a vehicle and track drawn
         from N(believed, (u believed)^2), truncated to positive values
         (:func:`railmc.perturb`, the Monte Carlo study's draw), so that the draws carry
-        what the model does not know; the values in ``sample_property_value``. Default 0.
+        what the model does not know; the values in ``sample_property_value``. The draws
+        share their drawn models :data:`DRAWS_PER_MODEL` at a time (:func:`property_groups`;
+        ``sample_model`` says which, the attrs ``property_draws`` and
+        ``draws_per_property_draw`` how many): each is a draw of the mixture over the drawn
+        models of each one's exact posterior. Default 0.
     properties : list of str, optional
         The properties drawn with ``property_uncertainty`` (default
         :data:`railmc.inference.DEFAULT_PROPERTIES`, the study's eight); ones that change the

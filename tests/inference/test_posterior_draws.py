@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import railmc
+from railmc.inference.entry import DRAWS_PER_MODEL, property_groups
 
 K = 48
 
@@ -18,6 +19,22 @@ K = 48
 @pytest.fixture(scope="module")
 def measured():
     return railmc.add_noise(railmc.simulate(railmc.fra_profile(20.0, track_class=4, seed=3)), 0.03, seed=1)
+
+
+#: Least squares' conjugate gradients preconditioned by the circulant, as on a long record (a short one's stationary
+#: model is a factored matrix), the posterior std from two samples (not read here)
+CIRCULANT = railmc.LSParams(dense_unknowns=0, posterior_samples=2)
+
+
+@pytest.fixture(scope="module")
+def longer():
+    return railmc.add_noise(railmc.simulate(railmc.fra_profile(40.0, track_class=4, seed=3)), 0.03, seed=1)
+
+
+@pytest.fixture(scope="module")
+def believed(longer):
+    """Draws under the believed model, preconditioned by the circulant."""
+    return railmc.infer(longer, method="least_squares", samples=2 * DRAWS_PER_MODEL, seed=5, ls=CIRCULANT)
 
 
 @pytest.fixture(scope="module")
@@ -87,6 +104,54 @@ def test_property_uncertainty_widens_the_draws(measured):
                         else getattr(railmc.TrackParams(), p) for p in values["drawn_property"].values])
     relative = values.values / nominal - 1.0
     assert 0.06 < relative.std() < 0.14  # drawn at 10 %: 8 properties x 12 draws
+
+
+def test_draws_are_grouped_evenly_under_their_drawn_models():
+    assert property_groups(16) == [DRAWS_PER_MODEL] * (16 // DRAWS_PER_MODEL)
+    assert property_groups(16, 4) == [4, 4, 4, 4]
+    assert property_groups(10, 4) == [4, 3, 3]  # ceil(10 / 4) models, the larger groups first
+    assert property_groups(3, 4) == [3]
+    assert property_groups(5, 1) == [1] * 5
+    assert property_groups(0) == []
+
+
+def test_draws_under_property_uncertainty_share_their_drawn_models(measured):
+    n = 3 * DRAWS_PER_MODEL
+    wide = railmc.infer(measured, method="least_squares", samples=n, seed=5, property_uncertainty=0.05)
+    model = wide["sample_model"].values
+    np.testing.assert_array_equal(model, np.repeat(np.arange(3), DRAWS_PER_MODEL))
+    assert wide.attrs["property_draws"] == 3 and wide.attrs["draws_per_property_draw"] == DRAWS_PER_MODEL
+    assert "mixture" in wide.attrs["samples_note"]
+    values = wide["sample_property_value"].values
+    for k in range(3):
+        assert (values[model == k] == values[model == k][0]).all()  # one vehicle and track per group
+    assert len({tuple(v) for v in values}) == 3  # each group its own
+    # under the believed model no group is said
+    narrow = railmc.infer(measured, method="least_squares", samples=2, seed=5)
+    assert "sample_model" not in narrow and "property_draws" not in narrow.attrs
+
+
+def test_a_vanishing_property_uncertainty_draws_what_the_believed_model_draws(longer, believed):
+    """Drawn models 1e-9 off are the believed one: each group solved under its own preconditioner from the same
+    standard normals (drawn at once, whatever the grouping) must give the believed model's draws, which take the
+    mean's preconditioner in one group."""
+    n = believed.sizes["sample"]
+    drawn = railmc.infer(longer, method="least_squares", samples=n, seed=5, ls=CIRCULANT, property_uncertainty=1e-9)
+    inside = section(believed)
+    deviation = believed["inferred_profile_samples"].values[:, inside] - believed["inferred_profile"].values[inside]
+    gap = drawn["inferred_profile_samples"].values[:, inside] - believed["inferred_profile_samples"].values[:, inside]
+    # each solve stops at a relative residual of 1e-4 of its perturbation: far below 1e-2 of a draw's deviation
+    assert np.sqrt(np.mean(gap**2)) < 1e-2 * np.sqrt(np.mean(deviation**2))
+    assert drawn.attrs["property_draws"] == n // DRAWS_PER_MODEL
+
+
+def test_draws_under_a_drawn_model_converge_as_fast_as_the_believed_models(longer, believed):
+    """A model drawn 5 % off, preconditioned by its own stationary model, takes the believed draws' iterations (give
+    or take one); preconditioned by the mean's it took 5-16 where the believed took 3."""
+    drawn = railmc.infer(longer, method="least_squares", samples=believed.sizes["sample"], seed=5, ls=CIRCULANT,
+                         property_uncertainty=0.05)
+    assert drawn["sample_iterations"].values.max() <= believed["sample_iterations"].values.max() + 1, (
+        drawn["sample_iterations"].values, believed["sample_iterations"].values)
 
 
 def test_a_named_property_alone_is_drawn(measured):

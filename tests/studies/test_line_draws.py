@@ -7,8 +7,17 @@ import numpy as np
 import pytest
 
 import railmc
+from railmc.inference.entry import DRAWS_PER_MODEL
 from railmc.reporting.survey import survey_segments
-from railmc.studies.line import LineSettings, infer_line, infer_segment, line_profile, open_line, plan_segments
+from railmc.studies.line import (
+    LineSettings,
+    infer_line,
+    infer_segment,
+    line_fingerprint,
+    line_profile,
+    open_line,
+    plan_segments,
+)
 from railmc.studies.schema import LINE, line_schema
 
 K = 4
@@ -67,6 +76,16 @@ def test_a_line_without_draws_keeps_its_layout_and_fingerprint(recording):
     assert line_schema(0) is LINE
     assert "samples" not in LineSettings(segment_length=300.0, settling=30.0).to_attrs()
     assert SETTINGS.to_attrs()["samples"] == K
+
+
+def test_a_line_with_drawn_models_says_how_many_draws_share_each(recording):
+    """Draws under drawn vehicles and tracks depend on how they are grouped: its fingerprint holds it, one under the
+    believed model's does not (and keeps its fingerprint)."""
+    assert "draws_per_property_draw" not in SETTINGS.to_attrs()
+    drawn = LineSettings(segment_length=300.0, settling=30.0, samples=K, seed=3, property_uncertainty=0.05)
+    assert drawn.to_attrs()["draws_per_property_draw"] == DRAWS_PER_MODEL
+    assert line_fingerprint(recording, drawn) != line_fingerprint(
+        recording, LineSettings(segment_length=300.0, settling=30.0, samples=K, seed=3))
 
 
 @pytest.mark.parametrize("kwargs, message", [(dict(samples=-1), "samples must be an integer >= 0"),
