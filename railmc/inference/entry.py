@@ -250,7 +250,9 @@ _MIXTURE_NOTE = ("; the draws come in groups that share one vehicle and track (p
 
 
 #: Posterior draws that share one draw of the vehicle and track (``property_uncertainty`` > 0): each model drawn
-#: carries this many draws of the data's noise and the prior, solved as one batch of its model's runs.
+#: carries this many draws of the data's noise and the prior, solved as one batch of its model's runs. 16 draws at
+#: u = 0.05 on 200 m at 150 km/h cost 4.6, 4.2 and 3.5 times one inference of a simulation with 1, 2 and 4 draws a
+#: model, 7.9, 5.6 and 3.7 times of a recording (benchmarks/draws.py): 2 keeps 8 drawn models for 16 draws.
 DRAWS_PER_MODEL = 2
 
 
