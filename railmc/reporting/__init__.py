@@ -35,6 +35,11 @@ Modules:
 - :mod:`~railmc.reporting.survey_limits`: the limits a survey classifies by and the line
   speed they are looked up for;
 - :mod:`~railmc.reporting.survey_files`: the names of the files a survey writes;
+- :mod:`~railmc.reporting.survey_draws`: the columns of a line with posterior draws (class
+  probabilities, intervals, the EN 13848-6 class, the risk flag), and
+  :mod:`~railmc.reporting.survey_draw_report` their section of ``survey.md``;
+- :mod:`~railmc.reporting.survey_text`: the survey's sentences on convergence, the axle comb and the
+  logger, read from the stitched line's attrs;
 - :mod:`~railmc.reporting.observability`: the figure of what the usual sensor sets see of
   each wavelength (:func:`railmc.observability`).
 

@@ -55,28 +55,29 @@ import xarray as xr
 
 from ..io import atomic_output
 from ..numerics import RELATIVE_TOLERANCE
-from ..quality.classes import quality_class, quality_class_bounds
 from ..quality.filters import CHORD_HALF_LENGTH, LEVEL_BANDS
 from ..quality.limits import LIMIT_CLASSES, QualityLimits, limit_class
 from ..quality.profile import track_quality
 from ..quality.statistics import segment_statistics
+from .survey_draws import (
+    DETECTION_CLASSES,
+    DRAW_COLUMNS,
+    INTERVAL_QUANTILES,
+    add_draw_columns,
+    check_risk,
+    class_rank,
+)
 from .survey_limits import DEFAULT_SPEED_KMH, limits_speed_kmh, segments_limits, speed_range_kmh, survey_limits
+from .survey_text import comb_text, convergence_text, logger_text
 
 __all__ = ["CSV_COLUMNS", "DRAW_COLUMNS", "INTERVAL_QUANTILES", "check_risk",
            "DETECTION_CLASSES", "DEFAULT_SPEED_KMH", "MM_PER_M", "NOT_INFERRED", "check_line",
            "line_quality", "segments_limits", "class_rank", "check_new_files", "survey_segments", "segments_frame",
            "write_segments_csv", "detection_table", "survey_limits", "limits_speed_kmh", "convergence_text",
-           "comb_text", "logger_text"]
+           "comb_text", "logger_text", "mm_table"]
 
 #: First columns of ``segments.csv``, in this order (positions in m, lengths in mm).
 CSV_COLUMNS = ("segment_start", "segment_end", "D1_std", "D2_std", "D1_max", "D2_max", "limit_class")
-#: Columns of ``segments.csv`` of a line with posterior draws (see the module), after the others.
-DRAW_COLUMNS = ("P_alert", "P_intervention", "P_immediate_action", "D1_std_lo", "D1_std_hi", "D1_max_lo", "D1_max_hi",
-                "en_13848_6_class", "P_en_13848_6_class", "risk_class", "at_risk")
-#: The quantiles of the draws' interval columns (a 90 % interval).
-INTERVAL_QUANTILES = (0.05, 0.95)
-#: Classes :func:`detection_table` counts "at or above".
-DETECTION_CLASSES = LIMIT_CLASSES[1:]
 #: Millimetres per metre: the unit of the tables.
 MM_PER_M = 1e3
 #: The class of something not inferred at all (never a segment's: those are left out).
@@ -140,76 +141,6 @@ def line_quality(line, name) -> xr.Dataset:
 def _classes(stats: xr.Dataset, limits: QualityLimits) -> np.ndarray:
     """:func:`railmc.limit_class` of segment statistics."""
     return np.asarray(limit_class(stats, limits).values).astype(str)
-
-
-def check_risk(risk):
-    """A risk level: None, or a probability 0 < risk <= 1 (ValueError naming ``risk`` otherwise)."""
-    if risk is None:
-        return None
-    if isinstance(risk, bool) or not isinstance(risk, numbers.Real) or not (0 < float(risk) <= 1):
-        raise ValueError(f"risk must be a probability 0 < risk <= 1, got {risk!r}")
-    return float(risk)
-
-
-def _draw_statistics(line, segment_length: float, mask: np.ndarray, keep: np.ndarray,
-                     limits: QualityLimits) -> tuple[dict, np.ndarray]:
-    """Each draw's D1 std and D1 max per kept segment (draws, segments) and its class ranks, by the estimate's
-    routines."""
-    draws = np.asarray(line["inferred_profile_samples"].values, dtype=float)
-    x = _array(line, "x")
-    stats: dict[str, list] = {"D1_std": [], "D1_max": []}
-    ranks = []
-    for row in draws:
-        try:
-            levels = track_quality(xr.DataArray(row, dims="x", coords={"x": x}))
-        except ValueError as exc:
-            raise ValueError(f"line's inferred_profile_samples: {exc}") from None
-        pick = mask & np.isfinite(np.asarray(levels["D1"].values))
-        every = segment_statistics(levels, segment_length, where=pick, extent="record").isel(
-            segment=np.flatnonzero(keep))
-        for name in stats:
-            stats[name].append(np.asarray(every[name].values, dtype=float))
-        ranks.append(class_rank(_classes(every, limits)))
-    return {name: np.stack(values) for name, values in stats.items()}, np.stack(ranks)
-
-
-def _add_draws(ds: xr.Dataset, line, segment_length: float, mask: np.ndarray, keep: np.ndarray,
-               limits: QualityLimits, risk) -> None:
-    """The draws' columns of the segments (see the module's Posterior draws)."""
-    stats, ranks = _draw_statistics(line, segment_length, mask, keep, limits)
-    n_draws = ranks.shape[0]
-    for name in DETECTION_CLASSES:
-        ds[f"P_{name}"] = ("segment", np.mean(ranks >= _RANK[name], axis=0), {
-            "units": "1", "long_name": f"share of the {n_draws} posterior draws at or past {name}"})
-    lo, hi = INTERVAL_QUANTILES
-    for name, values in stats.items():
-        for end, q in (("lo", lo), ("hi", hi)):
-            ds[f"{name}_{end}"] = ("segment", np.quantile(values, q, axis=0), {
-                "units": "m", "long_name": f"{100 * q:g} % quantile of {name} over the posterior draws"})
-    bounds = quality_class_bounds(limits.speed_kmh)
-    if bounds is not None:
-        estimate = quality_class(ds["D1_std"].values, bounds)
-        drawn = np.stack([quality_class(row, bounds) for row in stats["D1_std"]])
-        ds["en_13848_6_class"] = ("segment", estimate, {
-            "long_name": "EN 13848-6 class A-E of the inferred D1 standard deviation"})
-        ds["P_en_13848_6_class"] = ("segment", np.mean(drawn == estimate[None], axis=0), {
-            "units": "1", "long_name": "share of the posterior draws in that EN 13848-6 class"})
-        ds.attrs.update(bounds.as_attrs())
-    else:
-        ds["en_13848_6_class"] = ("segment", np.full(ds.sizes["segment"], "", dtype=object).astype(str), {
-            "long_name": "EN 13848-6 class (empty: no band of its boundaries covers the limits' speed)"})
-        ds["P_en_13848_6_class"] = ("segment", np.full(ds.sizes["segment"], np.nan), {"units": "1"})
-        ds.attrs["en_13848_6_note"] = (f"no EN 13848-6 class: its boundaries are shipped for 80 < V <= 120 and "
-                                       f"120 < V <= 160 km/h, the limits' speed is {limits.speed_kmh:g} km/h")
-    ds.attrs["samples"] = int(n_draws)
-    if risk is not None:
-        reached = np.stack([ds[f"P_{name}"].values >= risk for name in DETECTION_CLASSES])  # (class, segment)
-        worst = np.where(reached.any(axis=0), len(DETECTION_CLASSES) - np.argmax(reached[::-1], axis=0), 0)
-        ds["risk_class"] = ("segment", np.asarray(LIMIT_CLASSES)[worst].astype(str), {
-            "long_name": f"the worst class whose probability reaches the risk level {risk:g}"})
-        ds["at_risk"] = ("segment", worst > 0, {
-            "long_name": f"a class's probability reaches the risk level {risk:g} (a segment to visit)"})
-        ds.attrs["risk"] = float(risk)
 
 
 def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None, risk=None) -> xr.Dataset:
@@ -301,7 +232,7 @@ def survey_segments(line, *, limits=None, speed_kmh=None, segment_length=None, r
             ds[f"{name}_error"] = ("segment", stats[name].values - truth[name].values, {
                 "units": "m", "long_name": f"{name} inferred - actual"})
     if "inferred_profile_samples" in line.variables:
-        _add_draws(ds, line, segment_length, mask, keep, limits, risk)
+        add_draw_columns(ds, line, segment_length, mask, keep, limits, risk)
     inferred_x = x[mask]
     speeds = speed_range_kmh(line)
     ds.attrs.update(limits.as_attrs())
@@ -348,6 +279,11 @@ def segments_frame(segments: xr.Dataset) -> pd.DataFrame:
     return df
 
 
+def mm_table(df: pd.DataFrame, rename: dict) -> pd.DataFrame:
+    """The columns of ``rename`` that ``df`` (a :func:`segments_frame`) holds, renamed for a report's table."""
+    return df[[c for c in rename if c in df]].rename(columns=rename)
+
+
 def check_new_files(paths) -> None:
     """Refuse paths that exist (FileExistsError naming them and the ``--overwrite`` flag)."""
     existing = [str(p) for p in paths if Path(p).exists() or Path(p).is_symlink()]
@@ -386,11 +322,6 @@ def write_segments_csv(segments, path, *, overwrite: bool = False) -> Path:
     return path
 
 
-def class_rank(classes) -> np.ndarray:
-    """The rank of each class in :data:`railmc.quality.LIMIT_CLASSES` (0 for "ok")."""
-    return np.array([_RANK[str(c)] for c in np.asarray(classes).ravel()], dtype=int)
-
-
 def detection_table(segments) -> pd.DataFrame:
     """Segments at or above each class, by the actual and by the inferred profile.
 
@@ -418,65 +349,3 @@ def detection_table(segments) -> pd.DataFrame:
         rows.append({"limit_class": name, "segments": int(a.size), "actual": int(a.sum()), "inferred": int(i.sum()),
                      "hits": int((a & i).sum()), "misses": int((a & ~i).sum()), "false_alarms": int((~a & i).sum())})
     return pd.DataFrame(rows)
-
-
-def convergence_text(line) -> str:
-    """Which inference segments' solves stopped short of convergence, from the line's attrs (see
-    :func:`railmc.line_profile`), or that none did."""
-    attrs = line.attrs
-    if "segments_stopped_short" not in attrs:
-        return "The line does not record whether its inference converged (it was not read from a line store)."
-    short = str(attrs["segments_stopped_short"])
-    unknown = str(attrs.get("segments_convergence_unknown", ""))
-    if short:
-        text = (f"The solve of inference segment(s) {short} stopped short of convergence (a solver stage at its "
-                "iteration cap): the line there may be less accurate than elsewhere.")
-    else:
-        text = "No inference segment's solve stopped short of convergence."
-    if unknown:
-        text += f" Not recorded for segment(s) {unknown}."
-    return text
-
-
-def comb_text(line) -> str | None:
-    """Whether the stitched line aligned its segments' axle comb, and the sigmas it found, from the line's attrs (see
-    :func:`railmc.line_profile`); None for a line not read from a line store."""
-    attrs = line.attrs
-    if "comb_alignment" not in attrs:
-        return None
-    if attrs["comb_alignment"] == "map":
-        return (f"The inference segments' errors at the axle comb's wavelengths (2 Lb / (2k+1), which the bogie's "
-                f"bounce does not see) were aligned across {int(attrs['comb_overlaps'])} overlaps of consecutive "
-                f"segments; estimated per coefficient, a segment's comb error "
-                f"{1e3 * float(attrs['comb_sigma_segment']):.3g} mm (sigma_c) and an overlap's noise "
-                f"{1e3 * float(attrs['comb_sigma_difference']):.3g} mm (sigma_d).")
-    if not int(attrs.get("comb_blind", 1)):
-        return (f"The inference segments' errors at the axle comb's wavelengths were not aligned across segments: "
-                f"their channels ({attrs.get('channels', '')}) see the comb themselves.")
-    if not attrs.get("align_comb", True):
-        return ("The inference segments' errors at the axle comb's wavelengths were not aligned across segments "
-                "(turned off).")
-    return ("The inference segments' errors at the axle comb's wavelengths were not aligned across segments: no "
-            "overlap of two inferred segments was long enough.")
-
-
-def logger_text(line) -> str | None:
-    """The logger the recording's channels passed through, which every segment's model passed its own through, from
-    the line's ``logger`` attr (a :class:`railmc.LoggerParams` as JSON, see :func:`railmc.line_profile`); None for a
-    recording of no stated logger."""
-    import json
-
-    from ..params import LoggerParams
-
-    text = line.attrs.get("logger", "")
-    if not text:
-        return None
-    logger = LoggerParams.from_dict(json.loads(text))
-    if logger.filter == "none":
-        path = "no anti-alias filter"
-    else:
-        path = (f"a {logger.phase} Butterworth low-pass of order {logger.order} at {logger.cutoff_hz:g} Hz")
-    drift = ("bias and drift high-passed out of data and model alike below "
-             f"{logger.drift_wavelength:g} m (longer waves are the prior's)" if logger.drift != "none"
-             else "no treatment of bias and drift")
-    return (f"The recording's logger, modelled in every inference segment: {path}; {drift}.")

@@ -28,11 +28,13 @@ from .survey import (
     convergence_text,
     detection_table,
     logger_text,
+    mm_table,
     segments_frame,
     segments_limits,
     survey_segments,
 )
 from .survey_defects import DEFECT_KINDS, DEFECT_MARGIN, defect_detection, line_defects
+from .survey_draw_report import draw_blocks
 from .survey_files import SURVEY_FILES
 from .survey_model import model_blocks
 
@@ -232,10 +234,6 @@ def strip_map(line, segments, path, *, limits=None, overwrite: bool = False) -> 
 
 # -- the report ---------------------------------------------------------------------------
 
-def _mm_table(df: pd.DataFrame, rename: dict) -> pd.DataFrame:
-    return df[[c for c in rename if c in df]].rename(columns=rename)
-
-
 def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Block]:
     x = _array(line, "x")
     attrs = segments.attrs
@@ -314,8 +312,8 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
                ("p", "By class, then D1 mean to peak. The posterior std is the mean posterior standard deviation of "
                      "the elevations, the band of the inferred profile; no interval of D1 std is given (it needs "
                      "the posterior correlation between elevations, which the line does not hold)."),
-               ("table", _mm_table(worst, rename), False)]
-    blocks += _draw_blocks(segments)
+               ("table", mm_table(worst, rename), False)]
+    blocks += draw_blocks(segments)
     blocks += [("h2", "Strip map"), ("p", "![Track quality along the line](strip_map.png)")]
     if detection is not None:
         blocks += [("h2", "Detection against the actual profile"),
@@ -332,40 +330,6 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
                    ("table", defects, False)]
     files = [f"[{name}]({name})" for key, name in SURVEY_FILES.items() if key != "report"]
     blocks += [("h2", "Files"), ("list", files)]
-    return blocks
-
-
-def _draw_blocks(segments) -> list[Block]:
-    """The section on the posterior draws: what the probabilities are, the EN 13848-6 classes, the segments at
-    risk."""
-    if "P_alert" not in segments:
-        return []
-    attrs = segments.attrs
-    blocks: list[Block] = [("h2", "Probabilities from the posterior draws"), (
-        "p", f"Each segment graded in each of {int(attrs['samples'])} posterior draws of the profile (the inference's "
-             "exact draws, with the vehicle and track drawn per draw when a property uncertainty was given): "
-             "P_alert, P_intervention and P_immediate_action are the shares of draws at or past each class; "
-             "D1_std_lo/hi and D1_max_lo/hi the 5 % and 95 % quantiles of the draws (a 90 % interval; shaded on the "
-             "strip map). With few draws a probability is coarse: 1 / draws apart.")]
-    if "en_13848_6_source" in attrs:
-        blocks.append(("p", f"EN 13848-6 class A-E of the D1 standard deviation per segment (en_13848_6_class, "
-                            f"with the share of draws in it): boundaries {attrs['en_13848_6_boundaries_mm']} mm for "
-                            f"{attrs['en_13848_6_band_kmh']} km/h. Source: {attrs['en_13848_6_source']}."))
-    else:
-        blocks.append(("p", f"EN 13848-6 class left empty: {attrs.get('en_13848_6_note', '')}."))
-    if "at_risk" in segments:
-        df = segments_frame(segments)
-        flagged = df[df["at_risk"]]
-        rename = {"segment_start": "start (m)", "segment_end": "end (m)", "limit_class": "class",
-                  "risk_class": "risk class", "P_alert": "P alert", "P_intervention": "P intervention",
-                  "P_immediate_action": "P immediate action", "D1_std_lo": "D1 std 5 % (mm)",
-                  "D1_std_hi": "D1 std 95 % (mm)", "D1_max_lo": "D1 max 5 % (mm)", "D1_max_hi": "D1 max 95 % (mm)"}
-        text = (f"{len(flagged)} of {len(df)} segments at risk: the probability of a class (alert or worse) "
-                f"reaches {float(attrs['risk']):g} (risk_class the worst such class; at_risk in segments.csv; "
-                "marked on the strip map): better a visit than a miss.")
-        blocks.append(("p", text))
-        if len(flagged):
-            blocks.append(("table", _mm_table(flagged, rename), False))
     return blocks
 
 
