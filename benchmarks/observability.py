@@ -4,10 +4,11 @@ Run: ``python benchmarks/observability.py [--speed-kmh 150] [--noise 0.03] [--ou
 [--overwrite]``.
 
 For each of :data:`railmc.reporting.observability.SENSOR_SETS` (bounce alone, bounce +
-pitch, bounce + trailing bogie, all four) :func:`railmc.observability` with railmc's
-default car and track writes ``observability.png`` into ``--out`` (each channel's gain; each
-set's posterior std relative to the prior's) and prints, for the comb's wavelengths 6 and
-2 m (``2 Lb / (2 k + 1)``, Lb = 3 m), the bounce channel's gain there against its gain 20 %
+pitch, bounce + a gyro's pitch rate, bounce + trailing bogie, all four accelerometers)
+:func:`railmc.observability` with railmc's default car and track writes
+``observability.png`` into ``--out`` (each channel's gain; each set's posterior std
+relative to the prior's) and prints, for the comb's wavelengths 6 and 2 m
+(``2 Lb / (2 k + 1)``, Lb = 3 m), the bounce channel's gain there against its gain 20 %
 either side, each set's posterior ratio there, its D1/D2/D3 posterior std (mm, FRA class 4)
 and the wavelengths it barely sees.
 """

@@ -1,10 +1,11 @@
 """The figure of what the usual sensor sets see of each wavelength (:func:`railmc.observability`).
 
 :data:`SENSOR_SETS` are the sets a vehicle usually carries: the leading bogie's bounce
-alone (the paper's sensor), with its pitch, with the trailing bogie's bounce, and all four
-channels. :func:`sensor_sets` computes them, :func:`fig_observability` draws each channel's
-gain and each set's posterior std relative to the prior's, and :func:`write_observability`
-writes the PNG (``benchmarks/observability.py`` draws the README's).
+alone (the paper's sensor), with its pitch, with a gyro's pitch rate, with the trailing
+bogie's bounce, and all four accelerometer channels. :func:`sensor_sets` computes them,
+:func:`fig_observability` draws each channel's gain and each set's posterior std relative
+to the prior's, and :func:`write_observability` writes the PNG
+(``benchmarks/observability.py`` draws the README's).
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ __all__ = ["SENSOR_SETS", "sensor_sets", "fig_observability", "write_observabili
 SENSOR_SETS = {
     "bounce alone": ("bogie_acceleration",),
     "bounce + pitch": ("bogie_acceleration", "bogie_pitch_acceleration"),
+    "bounce + gyro": ("bogie_acceleration", "bogie_pitch_rate"),
     "bounce + trailing bogie": ("bogie_acceleration", "trailing_bogie_acceleration"),
     "all": ("bogie_acceleration", "bogie_pitch_acceleration", "trailing_bogie_acceleration", "body_acceleration"),
 }

@@ -7,7 +7,8 @@ from railmc.reporting.observability import SENSOR_SETS, fig_observability, senso
 
 def test_the_figure_draws_every_channel_and_set_and_refuses_to_overwrite(tmp_path):
     sets = sensor_sets(wavelengths=np.geomspace(0.5, 200.0, 60))
-    assert list(sets) == list(SENSOR_SETS) == ["bounce alone", "bounce + pitch", "bounce + trailing bogie", "all"]
+    assert list(sets) == list(SENSOR_SETS) == ["bounce alone", "bounce + pitch", "bounce + gyro",
+                                                 "bounce + trailing bogie", "all"]
     fig = fig_observability(sets)
     gains, ratios = fig.axes[:2]
     assert [line.get_label().split(" (")[0] for line in gains.get_lines()
