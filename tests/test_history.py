@@ -473,3 +473,21 @@ def test_a_survey_of_a_pass_already_in_the_history_is_refused_before_the_recordi
         assert capsys.readouterr().err.strip() == f"railmc survey: error: {REACHED}"
         assert work == ["read_recording", "infer_line"]
     assert db.read_bytes() == before
+
+
+def test_a_listing_piped_into_a_reader_that_stops_ends_quietly(tmp_path, recordings):
+    """``railmc history DB --segments | head -1``: the reader closes the pipe after its line; railmc stops with no
+    traceback (exit 141, as a shell reports SIGPIPE) instead of Python's BrokenPipeError."""
+    import subprocess
+    import sys
+
+    db = tmp_path / "long.sqlite"
+    with History(db) as history:
+        history.append(segments_table(3000, extra=False), info(recordings[0]))  # a listing far past a pipe's buffer
+    proc = subprocess.Popen([sys.executable, "-m", "railmc.cli", "history", str(db), "--segments"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    first = proc.stdout.readline()
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141, err
+    assert first.startswith(b"railmc history:") and "Traceback" not in err and "BrokenPipe" not in err, err

@@ -12,7 +12,7 @@ One module per family of sub-commands: :mod:`.simulate`, :mod:`.infer` (simulati
 :mod:`.methods` holds the table of the inference methods' flags, :mod:`.common` what they share,
 :mod:`.messages` the library's keywords spoken as flags in the messages of ``infer``, ``survey`` and ``report``.
 """
-from .common import EXIT_INTERRUPTED, EXIT_USAGE, UsageError
+from .common import EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_USAGE, UsageError
 from .parser import build_parser, main
 
-__all__ = ["main", "build_parser", "EXIT_USAGE", "EXIT_INTERRUPTED", "UsageError"]
+__all__ = ["main", "build_parser", "EXIT_USAGE", "EXIT_INTERRUPTED", "EXIT_BROKEN_PIPE", "UsageError"]

@@ -10,6 +10,8 @@ from pathlib import Path
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+#: The exit status after the reader of railmc's output closed its pipe (128 + SIGPIPE, as a shell reports it).
+EXIT_BROKEN_PIPE = 141
 
 #: Suffixes of recording files (``railmc simulate --out`` writes one, ``infer`` and ``survey`` read one).
 RECORDING_SUFFIXES = (".csv", ".parquet")

@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from . import history, infer, line, simulate, study
-from .common import EXIT_INTERRUPTED, EXIT_USAGE, Interrupted, Parser, UsageError
+from .common import EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_USAGE, Interrupted, Parser, UsageError
 from .messages import TRANSLATED, cli_message
 
 
@@ -49,3 +50,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"railmc {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # the reader of a piped listing stopped (``railmc history DB | head``): end quietly, as Python's docs advise,
+        # with what it read; stdout to devnull so that the interpreter's last flush finds no closed pipe
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
