@@ -116,11 +116,12 @@ def add_recording_args(p) -> None:
     p.add_argument("--segment-length", type=number, default=None, help="line: segment length (m, default 600)")
     p.add_argument("--overlap", type=number, default=None, help="line: overlap of segments (m, default 2 x settling)")
     p.add_argument("--settling", type=number, default=None,
-                   help=f"line: each segment's first metres, not inferred (default {SETTLING_LENGTH:g})")
+                   help=f"line: each segment's first metres, not inferred (default the start's: {SETTLING_LENGTH:g} "
+                        f"open, {REST_SETTLING_LENGTH:g} at rest)")
     p.add_argument("--segment-start", choices=STARTS, default=None,
                    help="line: what each segment's inference takes at its start: 'open' (default: the track behind "
-                        "it and the vehicle's state there unknown) or 'rest' (at rest on level track; give "
-                        f"--settling {REST_SETTLING_LENGTH:g})")
+                        "it and the vehicle's state there unknown) or 'rest' (at rest on level track, its "
+                        f"settling {REST_SETTLING_LENGTH:g} m by default)")
     p.add_argument("--no-comb-alignment", action="store_true",
                    help="line: stitch the segments as inferred, their errors at the axle comb's wavelengths (6, 2, "
                         "1.2 m for a 3 m axle spacing) not aligned through their overlaps")

@@ -67,7 +67,14 @@ from ..errors import PlausibilityWarning, StoreError
 from ..inference.comb import CombAlignment, blind_to_comb, comb_corrections
 from ..inference.entry import DRAWS_PER_MODEL, infer
 from ..inference.least_squares import check_regularisation
-from ..inference.recording_problem import SETTLING_LENGTH, STARTS, check_start, is_recording, recording_channels
+from ..inference.recording_problem import (
+    SETTLING_LENGTH,
+    STARTS,
+    check_start,
+    is_recording,
+    recording_channels,
+    settling_length,
+)
 from ..io import ZARR_FORMAT, atomic_output
 from ..numerics import POSITION_TOLERANCE, whole_intervals
 from ..params import ContactParams, LSParams, SimulationParams, TrackParams, VehicleParams, params_attrs, resolve_params
@@ -124,7 +131,9 @@ class LineSettings:
     ls: LSParams = field(default_factory=LSParams)
     segment_length: float = SEGMENT_LENGTH
     overlap: float | None = None
-    settling: float = SETTLING_LENGTH
+    #: the first metres of each segment left to the start's transient, not inferred; None: the start's own
+    #: (railmc.inference.recording_problem.settling_length: 30 m open, 60 m at rest)
+    settling: float | None = None
     seed: int = 0
     #: how least squares chooses each segment's prior weight (see railmc.infer), or the weight
     regularisation: str | float = "ml"
@@ -143,6 +152,9 @@ class LineSettings:
     property_uncertainty: float = 0.0
 
     def __post_init__(self):
+        check_start(self.start)
+        if self.settling is None:
+            object.__setattr__(self, "settling", settling_length(self.start))
         for name in ("segment_length", "settling"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -189,7 +201,8 @@ class LineSettings:
                              "give: choose 'ml', 'gcv' or a number")
 
     def to_attrs(self) -> dict:
-        assert self.overlap is not None  # __post_init__ resolved None to twice the settling
+        # __post_init__ resolved None to the start's settling and the overlap to twice the settling
+        assert self.overlap is not None and self.settling is not None
         return {**params_attrs(self.vehicle, self.track, self.contact, self.sim), "ls": json.dumps(self.ls.to_dict()),
                 "segment_length": float(self.segment_length), "overlap": float(self.overlap),
                 "settling_length": float(self.settling), "seed": int(self.seed),
@@ -808,7 +821,8 @@ def check_line_plausibility(recording: xr.Dataset, settings: LineSettings, plaus
 
 
 def _plan(recording: xr.Dataset, settings: LineSettings) -> SegmentPlan:
-    assert settings.overlap is not None  # LineSettings.__post_init__ resolved None to twice the settling
+    # LineSettings.__post_init__ resolved None to the start's settling and the overlap to twice the settling
+    assert settings.overlap is not None and settings.settling is not None
     return plan_segments(recording["x"].values, settings.segment_length, settings.overlap, settings.settling)
 
 

@@ -22,7 +22,7 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ..errors import StudyError
-from ..inference.recording_problem import SETTLING_LENGTH
+from ..inference.recording_problem import REST_SETTLING_LENGTH, SETTLING_LENGTH
 from ..io import read_utf8
 
 if sys.version_info >= (3, 11):
@@ -80,7 +80,8 @@ class LineSpec(_Strict):
 
 class SurveySpec(_Strict):
     segment_length: float = Field(600.0, gt=0, description="segment length (m)")
-    settling: float = Field(SETTLING_LENGTH, ge=0, description="each segment's first metres, not inferred")
+    settling: float | None = Field(None, ge=0, description="each segment's first metres, not inferred (default the "
+                                   f"start's: {SETTLING_LENGTH:g} m open, {REST_SETTLING_LENGTH:g} m at rest)")
     overlap: float | None = Field(None, ge=0, description="overlap of segments (m), default 2 x settling")
     start: Literal["open", "rest"] = Field("open", description="what each segment's inference takes at its start: "
                                            "the track behind it unknown (open) or at rest on level track (rest)")
@@ -93,6 +94,17 @@ class SurveySpec(_Strict):
         from .methods import check_channels
 
         return check_channels(v)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _settling_of_the_start(cls, data):
+        """No settling given: the start's own, as railmc.LineSettings and railmc.infer take it (a start not known is
+        left for its own field's message)."""
+        from ..inference.recording_problem import STARTS, settling_length
+
+        if isinstance(data, dict) and data.get("settling") is None and data.get("start", "open") in STARTS:
+            data = {**data, "settling": settling_length(data.get("start", "open"))}
+        return data
 
 
 class LineStudy(_Strict):

@@ -433,6 +433,18 @@ def test_line_settings_refused(kwargs, field):
         LineSettings(**kwargs)
 
 
+def test_a_line_s_settling_follows_its_start_unless_given():
+    """As railmc.infer's: 30 m after an open start, 60 m after a start at rest (its longer transient); a settling
+    given is kept whatever the start, and the overlap follows the settling."""
+    assert LineSettings().settling == 30.0 and LineSettings().overlap == 60.0
+    rest = LineSettings(start="rest")
+    assert rest.settling == 60.0 and rest.overlap == 120.0
+    assert LineSettings(start="rest", settling=30.0).settling == 30.0
+    assert LineSettings(start="open", settling=45.0).settling == 45.0
+    with pytest.raises(ValueError, match="start"):
+        LineSettings(start="known")
+
+
 def test_line_settings_at_the_limits():
     assert LineSettings(settling=30.0).overlap == 60.0  # the default overlap: twice the settling
     assert LineSettings(settling=30.0, overlap=60.0, segment_length=90.5).segment_length == 90.5

@@ -40,6 +40,11 @@ def test_kind_tells_a_line_study_apart(tmp_path):
     study = load_line_study(line)
     assert study.survey.settling == SETTLING_LENGTH and study.survey.start == "open"
     assert study.line.noise == 0.03 and study.line.defects == []
+    # a start at rest without a settling: the rest start's own 60 m (its longer transient), as LineSettings takes it
+    line.write_text(line.read_text() + '[survey]\nstart = "rest"\n')
+    assert load_line_study(line).survey.settling == 60.0
+    line.write_text(line.read_text() + 'settling = 40.0\n')
+    assert load_line_study(line).survey.settling == 40.0
 
 
 def test_defects_are_raised_cosines_of_their_depth():
