@@ -34,8 +34,8 @@ from ..kernels.banded import band_cholesky_solve, banded_inverse_band
 from ..kernels.normal import phase_matvec, phase_normal_band, phase_rmatvec
 from .response import RecordResponse
 
-__all__ = ["band_matvec", "BandedFactor", "DenseFactor", "SearchProblem", "DenseProblem", "StationaryModel",
-           "WheelModel", "SolveInfo"]
+__all__ = ["band_matvec", "upper_banded_t_matvec", "BandedFactor", "DenseFactor", "SearchProblem", "DenseProblem",
+           "StationaryModel", "WheelModel", "SolveInfo"]
 
 
 def band_matvec(band: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -449,7 +449,7 @@ class StationaryModel:
         n_ch = self.spectra.shape[0]
         e1 = rng.standard_normal((n_samples, n_ch, self.n_data))
         e2 = rng.standard_normal((n_samples, self.n))
-        rhs = self.adjoint(e1) + math.sqrt(self._weight()) * _upper_banded_t_matvec(self.U, e2)
+        rhs = self.adjoint(e1) + math.sqrt(self._weight()) * upper_banded_t_matvec(self.U, e2)
         return self.solve(rhs, tolerance=tolerance, full_output=full_output)
 
 
@@ -587,7 +587,7 @@ class WheelModel(StationaryModel):
         return normal
 
 
-def _upper_banded_t_matvec(U: np.ndarray, x: np.ndarray) -> np.ndarray:
+def upper_banded_t_matvec(U: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``U^T x`` for U upper triangular banded (storage ``U[u + i - j, j]``), x (..., n)."""
     u = U.shape[0] - 1
     out = U[u] * x

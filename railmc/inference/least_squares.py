@@ -72,7 +72,14 @@ from ..errors import ConvergenceWarning
 from ..model.irregularity import FRA_CLASSES
 from ..params import LS_SOLVERS, LSParams
 from ..resources import blas_threads_for
-from .approximations import DenseProblem, SearchProblem, StationaryModel, WheelModel, band_matvec
+from .approximations import (
+    DenseProblem,
+    SearchProblem,
+    StationaryModel,
+    WheelModel,
+    band_matvec,
+    upper_banded_t_matvec,
+)
 from .response import RecordResponse, fra_prior_band, second_difference_band
 
 __all__ = ["LeastSquaresResult", "SolveState", "PosteriorDraws", "DRAW_TOLERANCE", "posterior_draws", "least_squares",
@@ -533,16 +540,7 @@ def _perturbations(response: RecordResponse, state: SolveState, noise: np.ndarra
     (n_draws, n_channels, n_steps) and ``prior`` (n_draws, n): e the data's noise (weighted variance ``s2``),
     ``U^T z`` the prior's, ``z`` the prior's standard normal times ``sqrt(s2)``."""
     data = response.rmatvec(state.weights[None, :, None] * (math.sqrt(state.s2) * noise))
-    return data + math.sqrt(state.lam) * _upper_banded_t(U, math.sqrt(state.s2) * prior)
-
-
-def _upper_banded_t(U: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``U^T x`` for U upper triangular banded (storage ``U[u + i - j, j]``), x (..., n)."""
-    u = U.shape[0] - 1
-    out = U[u] * x
-    for k in range(1, u + 1):
-        out[..., k:] += U[u - k, k:] * x[..., :-k]
-    return out
+    return data + math.sqrt(state.lam) * upper_banded_t_matvec(U, math.sqrt(state.s2) * prior)
 
 
 def _pcg_draws(response: RecordResponse, rhs: np.ndarray, x0: np.ndarray, state: SolveState, settings: LSParams,
