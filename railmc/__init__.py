@@ -16,7 +16,7 @@ _LAYERS = {
     "parameters": {
         "VehicleParams": "params", "TrackParams": "params", "ContactParams": "params",
         "SimulationParams": "params", "CEParams": "params", "LSParams": "params", "SpeedProfile": "params",
-        "LoggerParams": "params",
+        "LoggerParams": "params", "SensorParams": "params", "OdometerParams": "params",
     },
     "errors": {
         "RailmcError": "errors", "StudyError": "errors", "StoreError": "errors",
@@ -33,6 +33,7 @@ _LAYERS = {
     "recordings": {
         "read_recording": "recording.read", "write_recording": "recording.write",
         "check_plausibility": "recording.plausibility", "log_channels": "recording.logger",
+        "sense_channels": "recording.sensor", "odometer_speed": "recording.sensor",
     },
     "inference": {
         "infer": "inference.entry", "add_noise": "inference.measurement", "perturb": "inference.uncertainty",

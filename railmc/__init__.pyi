@@ -11,6 +11,8 @@ from .params import (
     LSParams as LSParams,
     SpeedProfile as SpeedProfile,
     LoggerParams as LoggerParams,
+    SensorParams as SensorParams,
+    OdometerParams as OdometerParams,
 )
 # errors
 from .errors import (
@@ -39,6 +41,8 @@ from .recording.read import read_recording as read_recording
 from .recording.write import write_recording as write_recording
 from .recording.plausibility import check_plausibility as check_plausibility
 from .recording.logger import log_channels as log_channels
+from .recording.sensor import sense_channels as sense_channels
+from .recording.sensor import odometer_speed as odometer_speed
 # inference
 from .inference.entry import infer as infer
 from .inference.measurement import add_noise as add_noise

@@ -21,7 +21,8 @@ __all__ = [
     "EvaluatorName", "SIMULATION_METHODS",
     "INTEGRATORS", "CONTACT_LAWS", "AUTO_TRACK_WINDOW", "VehicleParams", "TrackParams", "ContactParams",
     "SimulationParams", "CEParams", "LSParams", "DoubleIntegrationParams", "SpeedProfile", "SPEED_AXES",
-    "LoggerParams", "LOGGER_FILTERS", "LOGGER_PHASES", "DRIFT_TREATMENTS", "DRIFT_ORDER",
+    "LoggerParams", "SensorParams", "OdometerParams", "LOGGER_FILTERS", "LOGGER_PHASES", "DRIFT_TREATMENTS",
+    "DRIFT_ORDER",
     "parameter_info", "parameter_range", "check_fraction", "MethodOption", "METHOD_PARAMS", "METHOD_OPTIONS",
     "FORMER_OPTION_NAMES",
     "method_options",
@@ -590,6 +591,42 @@ class LoggerParams(_Params):
     def to_text(self) -> str:
         """The logger as ``"field=value; ..."`` (:meth:`from_text` reads it back)."""
         return "; ".join(f"{k}={v}" for k, v in self.to_dict().items())
+
+
+@dataclass(frozen=True)
+class SensorParams(_Params):
+    """What a real sensor does to the channel it measures: ``recorded = gain x true + bias + pink noise``.
+
+    The truth side of a study (a line study's ``[truth.sensor]``, :func:`railmc.sense_channels`):
+    railmc's inference assumes a gain of 1 and no bias; a calibration on a reference section
+    estimates both (MODEL.md section 12). ``bias`` is in each channel's SI unit (m s-2 for an
+    acceleration, rad/s for a pitch rate); ``pink`` is the standard deviation of 1/f noise,
+    a fraction of each channel's own standard deviation, added beside the white noise of the
+    measurement (:func:`railmc.add_noise`).
+    """
+
+    gain: float = _param(1.0, "-", "recorded over true (1: exact)", **_POS)
+    bias: float = _param(0.0, "SI", "constant added to each channel, in its SI unit (m s-2, rad/s)")
+    pink: float = _param(0.0, "-", "std of 1/f (pink) noise, a fraction of each channel's std", low=0.0, high=1.0,
+                         high_open=True)
+
+
+@dataclass(frozen=True)
+class OdometerParams(_Params):
+    """What a real odometer does to the position: ``chainage = offset + scale x recorded position``.
+
+    The truth side of a study (a line study's ``[truth.odometer]``, :func:`railmc.odometer_speed`):
+    the recorded speed is the true speed over ``scale`` (an odometer ``scale`` = 1.005 reads 0.5 %
+    short, so the chainage is 0.5 % longer than recorded), updated ``rate_hz`` times a second
+    and held between updates (None: every sample), each update with Gaussian ``noise`` (m/s);
+    the recorded positions start ``offset`` m behind the true chainage of the first sample.
+    """
+
+    scale: float = _param(1.0, "-", "chainage over recorded position (1: exact)", **_POS)
+    offset: float = _param(0.0, "m", "chainage of the recorded position 0 (the first sample's error)")
+    rate_hz: float | None = _param(None, "Hz", "updates per second, held between (None: every sample)",
+                                   optional=True, **_POS)
+    noise: float = _param(0.0, "m/s", "std of each update's speed noise", **_NONNEG)
 
 
 #: Order of the high-pass that takes bias and drift out of data and model (:class:`LoggerParams`): two zeros at

@@ -64,8 +64,9 @@ units, and so is a grid larger than this machine's free memory, both before the 
 The package by job: :mod:`.read` (the formats and units, :func:`read_recording`),
 :mod:`.checks` (the row checks: time going back, ranges, gaps and stops), :mod:`.resample`
 (a piece onto the uniform position grid, by :func:`railmc.quality.resample_in_time`, passed
-on here), :mod:`.smoothing` (a held speed made smooth), :mod:`.write` (:func:`write_recording`) and
-:mod:`.logger` (:func:`log_channels`).
+on here), :mod:`.smoothing` (a held speed made smooth), :mod:`.write` (:func:`write_recording`),
+:mod:`.logger` (:func:`log_channels`) and :mod:`.sensor` (:func:`sense_channels`,
+:func:`odometer_speed`: what a real sensor and odometer do, for a study's truth).
 """
 from ..quality.filters import ANTI_ALIAS_FRACTION, ANTI_ALIAS_ORDER, UNIFORM_STEPS, resample_in_time
 from .checks import GAP_FACTOR, MAX_ACCELERATION, MAX_LINE_LENGTH, MAX_SPEED, MIN_PIECE_LENGTH, MIN_ROWS, MIN_SPEED
@@ -80,6 +81,7 @@ from .read import (
            read_recording,
 )
 from .resample import COINCIDENT
+from .sensor import odometer_positions, odometer_speed, pink_noise, sense_channels
 from .smoothing import SPEED_SMOOTHING, TRAIN_ACCELERATION
 from .write import write_recording
 
@@ -87,4 +89,5 @@ __all__ = ["BOUNCE_CHANNEL", "COLUMN_ROLES",
            "RECORDING_FORMATS", "SUFFIX_FORMATS", "UNITS", "TIME_SINCE_UNITS", "MIN_ROWS", "MIN_PIECE_LENGTH",
            "MAX_SPEED", "MAX_ACCELERATION", "GAP_FACTOR", "MIN_SPEED", "MAX_LINE_LENGTH", "ANTI_ALIAS_FRACTION",
            "ANTI_ALIAS_ORDER", "COINCIDENT", "UNIFORM_STEPS", "SPEED_SMOOTHING", "TRAIN_ACCELERATION", "read_recording",
-           "write_recording", "resample_in_time", "log_channels"]
+           "write_recording", "resample_in_time", "log_channels", "sense_channels", "odometer_speed",
+           "odometer_positions", "pink_noise"]
