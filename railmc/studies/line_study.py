@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import xarray as xr
@@ -24,14 +24,16 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from ..errors import StudyError
 from ..inference.recording_problem import REST_SETTLING_LENGTH, SETTLING_LENGTH
 from ..io import read_utf8
+from ..params import LoggerParams, OdometerParams, SensorParams, TrackParams, VehicleParams
+from .spec import overrides_of
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["DEFECT_KINDS", "DefectSpec", "LineStudy", "is_line_study", "load_line_study", "line_study_from_dict",
-           "line_profile_with_defects", "run_line_study"]
+__all__ = ["DEFECT_KINDS", "DefectSpec", "LineTruthSpec", "LineStudy", "is_line_study", "load_line_study",
+           "line_study_from_dict", "line_profile_with_defects", "recorded_by", "run_line_study"]
 
 #: Isolated defects a line study may add: a dip, a hump (raised cosines over their length), a rail-joint dip.
 DEFECT_KINDS = ("dip", "hump", "joint")
@@ -87,6 +89,11 @@ class SurveySpec(_Strict):
                                            "the track behind it unknown (open) or at rest on level track (rest)")
     channels: list[str] | None = Field(None, description="the channels the logger records and each segment stacks "
                                        "(railmc.model.vehicle.CHANNELS; default the leading bogie's bounce alone)")
+    logger: dict[str, Any] | None = Field(None, description="the logger the recording states, which the survey's "
+                                          "model then passes its channels through (railmc.LoggerParams fields; "
+                                          "default none stated: the channels inferred as they are)")
+
+    _logger = field_validator("logger")(lambda cls, v: v if v is None else overrides_of(LoggerParams)(v))
 
     @field_validator("channels")
     @classmethod
@@ -107,6 +114,34 @@ class SurveySpec(_Strict):
         return data
 
 
+class LineTruthSpec(_Strict):
+    """The ``[truth]`` tables of a line study: what the measured train does that the survey does not believe.
+
+    ``[truth.vehicle]`` and ``[truth.track]`` override the simulated car's and track's properties
+    (the survey believes railmc's defaults); ``[truth.sensor]`` (:class:`railmc.SensorParams`),
+    ``[truth.logger]`` (:class:`railmc.LoggerParams`) and ``[truth.odometer]``
+    (:class:`railmc.OdometerParams`) make the recording as a real sensor, logger and odometer
+    would, in that order (the odometer on the speed). Empty tables: the ideal recording.
+    """
+
+    vehicle: dict[str, Any] = Field(default_factory=dict)
+    track: dict[str, Any] = Field(default_factory=dict)
+    sensor: dict[str, Any] = Field(default_factory=dict)
+    logger: dict[str, Any] = Field(default_factory=dict)
+    odometer: dict[str, Any] = Field(default_factory=dict)
+
+    _vehicle = field_validator("vehicle")(lambda cls, v: overrides_of(VehicleParams)(v))
+    _track = field_validator("track")(lambda cls, v: overrides_of(TrackParams)(v))
+    _sensor = field_validator("sensor")(lambda cls, v: overrides_of(SensorParams)(v))
+    _logger = field_validator("logger")(lambda cls, v: overrides_of(LoggerParams)(v))
+    _odometer = field_validator("odometer")(lambda cls, v: overrides_of(OdometerParams)(v))
+
+    @property
+    def differs(self) -> bool:
+        """Whether any table is given (the recording is not the ideal one)."""
+        return any((self.vehicle, self.track, self.sensor, self.logger, self.odometer))
+
+
 class LineStudy(_Strict):
     """A line study file (see the module's documentation)."""
 
@@ -117,6 +152,7 @@ class LineStudy(_Strict):
     recording: str = Field(description="the recording file written and read back (.csv, .parquet or .nc)")
     line: LineSpec
     survey: SurveySpec = Field(default_factory=SurveySpec)
+    truth: LineTruthSpec = Field(default_factory=LineTruthSpec)
 
     @field_validator("output")
     @classmethod
@@ -188,12 +224,43 @@ def line_profile_with_defects(spec: LineSpec) -> tuple[xr.DataArray, list[dict]]
     return profile.copy(data=values), defects
 
 
-def run_line_study(study: LineStudy, *, scheduler=None, workers=None, resume: bool = False, overwrite: bool = False,
-                   progress=None, on_start=None, connect_timeout: float = 10.0):
-    """Simulate the line, write and read back its recording, infer it on Dask; returns the :class:`LineRun`."""
+#: Offsets of the line study's seed for the draws of the truth's sensor and odometer (beside the noise's, the seed).
+SENSOR_SEED_OFFSET, ODOMETER_SEED_OFFSET = 101, 202
+
+
+def recorded_by(measured: xr.Dataset, truth: LineTruthSpec, *, seed: int) -> tuple[xr.Dataset, OdometerParams | None]:
+    """A measurement as the truth's sensor, logger and odometer record it, in that order; and the odometer.
+
+    The logger's filter is applied (:func:`railmc.log_channels`) but not stated: what the recording
+    states is the survey's ``logger`` (:class:`SurveySpec`), as a user states it or not.
+    """
+    from ..recording import log_channels, odometer_speed, sense_channels
+
+    if truth.sensor:
+        measured = sense_channels(measured, SensorParams(**truth.sensor), seed=seed + SENSOR_SEED_OFFSET)
+    if truth.logger:
+        measured = log_channels(measured, LoggerParams(**truth.logger))
+        measured.attrs.pop("logger")
+    odometer = OdometerParams(**truth.odometer) if truth.odometer else None
+    if odometer is not None:
+        measured = odometer_speed(measured, odometer, seed=seed + ODOMETER_SEED_OFFSET)
+    return measured, odometer
+
+
+def run_line_study(study: LineStudy, *, client=None, scheduler=None, workers=None, resume: bool = False,
+                   overwrite: bool = False, progress=None, on_start=None, connect_timeout: float = 10.0):
+    """Simulate the line, write and read back its recording, infer it on Dask; returns the :class:`LineRun`.
+
+    The measured train is the ``[truth]``'s (:func:`recorded_by`); the survey believes railmc's
+    defaults. ``client`` (a :class:`distributed.Client`), ``scheduler`` or ``workers``: the cluster,
+    as for :func:`railmc.studies.line.infer_line`. With an odometer the store's positions are
+    the odometer's (``(chainage - offset) / scale``) while the defects keep their chainage, so
+    that the survey's defect table counts the odometer's error of place; the actual profile is
+    the one under the wheel at each sample's time.
+    """
     from ..inference.measurement import add_noise
     from ..params import SimulationParams, SpeedProfile
-    from ..recording import read_recording, write_recording
+    from ..recording import odometer_positions, read_recording, write_recording
     from ..simulation import simulate
     from .line import LineSettings, check_line_target, infer_line
 
@@ -207,20 +274,30 @@ def run_line_study(study: LineStudy, *, scheduler=None, workers=None, resume: bo
     knots = np.linspace(0.0, spec.length, len(spec.speed_kmh))
     speed = (SpeedProfile.from_kmh("position", knots, spec.speed_kmh) if len(spec.speed_kmh) > 1
              else spec.speed_kmh[0] / 3.6)
-    sim = simulate(profile, sim=SimulationParams(speed=speed))
+    t = study.truth
+    sim = simulate(profile, vehicle=VehicleParams(**t.vehicle), track=TrackParams(**t.track),
+                   sim=SimulationParams(speed=speed))
     measured = add_noise(sim, noise=spec.noise, seed=study.seed) if spec.noise > 0 else sim
+    measured, odometer = recorded_by(measured, t, seed=study.seed)
     recording_path.parent.mkdir(parents=True, exist_ok=True)
     s = study.survey
     if not resume:  # the logger records the channels the survey stacks (the bounce in the acceleration column)
         others = None if s.channels is None else [c for c in s.channels if c != "bogie_acceleration"]
-        write_recording(measured, recording_path, overwrite=overwrite, channels=others)
-    recording = read_recording(recording_path)
-    # the recording's x starts at its first sample, the simulation's first scan
-    truth = np.interp(recording["x"].values + float(sim["x"].values[0]), sim["x"].values, sim["profile"].values)
+        write_recording(measured, recording_path, overwrite=overwrite, channels=others,
+                        logger=None if s.logger is None else LoggerParams(**s.logger))
+    # the recording's x starts at its first sample, the simulation's first scan: 0 on the line's chainage, or the
+    # odometer's own position there
+    recording = read_recording(recording_path, start_chainage=None if odometer is None
+                               else float(odometer_positions(0.0, odometer)))
+    if odometer is None:
+        truth = np.interp(recording["x"].values + float(sim["x"].values[0]), sim["x"].values, sim["profile"].values)
+    else:  # under the wheel at each sample's time: the recorded positions are the odometer's, not the chainage
+        at = np.interp(recording["time"].values, sim["time"].values, sim["x"].values)
+        truth = np.interp(at, sim["x"].values, sim["profile"].values)
     frame = [dict(d, start=d["start"] - float(sim["x"].values[0])) for d in defects]
     settings = LineSettings(segment_length=s.segment_length, settling=s.settling, overlap=s.overlap, seed=study.seed,
                             start=s.start, channels=None if s.channels is None else tuple(s.channels))
     out.parent.mkdir(parents=True, exist_ok=True)
-    return infer_line(recording, out, settings=settings, scheduler=scheduler, workers=workers, resume=resume,
-                      overwrite=overwrite, progress=progress, on_start=on_start, connect_timeout=connect_timeout,
-                      truth=truth, defects=frame)
+    return infer_line(recording, out, settings=settings, client=client, scheduler=scheduler, workers=workers,
+                      resume=resume, overwrite=overwrite, progress=progress, on_start=on_start,
+                      connect_timeout=connect_timeout, truth=truth, defects=frame)

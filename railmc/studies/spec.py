@@ -109,8 +109,12 @@ class LevelSpec(_Strict):
         lambda cls, v: check_fraction("uncertainty level", v, high_open=True))
 
 
-def _override_model(cls):
-    """Validate a table of overrides against the fields of a parameter dataclass."""
+def overrides_of(cls):
+    """A pydantic check of a table of overrides against the fields of a parameter dataclass ``cls``.
+
+    Shared by the study files and the line-study files (:mod:`railmc.studies.line_study`): unknown fields
+    and values the dataclass refuses are refused with its message.
+    """
 
     def check(value: dict[str, Any]) -> dict[str, Any]:
         allowed = cls.field_names()
@@ -168,7 +172,7 @@ class SensitivitySpec(_Strict):
 def _simulation_overrides(v: dict[str, Any]) -> dict[str, Any]:
     if "speed" in v:
         raise ValueError("give the speed as the study's speed_kmh, not simulation.speed")
-    return _override_model(SimulationParams)(v)
+    return overrides_of(SimulationParams)(v)
 
 
 class TruthSpec(_Strict):
@@ -185,9 +189,9 @@ class TruthSpec(_Strict):
     contact: dict[str, Any] = Field(default_factory=dict)
     simulation: dict[str, Any] = Field(default_factory=dict)
 
-    _vehicle = field_validator("vehicle")(lambda cls, v: _override_model(VehicleParams)(v))
-    _track = field_validator("track")(lambda cls, v: _override_model(TrackParams)(v))
-    _contact = field_validator("contact")(lambda cls, v: _override_model(ContactParams)(v))
+    _vehicle = field_validator("vehicle")(lambda cls, v: overrides_of(VehicleParams)(v))
+    _track = field_validator("track")(lambda cls, v: overrides_of(TrackParams)(v))
+    _contact = field_validator("contact")(lambda cls, v: overrides_of(ContactParams)(v))
 
     @field_validator("simulation")
     @classmethod
@@ -304,11 +308,11 @@ class Study(_Strict):
             correlation_matrix(list(info.data["property_distributions"]), v)
         return v
 
-    _vehicle = field_validator("vehicle")(lambda cls, v: _override_model(VehicleParams)(v))
-    _track = field_validator("track")(lambda cls, v: _override_model(TrackParams)(v))
-    _contact = field_validator("contact")(lambda cls, v: _override_model(ContactParams)(v))
-    _ce = field_validator("ce")(lambda cls, v: _override_model(CEParams)(v))
-    _ls = field_validator("ls")(lambda cls, v: _override_model(LSParams)(v))
+    _vehicle = field_validator("vehicle")(lambda cls, v: overrides_of(VehicleParams)(v))
+    _track = field_validator("track")(lambda cls, v: overrides_of(TrackParams)(v))
+    _contact = field_validator("contact")(lambda cls, v: overrides_of(ContactParams)(v))
+    _ce = field_validator("ce")(lambda cls, v: overrides_of(CEParams)(v))
+    _ls = field_validator("ls")(lambda cls, v: overrides_of(LSParams)(v))
     _channels = field_validator("channels")(lambda cls, v: check_channels(v))
 
     @field_validator("methods")
