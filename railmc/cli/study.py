@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import line
+from . import line, realism
 from .common import (
     EXIT_INTERRUPTED,
     EXIT_USAGE,
@@ -76,10 +76,13 @@ def add_parsers(sub) -> None:
 def cmd_run(args) -> int:
     from ..errors import RailmcError
     from ..studies.line_study import is_line_study
+    from ..studies.realism import is_realism_study
     from ..studies.runner import describe, run_study
 
     if is_line_study(args.study):
         return line.run_line_study(args)
+    if is_realism_study(args.study):
+        return realism.run_realism_study(args)
     study = load_study(args.study)
     out = Path(args.out) if args.out else study.output_path
     cluster = cluster_options(args)

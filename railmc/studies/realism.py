@@ -1,0 +1,193 @@
+"""Realism studies: one line surveyed under each real condition alone and all together, as recorded and corrected.
+
+A realism study file (``kind = "realism"``, see ``studies/realism.toml``) holds a line study's
+``[line]``, ``[survey]`` and ``[truth]`` tables (:mod:`railmc.studies.line_study`) and a
+``[conditions]`` table naming, for each condition, the truth tables it applies (``ideal = []``,
+``sensor = ["sensor"]``, ``all = ["sensor", "logger", "odometer", "vehicle", "track"]``): each
+condition is the line recorded with those tables alone, the others ideal. Each condition runs
+under every ``treatments`` entry:
+
+- ``"uncorrected"``: the recording states nothing; the survey infers the channels as they are;
+- ``"corrected"``: the recording states its logger (the truth's ``[truth.logger]``, or no
+  filter where the condition has none) with its drift treatment (a high-pass of data and
+  model, :class:`railmc.LoggerParams`), so that the survey models the filter and takes out
+  the bias and slow drift.
+
+Each (condition, treatment) is a line study of its own, its store at
+``<output>/<condition>/<treatment>/line.zarr`` (resumed as a line's), all on one cluster; the
+scores of every run against its truth are then written as ``<output>/realism.csv`` and
+``realism.md`` (:mod:`railmc.reporting.realism`).
+"""
+from __future__ import annotations
+
+import contextlib
+import sys
+from pathlib import Path
+from typing import Literal, get_args
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from ..errors import StudyError
+from ..io import read_utf8
+from .line_study import LineSpec, LineStudy, LineTruthSpec, SurveySpec, run_line_study
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["TRUTH_TABLES", "TREATMENTS", "RealismStudy", "realism_study_from_dict", "load_realism_study",
+           "is_realism_study", "realism_runs", "run_realism_study"]
+
+#: The truth tables a condition may apply (:class:`railmc.studies.line_study.LineTruthSpec`).
+TruthTable = Literal["vehicle", "track", "sensor", "logger", "odometer"]
+TRUTH_TABLES: tuple[TruthTable, ...] = get_args(TruthTable)
+#: How a condition's recording is surveyed (see the module), in the order the report lists them.
+Treatment = Literal["uncorrected", "corrected"]
+TREATMENTS: tuple[Treatment, ...] = get_args(Treatment)
+
+
+class RealismStudy(BaseModel):
+    """A realism study file (see the module's documentation)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    kind: Literal["realism"]
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$", description="the study's name")
+    seed: int = Field(0, ge=0, description="root seed of the noise, the sensor's and odometer's draws")
+    output: str = Field(description="the directory of the runs' stores and the report")
+    line: LineSpec
+    survey: SurveySpec = Field(default_factory=SurveySpec)
+    truth: LineTruthSpec
+    conditions: dict[str, list[TruthTable]] = Field(min_length=1, description="condition name -> the truth tables "
+                                                    "it applies (an empty list: the ideal recording)")
+    treatments: list[Treatment] = Field(default_factory=lambda: list(TREATMENTS), min_length=1,
+                                        description="how each condition's recording is surveyed")
+
+    @field_validator("conditions")
+    @classmethod
+    def _names(cls, v):
+        for name in v:
+            if not name or not all(c.isalnum() or c in "_-" for c in name):
+                raise ValueError(f"a condition's name must be letters, digits, '_' or '-' (a directory), got {name!r}")
+        return v
+
+    @field_validator("treatments")
+    @classmethod
+    def _unique(cls, v):
+        if len(set(v)) != len(v):
+            raise ValueError(f"treatments must not repeat, got {v}")
+        return v
+
+    @model_validator(mode="after")
+    def _tables_given(self):
+        for name, tables in self.conditions.items():
+            missing = [t for t in tables if not getattr(self.truth, t)]
+            if missing:
+                raise ValueError(f"conditions.{name} applies {missing}, which [truth] does not give: add "
+                                 f"{', '.join(f'[truth.{t}]' for t in missing)}")
+        if self.survey.logger is not None:
+            raise ValueError("survey.logger: a realism study states the logger by its treatments, not in [survey]")
+        return self
+
+
+def _format(exc: ValidationError, source: str) -> str:
+    lines = [f"{source}: invalid realism study"]
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        lines.append(f"  {loc}: {msg}")
+    return "\n".join(lines)
+
+
+def realism_study_from_dict(data: dict, source: str = "realism study") -> RealismStudy:
+    try:
+        return RealismStudy.model_validate(data)
+    except ValidationError as exc:
+        raise StudyError(_format(exc, source)) from None
+
+
+def _read_toml(path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise StudyError(f"no such study file: {str(path)!r}")
+    try:
+        return tomllib.loads(read_utf8(path, StudyError))
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"{path}: not valid TOML: {exc}") from None
+
+
+def is_realism_study(path) -> bool:
+    """Whether a study file is a realism study (``kind = "realism"``)."""
+    try:
+        return _read_toml(path).get("kind") == "realism"
+    except StudyError:
+        return False
+
+
+def load_realism_study(path) -> RealismStudy:
+    return realism_study_from_dict(_read_toml(path), str(path))
+
+
+def _stated_logger(study: RealismStudy, tables, treatment: str) -> dict | None:
+    if treatment == "uncorrected":
+        return None
+    return dict(study.truth.logger) if "logger" in tables else {"filter": "none"}
+
+
+def realism_runs(study: RealismStudy) -> dict[tuple[str, str], LineStudy]:
+    """The line study of each (condition, treatment), in the order they run."""
+    out = Path(study.output)
+    runs: dict[tuple[str, str], LineStudy] = {}
+    for condition, tables in study.conditions.items():
+        truth = LineTruthSpec(**{t: getattr(study.truth, t) for t in tables})
+        for treatment in study.treatments:
+            where = out / condition / treatment
+            survey = study.survey.model_copy(update={"logger": _stated_logger(study, tables, treatment)})
+            runs[condition, treatment] = LineStudy(
+                kind="line", name=f"{study.name}-{condition}-{treatment}", seed=study.seed,
+                output=(where / "line.zarr").as_posix(), recording=(where / "recording.parquet").as_posix(),
+                line=study.line, survey=survey, truth=truth)
+    return runs
+
+
+def run_realism_study(study: RealismStudy, *, scheduler=None, workers=None, resume: bool = False,
+                      overwrite: bool = False, progress_for=None, connect_timeout: float = 10.0):
+    """Run every (condition, treatment) of the study on one cluster, then write its report.
+
+    Parameters
+    ----------
+    study : RealismStudy
+    scheduler, workers, connect_timeout
+        The cluster, as for :func:`railmc.run_study`.
+    resume, overwrite
+        As for a line study, for each run's store and recording; the report's files are
+        replaced only with ``overwrite`` or ``resume`` (a resumed study rewrites its report).
+    progress_for : callable(condition, treatment, k, n), optional
+        Called as run ``k`` of ``n`` starts: a context manager that gives the run's segment
+        progress (:func:`railmc.studies.line.infer_line`'s ``progress``) and closes it after.
+
+    Returns
+    -------
+    dict
+        ``{(condition, treatment): LineRun}`` and the report's paths under ``"report"``.
+    """
+    from ..reporting.realism import check_report_target, write_realism_report
+    from .cluster import client_for
+
+    runs = realism_runs(study)
+    out = Path(study.output)
+    check_report_target(out, overwrite=overwrite or resume)
+    results: dict = {}
+    with client_for(scheduler=scheduler, workers=workers, connect_timeout=connect_timeout) as client:
+        for k, ((condition, treatment), line_study) in enumerate(runs.items()):
+            context = (contextlib.nullcontext() if progress_for is None
+                       else progress_for(condition, treatment, k, len(runs)))
+            with context as progress:
+                results[condition, treatment] = run_line_study(line_study, client=client, resume=resume,
+                                                               overwrite=overwrite, progress=progress)
+    stores = {key: Path(s.output) for key, s in runs.items()}
+    results["report"] = write_realism_report(study, stores, out, overwrite=overwrite or resume)
+    return results
