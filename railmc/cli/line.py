@@ -680,8 +680,14 @@ def report_line(args, t0: float) -> int:
     """``railmc report LINE.zarr``: the line's survey."""
     import time
 
+    from ..reporting.survey import check_risk
+
     refuse_given(args, ("sensitivity", "roundoff"), "for a study's store; this is a line store")
     survey_limits(args)  # a bad limits file or line speed is refused before the line is read
+    try:
+        check_risk(args.risk)
+    except ValueError as exc:
+        raise UsageError(f"--{exc}") from None
     check_survey_files(Path(args.out), args.overwrite)
     survey = write_line_survey(args.store, args.out, args)
     print(f"railmc report: {args.store} (a line) -> {args.out} ({time.perf_counter() - t0:.1f} s)")

@@ -58,6 +58,9 @@ def add_parsers(sub) -> None:
     p.add_argument("store", help="a study's store (.zarr), as written by 'railmc run', or a line store")
     p.add_argument("--out", required=True, help="output directory")
     line.add_limits_args(p, prefix="line: ")
+    p.add_argument("--risk", type=number, default=None, metavar="P",
+                   help="line: flag (at_risk) every segment whose probability of a class reaches P (a line "
+                        "inferred with --samples)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the files of an earlier report or survey in --out")
     p.add_argument("--sensitivity", default=None,
@@ -149,8 +152,9 @@ def cmd_report(args) -> int:
     t0 = time.perf_counter()
     if is_line_store(args.store):
         return line.report_line(args, t0)
-    if args.limits is not None or args.line_speed_kmh is not None:
-        flags = [f for f, v in (("--limits", args.limits), ("--line-speed-kmh", args.line_speed_kmh)) if v is not None]
+    if args.limits is not None or args.line_speed_kmh is not None or args.risk is not None:
+        flags = [f for f, v in (("--limits", args.limits), ("--line-speed-kmh", args.line_speed_kmh),
+                                ("--risk", args.risk)) if v is not None]
         raise UsageError(f"{', '.join(flags)}: for a line store; {args.store} is not one")
     try:
         path = write_report(args.store, args.out, sensitivity=args.sensitivity, roundoff=args.roundoff,

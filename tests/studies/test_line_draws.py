@@ -105,3 +105,23 @@ def test_the_survey_of_a_line_with_draws(store):
     assert np.all(lo <= hi) and np.all(lo > 0)
     # four draws of 150 km/h FRA class 4: the estimate is a draw of the same posterior, within a few widths
     assert np.all(np.abs(estimate - 0.5 * (lo + hi)) < 3 * (hi - lo) + 0.1e-3)
+
+
+def test_railmc_report_flags_the_segments_at_risk(store, tmp_path, capsys):
+    """railmc report LINE.zarr --risk P: segments.csv's at_risk is the survey's at that risk; a bad P is refused in one
+    line before anything is written."""
+    import pandas as pd
+
+    from railmc.cli import main
+
+    out = tmp_path / "report"
+    assert main(["report", str(store), "--out", str(out), "--risk", "0.5"]) == 0
+    table = pd.read_csv(out / "segments.csv")
+    expected = survey_segments(line_profile(store), risk=0.5)
+    assert list(table["at_risk"]) == [bool(v) for v in expected["at_risk"].values]
+    assert list(table["risk_class"].fillna("")) == [str(v) for v in expected["risk_class"].values]
+    capsys.readouterr()
+    assert main(["report", str(store), "--out", str(tmp_path / "bad"), "--risk", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["railmc report: error: --risk must be a probability 0 < risk <= 1, got 2.0"]
+    assert not (tmp_path / "bad").exists()
