@@ -31,7 +31,8 @@ def run_realism_study(args) -> int:
         current["run"] = (condition, treatment)
         print(f"run {k + 1}/{n}: {condition}, {treatment}", flush=True)
         with progress_bar(f"{condition}, {treatment} segments", failed=True) as progress:
-            yield progress
+            # the first run's trial estimates the time of one run; the others (the same line) skip it
+            yield progress if k == 0 else (lambda *counts: progress(*counts))
 
     try:
         results = run_study(study, **cluster_options(args), resume=args.resume, overwrite=args.overwrite,
