@@ -58,6 +58,7 @@ VALUES = {
     "line": "Down Main", "since_date": "2024-01-01", "until_date": "2024-12-31", "chainage_from": "100",
     "chainage_to": "900", "export": "{tmp}/export.csv",
     "samples": "4", "property_uncertainty": "0.05", "risk": "0.2", "logger": "{tmp}/logger.toml",
+    "trends": "{tmp}/trends",
 }
 #: A survey's history that the options of the history change.
 SURVEY_HISTORY = ["--history", "{tmp}/history.sqlite", "--line-name", "Up Main", "--date", "2023-01-01"]
@@ -223,12 +224,18 @@ def work(monkeypatch, files):
             return 1
 
         def passes(self, **filters):
+            """Two passes of one line on two dates (what --trends needs)."""
             calls.append(("History.passes", _normalise(filters)))
-            return pd.DataFrame({name: [] for name in railmc.history.PASS_COLUMNS})
+            table = pd.DataFrame({name: [None, None] for name in railmc.history.PASS_COLUMNS})
+            return table.assign(pass_id=[1, 2], line="Up Main", date=pd.to_datetime(["2024-01-01", "2024-07-01"]),
+                                max_speed_kmh=[140.0, 130.0], mean_speed_kmh=[130.0, 120.0], segments=[1, 1])
 
         def segments(self, **filters):
             calls.append(("History.segments", _normalise(filters)))
-            return pd.DataFrame({name: [] for name in ("pass_id", "line", "date")})
+            return pd.DataFrame({"pass_id": [1, 2], "line": "Up Main", "date": pd.to_datetime(["2024-01-01",
+                                                                                                "2024-07-01"]),
+                                 "segment_start": 0.0, "segment_end": 200.0, "D1_std": [0.5, 0.6],
+                                 "D1_max": [3.0, 3.5]})
 
         def export(self, path, **options):
             calls.append(("History.export", str(path), _normalise(options)))

@@ -50,7 +50,15 @@ def add_parser(sub) -> None:
                    help="with --segments: only the segments that start before this chainage (m)")
     p.add_argument("--export", default=None, metavar="FILE",
                    help=f"write the table to FILE instead of listing it ({', '.join(EXPORT_SUFFIXES)} by its suffix)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing --export file")
+    p.add_argument("--trends", default=None, metavar="DIR",
+                   help="write each segment's trend over the passes' dates and when it reaches each limit to "
+                        "DIR/trends.csv, with a figure (trends.png, .svg) of the segments that reach one first; "
+                        "the passes of one line (--line when the history holds several)")
+    p.add_argument("--limits", default=None,
+                   help="with --trends: a limits file (TOML, as railmc's track_quality_limits.toml)")
+    p.add_argument("--line-speed-kmh", type=_finite, default=None,
+                   help="with --trends: the line speed the limits are taken for (default the passes' top speed)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --export file or --trends files")
     p.set_defaults(func=cmd_history)
 
 
@@ -105,6 +113,9 @@ def cmd_history(args) -> int:
                       if getattr(args, dest) is not None]
     if chainage_flags and not args.segments:
         raise UsageError(f"{', '.join(chainage_flags)}: a chainage filters the segments: give --segments")
+    if args.trends is not None:
+        return history_trends(args)
+    refuse_given(args, ("limits", "line_speed_kmh"), "for the limits of --trends, and none is given")
     if args.export is None:
         refuse_given(args, ("overwrite",), "replaces an existing --export file, and none is given")
     if args.since_date is not None and args.until_date is not None and args.since_date > args.until_date:
@@ -144,6 +155,71 @@ def cmd_history(args) -> int:
     finally:
         history.close()
     return 0
+
+
+def history_trends(args) -> int:
+    """``railmc history DB --trends DIR``: the trends of one line's segments and the figure."""
+    import math
+
+    from ..quality.trends import segment_trends
+    from ..reporting.trends import TREND_FILES, write_trends
+    from .line import survey_limits
+
+    refuse_given(args, ("export",), "--trends writes its own files; export the table with a second call")
+    out = Path(args.trends)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--trends {out} is a file, not a directory")
+    if not args.overwrite:
+        existing = [name for name in TREND_FILES if (out / name).exists()]
+        if existing:
+            raise UsageError(f"--trends {out}: {existing[0]} exists: replace the trends with --overwrite")
+    table = survey_limits(args)  # a bad limits file or line speed, before the history is read
+    history = open_history(args.db, create=False)
+    try:
+        passes = history.passes(line=args.line, since=args.since_date, until=args.until_date)
+        lines = sorted(passes["line"].unique())
+        if len(lines) > 1:
+            raise UsageError(f"--trends: the history holds {len(lines)} lines ({', '.join(map(repr, lines))}): "
+                             "choose one with --line")
+        if passes["date"].nunique() < 2:
+            raise UsageError(f"--trends: {count(len(passes), 'pass')} on {passes['date'].nunique()} date(s)"
+                             f"{' of line ' + repr(args.line) if args.line else ''}: a trend needs passes on two "
+                             "dates or more")
+        segments = history.segments(line=args.line, since=args.since_date, until=args.until_date)
+    finally:
+        history.close()
+    speed = args.line_speed_kmh
+    if speed is None:
+        top = float(passes["max_speed_kmh"].max())
+        if not math.isfinite(top):
+            raise UsageError("--trends: the passes hold no speed: give --line-speed-kmh")
+        speed = 10.0 * math.ceil(top / 10.0)
+    try:
+        limits = table.limits(speed)
+        trends = segment_trends(segments, limits)
+        paths = write_trends(segments, trends, out, overwrite=args.overwrite)
+    except (ValueError, FileExistsError) as exc:
+        raise UsageError(str(exc)) from None
+    dated = trends.filter(like="intervention_date").columns
+    soon = trends.dropna(subset=["intervention_date"]) if "intervention_date" in dated else trends.iloc[:0]
+    print(f"railmc history: {history.name}: trends of {trends['segment_start'].nunique()} segments over "
+          f"{count(len(passes), 'pass')}, {passes['date'].min():%Y-%m-%d} to {passes['date'].max():%Y-%m-%d} "
+          f"(limits for {speed:g} km/h)")
+    if len(soon):
+        first = soon.sort_values("intervention_date").iloc[0]
+        print(f"  first to reach the intervention limit: {first['segment_start']:g}-{first['segment_end']:g} m "
+              f"on {first['intervention_date']:%Y-%m-%d} ({first['intervention_date_early']:%Y-%m-%d} to "
+              + (f"{first['intervention_date_late']:%Y-%m-%d})" if not pd_isna(first["intervention_date_late"])
+                 else "beyond the horizon)"))
+    for path in paths.values():
+        print(f"  written          {path}")
+    return 0
+
+
+def pd_isna(value) -> bool:
+    import pandas as pd
+
+    return bool(pd.isna(value))
 
 
 # -- railmc survey --history ----------------------------------------------------------------------------------
