@@ -4,4 +4,4 @@ from __future__ import annotations
 __all__ = ["SURVEY_FILES"]
 
 #: The files :func:`railmc.write_survey` writes into its directory, by key.
-SURVEY_FILES = {"segments": "segments.csv", "strip_map": "strip_map.png", "report": "survey.md"}
+SURVEY_FILES = {"segments": "segments.csv", "strip_map": "strip_map.png", "html": "survey.html", "report": "survey.md"}

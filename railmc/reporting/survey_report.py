@@ -1,8 +1,9 @@
 """The strip map and the written survey of a line (:mod:`railmc.reporting.survey`).
 
 :func:`fig_strip_map` draws the line's profile, its posterior band and the classes of its
-segments along the line; :func:`write_survey` writes ``segments.csv``, ``strip_map.png`` and
-``survey.md`` into a directory, atomically. Everything is computed from the line.
+segments along the line; :func:`write_survey` writes ``segments.csv``, ``strip_map.png``,
+``survey.html`` (:mod:`~railmc.reporting.survey_html`) and ``survey.md`` into a directory,
+atomically. Everything is computed from the line.
 """
 from __future__ import annotations
 
@@ -314,7 +315,9 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
                      "the posterior correlation between elevations, which the line does not hold)."),
                ("table", mm_table(worst, rename), False)]
     blocks += draw_blocks(segments)
-    blocks += [("h2", "Strip map"), ("p", "![Track quality along the line](strip_map.png)")]
+    blocks += [("h2", "Strip map"), ("p", "![Track quality along the line](strip_map.png)"),
+               ("p", "The same map to zoom into, each segment's row of segments.csv shown on hover: "
+                     f"[{SURVEY_FILES['html']}]({SURVEY_FILES['html']}) (open it in a browser; it needs no network).")]
     if detection is not None:
         blocks += [("h2", "Detection against the actual profile"),
                    ("p", "Segments at or above each class by the actual and by the inferred profile; hits are at or "
@@ -334,14 +337,14 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
 
 
 def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool = False, risk=None) -> dict:
-    """Write the survey of a line: ``segments.csv``, ``strip_map.png`` and ``survey.md``.
+    """Write the survey of a line: ``segments.csv``, ``strip_map.png``, ``survey.html`` and ``survey.md``.
 
     Parameters
     ----------
     line : xarray.Dataset
         A line (see :mod:`railmc.reporting.survey`).
     out_dir : str or path-like
-        Directory, created if missing. The three files are written beside it first and
+        Directory, created if missing. The four files are written beside it first and
         moved in together once complete (:func:`railmc.io.atomic_output` with
         ``merge=True``); other files in it are left alone.
     limits, speed_kmh, risk
@@ -354,7 +357,8 @@ def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool 
     -------
     dict
         Path of each file by key of :data:`SURVEY_FILES` (``segments``, ``strip_map``,
-        ``report``). The report holds the line's extent and speed, the limits and their
+        ``html``, ``report``). ``survey.html`` is the page to zoom into of
+        :mod:`~railmc.reporting.survey_html`. The report holds the line's extent and speed, the limits and their
         source, the assumed vehicle and track (:mod:`~railmc.reporting.survey_model`), the
         segments per class, the 10 worst segments and, when the line's truth
         is known, :func:`~railmc.reporting.survey.detection_table` and
@@ -377,10 +381,14 @@ def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool 
     elif line_defects(line):
         notes.append(f"The line lists {len(line_defects(line))} defects but holds no actual profile: they are "
                      "marked on the strip map, not judged.")
+    from .survey_html import survey_page  # here: it imports this module's colours
+
     fig = fig_strip_map(line, segments, limits=limits)
+    page = survey_page(line, segments, limits=limits)
     blocks = _report_blocks(line, segments, limits, detection, defects, notes)
     with atomic_output(out_dir, merge=True) as tmp:
         segments_frame(segments).to_csv(tmp / SURVEY_FILES["segments"], index=False, na_rep="")
         _save_png(fig, tmp / SURVEY_FILES["strip_map"])
+        (tmp / SURVEY_FILES["html"]).write_text(page, encoding="utf-8")
         (tmp / SURVEY_FILES["report"]).write_text(render_markdown(blocks), encoding="utf-8")
     return paths

@@ -320,14 +320,17 @@ def synthetic_line(length=2000.0, spacing=0.0667, settling=150.0, seed=0):
     return line.assign_coords(time=("x", x / (140 / 3.6)))
 
 
-def test_write_survey_writes_its_three_files_and_refuses_to_overwrite(tmp_path):
+def test_write_survey_writes_its_four_files_and_refuses_to_overwrite(tmp_path):
     line = synthetic_line()
     out = tmp_path / "survey"
     start = time.perf_counter()
     paths = S.write_survey(line, out)
     assert time.perf_counter() - start < 10
-    assert sorted(p.name for p in out.iterdir()) == ["segments.csv", "strip_map.png", "survey.md"]
-    assert paths == {"segments": out / "segments.csv", "strip_map": out / "strip_map.png", "report": out / "survey.md"}
+    assert sorted(p.name for p in out.iterdir()) == ["segments.csv", "strip_map.png", "survey.html", "survey.md"]
+    assert paths == {"segments": out / "segments.csv", "strip_map": out / "strip_map.png",
+                     "html": out / "survey.html", "report": out / "survey.md"}
+    assert paths["html"].read_text(encoding="utf-8").startswith("<!DOCTYPE html>")
+    assert "[survey.html](survey.html)" in paths["report"].read_text(encoding="utf-8")
     assert paths["strip_map"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     report = paths["report"].read_text(encoding="utf-8")
     segments = S.survey_segments(line)
@@ -348,7 +351,7 @@ def test_write_survey_writes_its_three_files_and_refuses_to_overwrite(tmp_path):
         S.write_survey(line, out)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     S.write_survey(line, out, overwrite=True)
-    assert sorted(p.name for p in out.iterdir()) == ["segments.csv", "strip_map.png", "survey.md"]
+    assert sorted(p.name for p in out.iterdir()) == ["segments.csv", "strip_map.png", "survey.html", "survey.md"]
 
 
 @pytest.mark.parametrize("attrs, says", [

@@ -537,7 +537,7 @@ def test_no_level_step_at_the_cuts(line_store, whole, truth, plan, recording):
 # -- 7. the survey and report commands ---------------------------------------------------------------------------
 
 SEGMENT_COLUMNS = ["segment_start", "segment_end", "D1_std", "D2_std", "D1_max", "D2_max", "limit_class"]
-SURVEY_FILES = ("segments.csv", "strip_map.png", "survey.md")
+SURVEY_FILES = ("segments.csv", "strip_map.png", "survey.html", "survey.md")
 
 
 def check_survey(out):

@@ -1,0 +1,456 @@
+"""The survey of a line as a page to zoom into: ``survey.html``, one self-contained Bokeh file.
+
+:func:`survey_page` lays the line and its segments out as one HTML page (Bokeh's JavaScript
+inlined, :data:`bokeh.resources.INLINE`: no server, no CDN, no network; it opens from a
+disk); :func:`write_survey_html` writes it atomically; :func:`railmc.write_survey` writes it
+beside ``segments.csv``, ``strip_map.png`` and ``survey.md``. Every panel shares one x range
+(km along the line): an overview at the top whose box (Bokeh's range tool) pans and zooms
+the others, and the wheel, box and pan tools along x in each panel.
+
+Panels
+    a) the inferred profile (mm) with its +-2 sigma posterior band
+    (``inferred_profile +- 2 inferred_profile_std``) and the actual profile when known;
+    b) its D1 (the 3-25 m band of :func:`railmc.track_quality`, the level the segments are
+    classified by) with the isolated-defect limits as +-mean-to-peak lines, the actual D1
+    when known; c) D1 standard deviation and d) D1 mean to peak per segment as bars coloured
+    by the limit class of :mod:`railmc.quality` (the colours of the strip map,
+    :data:`~railmc.reporting.survey_report.CLASS_COLOURS`), with the posterior draws' 90 %
+    interval as a whisker when the survey has draws; e) the classes per segment in rows: the
+    EN 13848-5 class, the actual class when known, and with draws the EN 13848-6 class A-E
+    (:data:`QUALITY_CLASS_COLOURS`) and the risk class of the segments at risk; f) with draws,
+    ``P_alert``, ``P_intervention`` and ``P_immediate_action`` per segment with the risk level.
+    Hovering a segment in c) to f) shows its row of ``segments.csv``: every column, as the
+    CSV's text.
+
+Decimation
+    A profile of ``n`` samples is drawn from at most ``2 bins`` points (:data:`HTML_BINS`
+    bins): each bin holds ``k = ceil(n / bins)`` consecutive samples (the last what is
+    left) and is drawn as two points, its min and its max in the order they occur along
+    the line, at the positions of the bin's first and last sample; a bin with no finite
+    value is a gap (NaN). Every extreme of the profile is kept exactly (a peak's value, its
+    position within one bin); between them the trace is a zigzag the eye reads as the
+    profile's band at that bin width. The posterior band is drawn per bin from the min of
+    its lower edge to the max of its upper edge. A profile of at most ``2 bins`` samples is
+    drawn sample by sample. :data:`HTML_BINS` = 20 000 bins: at 10 km of 0.067 m samples,
+    bins of 8 samples (0.53 m, so that D1's waves of 3 m and more are drawn wave by wave) and
+    a page of 2.4 MB (1.27 MB of it Bokeh's own JavaScript, 1.15 MB the data); at 100 km,
+    bins of 75 samples (5 m) and a page of 2.6 MB: the page's size hardly grows with the
+    line, its bins do. Values are stored as 32-bit floats (mm, and km along the line: about
+    1 cm at 100 km), which Bokeh embeds compressed.
+
+Reproducible bytes
+    Bokeh names its models by a counter that runs over the whole process and its document
+    and the page's elements by random UUIDs; :func:`survey_page` renames both in order of
+    first appearance (``p1000``, ``p1001``, ... and ``railmc-survey-0``, ...), so that the
+    same line and segments give the same bytes in any process and run, for a given Bokeh
+    (the page names its version).
+"""
+from __future__ import annotations
+
+import io
+import math
+import re
+import warnings
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+import pandas as pd
+
+from ..io import atomic_output
+from ..quality.limits import LIMIT_CLASSES
+from .survey import MM_PER_M, check_line, check_new_files, line_quality, segments_frame, segments_limits
+from .survey_defects import line_defects
+
+__all__ = ["HTML_BINS", "OVERVIEW_BINS", "QUALITY_CLASS_COLOURS", "min_max_bins", "survey_page",
+           "write_survey_html"]
+
+#: Largest number of bins a profile is drawn in on the page (two points each: see the module).
+HTML_BINS = 20_000
+#: Bins of the overview's profile (the strip at the top that pans and zooms the panels).
+OVERVIEW_BINS = 1_000
+#: Colour of each EN 13848-6 class A-E in the page (green to red); a segment without one is grey.
+QUALITY_CLASS_COLOURS = {"A": "#1a9850", "B": "#91cf60", "C": "#fee08b", "D": "#fc8d59", "E": "#d73027"}
+
+_KM = 1e-3
+_NO_CLASS = "#bdbdbd"
+_EDGED_SEGMENTS = 100  # up to this many segments (20 km), the bars have white edges; beyond, they would be all edge
+_PANEL = {"tools": "xpan,xwheel_zoom,xbox_zoom,reset,save", "sizing_mode": "stretch_width"}
+_UUID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
+_MODEL_ID = re.compile(r'(?<=["\'])p\d+(?=["\'])')
+
+
+def _bin_count(n: int, bins: int) -> int:
+    """Samples per bin: 1 (sample by sample) for ``n <= 2 bins``, else ``ceil(n / bins)``."""
+    if isinstance(bins, bool) or not isinstance(bins, int) or bins < 1:
+        raise ValueError(f"bins must be an integer >= 1, got {bins!r}")
+    return 1 if n <= 2 * bins else math.ceil(n / bins)
+
+
+def _rows(v: np.ndarray, k: int, fill: float = np.nan) -> np.ndarray:
+    padded = np.full(math.ceil(v.size / k) * k, fill)
+    padded[:v.size] = v
+    return padded.reshape(-1, k)
+
+
+def min_max_bins(x, values, bins: int = HTML_BINS):
+    """A profile reduced for display: the min and max of each bin, in their order along the line.
+
+    Parameters
+    ----------
+    x : (n,) array
+        Positions (any unit), increasing.
+    values : (n,) array
+        The profile at ``x`` (any unit); NaN where not defined.
+    bins : int
+        How many bins at most (see the module's Decimation).
+
+    Returns
+    -------
+    xs, ys : arrays
+        ``x`` and ``values`` as they are when ``n <= 2 bins``; else two points per bin of
+        ``k = ceil(n / bins)`` samples: at its first and last sample's position, its min
+        and max (whichever comes first along the line first), NaN for a bin with no finite
+        value.
+    """
+    x, values = np.asarray(x, dtype=float), np.asarray(values, dtype=float)
+    if x.shape != values.shape or x.ndim != 1 or x.size == 0:
+        raise ValueError(f"x and values must be two 1-D arrays of the same length >= 1, got shapes {x.shape} "
+                         f"and {values.shape}")
+    k = _bin_count(x.size, bins)
+    if k == 1:
+        return x, values
+    return _bin_edges(x, k), _pairs(values, k)
+
+
+def _bin_edges(x: np.ndarray, k: int) -> np.ndarray:
+    """The first and last position of each bin of ``k`` samples (two per bin)."""
+    first = x[::k]
+    last = x[np.minimum(np.arange(k - 1, x.size + k - 1, k), x.size - 1)]
+    return np.column_stack([first, last]).ravel()
+
+
+def _pairs(values: np.ndarray, k: int) -> np.ndarray:
+    grid = _rows(values, k)
+    finite = np.isfinite(grid)
+    low = np.argmin(np.where(finite, grid, np.inf), axis=1)
+    high = np.argmax(np.where(finite, grid, -np.inf), axis=1)
+    order = np.sort(np.stack([low, high], axis=1), axis=1)
+    out = np.take_along_axis(grid, order, axis=1)
+    out[~finite.any(axis=1)] = np.nan
+    return out.ravel()
+
+
+def _band(lower: np.ndarray, upper: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per bin of ``k`` samples the min of ``lower`` and max of ``upper``, twice (the bins' two points)."""
+    if k == 1:
+        return lower, upper
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN bins: NaN, a gap
+        low, high = np.nanmin(_rows(lower, k), axis=1), np.nanmax(_rows(upper, k), axis=1)
+    return np.repeat(low, 2), np.repeat(high, 2)
+
+
+def _f32(values) -> np.ndarray:
+    return np.asarray(values, dtype=np.float32)
+
+
+# -- the data of the page ------------------------------------------------------------------------------------------
+
+def _profile_source(line, bins: int) -> dict:
+    """The decimated profile, its band and D1 (km along the line, mm), one point list shared by every series."""
+    x = np.asarray(line["x"].values, dtype=float)
+    k = _bin_count(x.size, bins)
+    inferred = MM_PER_M * np.asarray(line["inferred_profile"].values, dtype=float)
+    std = MM_PER_M * np.asarray(line["inferred_profile_std"].values, dtype=float)
+    lower, upper = _band(inferred - 2 * std, inferred + 2 * std, k)
+    data = {"x": _f32(_KM * (x if k == 1 else _bin_edges(x, k))), "lower": _f32(lower), "upper": _f32(upper)}
+    series = {"inferred": inferred, "D1": MM_PER_M * np.asarray(line_quality(line, "inferred_profile")["D1"].values)}
+    if "actual_profile" in line.variables:
+        series["actual"] = MM_PER_M * np.asarray(line["actual_profile"].values, dtype=float)
+        series["actual_D1"] = MM_PER_M * np.asarray(line_quality(line, "actual_profile")["D1"].values)
+    for name, values in series.items():
+        data[name] = _f32(values if k == 1 else _pairs(values, k))
+    return data
+
+
+def _csv_text(segments) -> pd.DataFrame:
+    """``segments.csv`` as its text: every cell the string the file holds."""
+    buffer = io.StringIO()
+    segments_frame(segments).to_csv(buffer, index=False, na_rep="")
+    buffer.seek(0)
+    return pd.read_csv(buffer, dtype=str, keep_default_na=False)
+
+
+def _segment_source(segments, table: pd.DataFrame) -> dict:
+    """One row per segment: its CSV row (text, for the hover) and what the glyphs draw (names starting ``_``)."""
+    lo = segments.attrs.get("inferred_start", -np.inf)
+    hi = segments.attrs.get("inferred_end", np.inf)
+    start = np.maximum(np.asarray(segments["segment_start"].values, dtype=float), lo)
+    end = np.minimum(np.asarray(segments["segment_end"].values, dtype=float), hi)
+    data: dict = {name: list(table[name]) for name in table.columns}
+    data.update(_left=_f32(_KM * start), _right=_f32(_KM * end), _mid=_f32(_KM * 0.5 * (start + end)),
+                _width=_f32(_KM * (end - start)))
+    from .survey_report import CLASS_COLOURS
+
+    for name in ("limit_class", "actual_limit_class", "risk_class"):
+        if name in segments:
+            data[f"_colour_{name}"] = [CLASS_COLOURS[str(c)] for c in np.asarray(segments[name].values)]
+    if "en_13848_6_class" in segments:
+        data["_colour_en"] = [QUALITY_CLASS_COLOURS.get(str(c), _NO_CLASS)
+                              for c in np.asarray(segments["en_13848_6_class"].values)]
+    for name in ("D1_std", "D1_max", "actual_D1_std", "actual_D1_max", "D1_std_lo", "D1_std_hi", "D1_max_lo",
+                 "D1_max_hi"):
+        if name in segments:
+            data[f"_{name}"] = _f32(MM_PER_M * np.asarray(segments[name].values, dtype=float))
+    for name in ("P_alert", "P_intervention", "P_immediate_action"):
+        if name in segments:
+            data[f"_{name}"] = _f32(np.asarray(segments[name].values, dtype=float))
+    return data
+
+
+def _not_inferred(x: np.ndarray, finite: np.ndarray) -> list[tuple[float, float]]:
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], (~finite).astype(int), [0]])))
+    return [(float(x[lo - 1] if lo > 0 else x[0]), float(x[min(hi, x.size - 1)]))
+            for lo, hi in zip(edges[::2], edges[1::2])]
+
+
+# -- the page -----------------------------------------------------------------------------------------------------
+
+def _stable_ids(page: str) -> str:
+    """Bokeh's model ids and random UUIDs renamed in order of first appearance (see the module)."""
+    body = page.rindex("</head>")  # after Bokeh's own JavaScript, left as it is
+    head, rest = page[:body], page[body:]
+    uuids: dict[str, str] = {}
+    rest = _UUID.sub(lambda m: uuids.setdefault(m.group(0), f"railmc-survey-{len(uuids)}"), rest)
+    models: dict[str, str] = {}
+    rest = _MODEL_ID.sub(lambda m: models.setdefault(m.group(0), f"p{1000 + len(models)}"), rest)
+    return head + rest
+
+
+def survey_page(line, segments, *, limits=None, bins: int = HTML_BINS, title: str | None = None) -> str:
+    """The survey of a line as one self-contained HTML page (see the module).
+
+    Parameters
+    ----------
+    line : xarray.Dataset
+        A line (see :mod:`railmc.reporting.survey`).
+    segments : xarray.Dataset
+        Its :func:`~railmc.reporting.survey.survey_segments`.
+    limits : QualityLimits, optional
+        By default the limits ``segments`` was classified with.
+    bins : int
+        Bins the profile and its D1 are drawn in at most (see the module's Decimation).
+    title : str, optional
+        The page's title; by default one naming the line's length and the limits.
+
+    Returns
+    -------
+    str
+        The page: Bokeh's JavaScript inlined, the data embedded (32-bit floats), the same
+        text for the same line and segments.
+    """
+    from bokeh.core.properties import value as constant
+    from bokeh.embed import file_html
+    from bokeh.layouts import gridplot
+    from bokeh.models import (  # type: ignore[attr-defined]  # (not in Bokeh's stubs)
+        BooleanFilter,
+        BoxAnnotation,
+        CDSView,
+        ColumnDataSource,
+        FactorRange,
+        HoverTool,
+        PanTool,
+        Range1d,
+        RangeTool,
+        Span,
+        WheelZoomTool,
+    )
+    from bokeh.plotting import figure
+    from bokeh.resources import INLINE
+
+    from .survey_report import CLASS_COLOURS
+
+    check_line(line)
+    limits = segments_limits(segments) if limits is None else limits
+    x = np.asarray(line["x"].values, dtype=float)
+    finite = np.isfinite(np.asarray(line["inferred_profile"].values, dtype=float))
+    length_km = _KM * (x[-1] - x[0])
+    if title is None:
+        title = (f"railmc survey: track quality along the line, {length_km:.3g} km, EN 13848-5 limits for "
+                 f"{limits.speed_kmh:g} km/h ({limits.bound} bound)")
+    table = _csv_text(segments)
+    profile = ColumnDataSource(_profile_source(line, bins), name="profile")
+    seg = ColumnDataSource(_segment_source(segments, table), name="segments")
+    x_range = Range1d(start=_KM * x[0], end=_KM * x[-1], bounds=(_KM * x[0], _KM * x[-1]))
+    hover = [(name, f"@{{{name}}}") for name in table.columns]
+    spans = _not_inferred(x, finite)
+    defects = line_defects(line)
+
+    def panel(height, y_label, heading, **extra):
+        p = figure(height=height, x_range=x_range, title=heading, y_axis_label=y_label, **_PANEL, **extra)
+        cast(Any, p.title).text_font_size = "11pt"
+        for lo, hi in spans:
+            p.add_layout(BoxAnnotation(left=_KM * lo, right=_KM * hi, fill_color="#d9d9d9", fill_alpha=0.6,
+                                       line_alpha=0))
+        for d in defects:
+            p.add_layout(Span(location=_KM * (d["start"] + d["length"] / 2), dimension="height",
+                              line_color="purple", line_dash="dotted", line_width=1))
+        return p
+
+    def legend_inside(p):  # inside, at the top right, translucent; a click on an entry hides its glyphs
+        legend = p.legend[0]
+        legend.click_policy, legend.location, legend.background_fill_alpha = "hide", "top_right", 0.7
+        legend.label_text_font_size, legend.spacing, legend.padding = "9pt", 0, 4
+
+    def segment_hover(p, renderers):
+        p.add_tools(HoverTool(renderers=renderers, tooltips=hover, point_policy="follow_mouse"))
+
+    def limit_line(p, value, name):
+        p.add_layout(Span(location=value, dimension="width", line_color=CLASS_COLOURS[name], line_dash="dashed",
+                          line_width=1.5))
+
+    # the overview: the whole line, its box drives every panel
+    overview = figure(height=120, title=f"{title}. Drag the box (or its edges) to pan and zoom along the line",
+                      x_range=Range1d(start=_KM * x[0], end=_KM * x[-1]), tools="", toolbar_location=None,
+                      sizing_mode="stretch_width", y_axis_label="mm")
+    ox, oy = min_max_bins(_KM * x, MM_PER_M * np.asarray(line["inferred_profile"].values, dtype=float),
+                          OVERVIEW_BINS)
+    overview.line(_f32(ox), _f32(oy), color="steelblue", line_width=1)
+    overview.quad(left="_left", right="_right", bottom=0, top=0, source=seg, line_color="_colour_limit_class",
+                  line_width=6)
+    box = RangeTool(x_range=x_range)
+    box.overlay.fill_color = "navy"
+    box.overlay.fill_alpha = 0.15
+    overview.add_tools(box)
+    cast(Any, overview.title).text_font_size = "10pt"
+
+    # a) the profile
+    p_a = panel(260, "Elevation (mm)", "a) Rail profile, inferred with its ±2σ posterior band")
+    p_a.varea(x="x", y1="lower", y2="upper", source=profile, fill_color="steelblue", fill_alpha=0.25,
+              legend_label="±2σ posterior")
+    if "actual" in profile.data:
+        p_a.line(x="x", y="actual", source=profile, color="black", line_width=0.8, legend_label="actual")
+    p_a.line(x="x", y="inferred", source=profile, color="steelblue", line_width=1, legend_label="inferred")
+    legend_inside(p_a)
+
+    # b) D1 with the isolated-defect limits
+    p_b = panel(200, "D1 (mm)", "b) D1, the 3-25 m band; dashed: the isolated-defect limits, ± mean to peak")
+    if "actual_D1" in profile.data:
+        p_b.line(x="x", y="actual_D1", source=profile, color="black", line_width=0.8, legend_label="actual")
+    p_b.line(x="x", y="D1", source=profile, color="steelblue", line_width=1, legend_label="inferred")
+    for name in LIMIT_CLASSES[1:]:
+        value = MM_PER_M * getattr(limits, f"d1_{name}")
+        limit_line(p_b, value, name)
+        limit_line(p_b, -value, name)
+    legend_inside(p_b)
+
+    # c) and d) the segments' D1 std and mean to peak, coloured by class
+    length = segments.attrs.get("segment_length", limits.std_segment_length)
+    edge = 0.5 if segments.sizes["segment"] <= _EDGED_SEGMENTS else 0.0  # narrow bars without white edges
+    bars = {}
+    for key, name, y_label, heading in (
+            ("c", "D1_std", "D1 std (mm)", f"c) D1 standard deviation per {length:g} m segment, coloured by "
+                                           "EN 13848-5 class; dashed: the alert limit"),
+            ("d", "D1_max", "D1 max (mm)", "d) D1 mean to peak per segment; dashed: the isolated-defect limits")):
+        p = panel(200, y_label, heading)
+        bars[key] = p
+        r = p.quad(left="_left", right="_right", bottom=0, top=f"_{name}", source=seg,
+                   fill_color="_colour_limit_class", line_color="white", line_width=edge)
+        renderers = [r]
+        if f"_{name}_lo" in seg.data:
+            p.segment(x0="_mid", x1="_mid", y0=f"_{name}_lo", y1=f"_{name}_hi", source=seg, color="black",
+                      line_width=2, legend_label="90 % interval of the draws")
+        if f"_actual_{name}" in seg.data:
+            p.segment(x0="_left", x1="_right", y0=f"_actual_{name}", y1=f"_actual_{name}", source=seg,
+                      color="black", line_width=1.5, legend_label="actual")
+        if name == "D1_std":
+            limit_line(p, MM_PER_M * limits.d1_std_alert, "alert")
+        else:
+            for cls in LIMIT_CLASSES[1:]:
+                limit_line(p, MM_PER_M * getattr(limits, f"d1_{cls}"), cls)
+        segment_hover(p, renderers)
+        if p.legend:
+            legend_inside(p)
+
+    # e) the classes, row by row
+    rows = ["EN 13848-5"]
+    if "_colour_actual_limit_class" in seg.data:
+        rows.append("EN 13848-5, actual")
+    if "_colour_en" in seg.data:
+        rows.append("EN 13848-6")
+    if "_colour_risk_class" in seg.data:
+        rows.append(f"at risk (P ≥ {float(segments.attrs['risk']):g})")
+    p_e = panel(40 + 32 * len(rows), "", "e) Classes per segment (hover a segment for its row of segments.csv)",
+                y_range=FactorRange(factors=rows[::-1]))
+    colours = {"EN 13848-5": "_colour_limit_class", "EN 13848-5, actual": "_colour_actual_limit_class",
+               "EN 13848-6": "_colour_en"}
+    class_renderers = []
+    for row in rows:
+        if row in colours:
+            r = p_e.rect(x="_mid", y=constant(row), width="_width", height=0.85, source=seg,
+                         fill_color=colours[row], line_color="white", line_width=edge)
+        else:  # the segments at risk alone, in their risk class's colour
+            r = p_e.rect(x="_mid", y=constant(row), width="_width", height=0.85, source=seg,
+                         fill_color="_colour_risk_class", line_color="white", line_width=edge,
+                         view=CDSView(filter=BooleanFilter(booleans=[str(v) == "True" for v in table["at_risk"]])))
+        class_renderers.append(r)
+    segment_hover(p_e, class_renderers)
+    panels = [overview, p_a, p_b, bars["c"], bars["d"], p_e]
+
+    # f) the probabilities of the classes, with draws
+    if "_P_alert" in seg.data:
+        p_f = panel(180, "P", f"f) Share of the {segments.attrs.get('samples', '')} posterior draws at or past "
+                              "each class" + (f"; dashed: the risk level {float(segments.attrs['risk']):g}"
+                                              if "risk" in segments.attrs else ""),
+                    y_range=Range1d(start=-0.03, end=1.03))
+        lines = []
+        for name in LIMIT_CLASSES[1:]:
+            lines.append(p_f.segment(x0="_left", x1="_right", y0=f"_P_{name}", y1=f"_P_{name}", source=seg,
+                                     color=CLASS_COLOURS[name], line_width=3,
+                                     legend_label=f"P_{name}"))
+        if "risk" in segments.attrs:
+            p_f.add_layout(Span(location=float(segments.attrs["risk"]), dimension="width", line_color="black",
+                                line_dash="dashed"))
+        segment_hover(p_f, lines)
+        legend_inside(p_f)
+        panels.append(p_f)
+    panels[-1].xaxis.axis_label = "Position along the line (km)"
+    for p in panels:
+        p.min_border_left = 80  # the frames one above the other, whatever their tick labels
+    grid = gridplot([[p] for p in panels], sizing_mode="stretch_width", merge_tools=True, toolbar_location="right")
+    for tool in grid.toolbar.tools:  # the wheel zooms along the line, a drag pans it
+        kind = type(getattr(tool, "tools", [tool])[0])
+        if kind is WheelZoomTool:
+            grid.toolbar.active_scroll = cast(Any, tool)
+        elif kind is PanTool:
+            grid.toolbar.active_drag = cast(Any, tool)
+    page = file_html(grid, INLINE, title)
+    return _stable_ids(page)
+
+
+def write_survey_html(line, segments, path, *, limits=None, overwrite: bool = False, bins: int = HTML_BINS) -> Path:
+    """Write :func:`survey_page` to ``path``, atomically; an existing file needs ``overwrite``.
+
+    Parameters
+    ----------
+    line, segments, limits, bins
+        See :func:`survey_page`.
+    path : str or path-like
+        The HTML file (``survey.html`` in a survey's directory, :data:`~railmc.reporting.survey_files.SURVEY_FILES`).
+    overwrite : bool
+        Replace an existing file (else refused, naming ``--overwrite``).
+
+    Returns
+    -------
+    Path
+        The page.
+    """
+    path = Path(path)
+    if not overwrite:
+        check_new_files([path])
+    page = survey_page(line, segments, limits=limits, bins=bins)
+    with atomic_output(path, overwrite=overwrite) as target:
+        target.write_text(page, encoding="utf-8")
+    return path
+
