@@ -28,6 +28,9 @@ Modules:
 - :mod:`~railmc.reporting.survey_report`: the line's strip map, and
   :func:`~railmc.reporting.survey_report.write_survey`, which writes the survey into a
   directory;
+- :mod:`~railmc.reporting.survey_html`: ``survey.html``, the survey as one self-contained
+  page to zoom into (Bokeh, no server), and
+  :func:`~railmc.reporting.survey_html.write_survey_html`, which writes it alone;
 - :mod:`~railmc.reporting.survey_model`: the vehicle and track a surveyed line was
   inferred with, as ``survey.md`` names them;
 - :mod:`~railmc.reporting.strip_profile`: the strip map's profile panel, sample by sample
@@ -50,7 +53,7 @@ importing a light module of the package does not load matplotlib).
 #: Public functions of the survey importable from this package: name -> module.
 _SURVEY_NAMES = {"survey_segments": "survey", "write_segments_csv": "survey", "detection_table": "survey",
                  "defect_detection": "survey_defects", "fig_strip_map": "survey_report", "strip_map": "survey_report",
-                 "write_survey": "survey_report"}
+                 "write_survey": "survey_report", "write_survey_html": "survey_html"}
 
 __all__ = list(_SURVEY_NAMES)
 

@@ -661,6 +661,8 @@ def test_survey_and_report(line_store, rec_file, tmp_path, capsys, dask_client):
     print(f"\nsurvey (resumed, nothing to run) {wall:.1f} s, report {time.perf_counter() - t1:.1f} s")
     assert "(a line)" in capsys.readouterr().out
     pd.testing.assert_frame_equal(check_survey(tmp_path / "report"), table)
+    # the page to zoom into as well, byte for byte (Bokeh's ids renamed: its counter ran on between the two)
+    assert (tmp_path / "report" / "survey.html").read_bytes() == (out / "survey.html").read_bytes()
     assert "segment" in (tmp_path / "report" / "survey.md").read_text(encoding="utf-8").lower()
     # a second survey into the same directory, or a second report, is refused before any work
     stamps = {name: (out / name).read_bytes() for name in SURVEY_FILES}
