@@ -37,12 +37,17 @@ def find_chromium() -> str | None:
 
 @dataclass
 class PageLoad:
-    """What loading a page gave: console errors (text), the URLs requested, the screenshot (PNG bytes)."""
+    """What loading a page gave: console errors (text), the URLs requested, the screenshots (PNG bytes: on
+    loading, then after each action)."""
 
     errors: list[str] = field(default_factory=list)
     requests: list[str] = field(default_factory=list)
-    screenshot: bytes = b""
+    screenshots: list[bytes] = field(default_factory=list)
     ready: bool = False
+
+    @property
+    def screenshot(self) -> bytes:
+        return self.screenshots[0]
 
 
 class _Pipe:
@@ -110,9 +115,10 @@ def _record(load: PageLoad, event: dict) -> None:
         load.requests.append(params.get("request", {}).get("url", ""))
 
 
-def load_page(url: str, *, ready: str = "document.readyState === 'complete'", width: int = 1400,
+def load_page(url: str, *, ready: str = "document.readyState === 'complete'", actions=(), width: int = 1400,
               height: int = 1300, timeout: float = 30.0, settle: float = 0.3) -> PageLoad:
-    """Load ``url`` in headless Chromium, wait until the JavaScript ``ready`` is true, take a screenshot.
+    """Load ``url`` in headless Chromium, wait until the JavaScript ``ready`` is true, take a screenshot; then
+    evaluate each JavaScript expression of ``actions`` and take another after each (``ready`` again, ``settle``).
 
     ``ready`` is polled every 50 ms after the load event (up to ``timeout`` s; ``ready`` of the result says
     whether it became true); ``settle`` s later the screenshot is taken and the console events so far are
@@ -155,16 +161,25 @@ def load_page(url: str, *, ready: str = "document.readyState === 'complete'", wi
         pipe.call("Page.navigate", {"url": url}, session=session)
         pipe.wait_event("Page.loadEventFired")
         give_up = time.monotonic() + timeout
-        while time.monotonic() < give_up:
-            result = pipe.call("Runtime.evaluate", {"expression": f"Boolean({ready})", "returnByValue": True},
-                               session=session)
-            if result.get("result", {}).get("value") is True:
-                load.ready = True
-                break
-            time.sleep(0.05)
-        time.sleep(settle)
-        shot = pipe.call("Page.captureScreenshot", {"format": "png"}, session=session)
-        load.screenshot = base64.b64decode(shot["data"])
+
+        def wait_and_shoot() -> bool:
+            became = False
+            while time.monotonic() < give_up:
+                result = pipe.call("Runtime.evaluate", {"expression": f"Boolean({ready})", "returnByValue": True},
+                                   session=session)
+                if result.get("result", {}).get("value") is True:
+                    became = True
+                    break
+                time.sleep(0.05)
+            time.sleep(settle)
+            shot = pipe.call("Page.captureScreenshot", {"format": "png"}, session=session)
+            load.screenshots.append(base64.b64decode(shot["data"]))
+            return became
+
+        load.ready = wait_and_shoot()
+        for action in actions:
+            pipe.call("Runtime.evaluate", {"expression": action}, session=session)
+            load.ready = wait_and_shoot() and load.ready
         for event in pipe.events:
             _record(load, event)
         try:

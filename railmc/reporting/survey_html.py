@@ -62,13 +62,15 @@ from ..quality.limits import LIMIT_CLASSES
 from .survey import MM_PER_M, check_line, check_new_files, line_quality, segments_frame, segments_limits
 from .survey_defects import line_defects
 
-__all__ = ["HTML_BINS", "OVERVIEW_BINS", "QUALITY_CLASS_COLOURS", "min_max_bins", "survey_page",
+__all__ = ["HTML_BINS", "OVERVIEW_BINS", "X_RANGE_NAME", "QUALITY_CLASS_COLOURS", "min_max_bins", "survey_page",
            "write_survey_html"]
 
 #: Largest number of bins a profile is drawn in on the page (two points each: see the module).
 HTML_BINS = 20_000
 #: Bins of the overview's profile (the strip at the top that pans and zooms the panels).
 OVERVIEW_BINS = 1_000
+#: The name of the x range (km) every panel shares: ``Bokeh.documents[0].get_model_by_name`` finds it in the page.
+X_RANGE_NAME = "line_km"
 #: Colour of each EN 13848-6 class A-E in the page (green to red); a segment without one is grey.
 QUALITY_CLASS_COLOURS = {"A": "#1a9850", "B": "#91cf60", "C": "#fee08b", "D": "#fc8d59", "E": "#d73027"}
 
@@ -282,7 +284,7 @@ def survey_page(line, segments, *, limits=None, bins: int = HTML_BINS, title: st
     table = _csv_text(segments)
     profile = ColumnDataSource(_profile_source(line, bins), name="profile")
     seg = ColumnDataSource(_segment_source(segments, table), name="segments")
-    x_range = Range1d(start=_KM * x[0], end=_KM * x[-1], bounds=(_KM * x[0], _KM * x[-1]))
+    x_range = Range1d(start=_KM * x[0], end=_KM * x[-1], bounds=(_KM * x[0], _KM * x[-1]), name=X_RANGE_NAME)
     hover = [(name, f"@{{{name}}}") for name in table.columns]
     spans = _not_inferred(x, finite)
     defects = line_defects(line)
@@ -311,9 +313,9 @@ def survey_page(line, segments, *, limits=None, bins: int = HTML_BINS, title: st
                           line_width=1.5))
 
     # the overview: the whole line, its box drives every panel
-    overview = figure(height=120, title=f"{title}. Drag the box (or its edges) to pan and zoom along the line",
-                      x_range=Range1d(start=_KM * x[0], end=_KM * x[-1]), tools="", toolbar_location=None,
-                      sizing_mode="stretch_width", y_axis_label="mm")
+    overview = figure(height=140, title=title, x_range=Range1d(start=_KM * x[0], end=_KM * x[-1]), tools="",
+                      toolbar_location=None, sizing_mode="stretch_width", y_axis_label="mm",
+                      x_axis_label="the whole line (km): drag the box or its edges to pan and zoom every panel below")
     ox, oy = min_max_bins(_KM * x, MM_PER_M * np.asarray(line["inferred_profile"].values, dtype=float),
                           OVERVIEW_BINS)
     overview.line(_f32(ox), _f32(oy), color="steelblue", line_width=1)

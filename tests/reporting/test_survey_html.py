@@ -262,19 +262,27 @@ def test_survey_html_renders_in_headless_chromium_without_console_errors(tmp_pat
     browser_or_skip()
     segments, _ = drawn_page
     path = H.write_survey_html(drawn_line, segments, tmp_path / "survey.html")
-    load = load_page(file_url(path), ready=BOKEH_READY, width=1200, height=1300)
+    zoom = (f"Bokeh.documents[0].get_model_by_name('{H.X_RANGE_NAME}').setv({{start: 0.45, end: 0.55}})")
+    load = load_page(file_url(path), ready=BOKEH_READY, actions=[zoom], width=1200, height=1300)
     assert load.ready, "Bokeh's document never became idle (rendered)"
     assert load.errors == []
     assert [u for u in load.requests if not u.startswith(("data:", file_url(path)))] == []  # no CDN, no network
     from matplotlib import image
 
-    shot = image.imread(io.BytesIO(load.screenshot), format="png")
-    rgb = np.round(255 * shot[..., :3]).astype(int)
-    colours = np.unique(rgb.reshape(-1, 3), axis=0)
-    not_white = (rgb < 245).any(axis=-1).mean()
+    shot, zoomed = (np.round(255 * image.imread(io.BytesIO(png), format="png")[..., :3]).astype(int)
+                    for png in load.screenshots)
+    colours = np.unique(shot.reshape(-1, 3), axis=0)
+    not_white = (shot < 245).any(axis=-1).mean()
     assert shot.shape[:2] == (1300, 1200)
     assert len(colours) > 50 and not_white > 0.05, (len(colours), not_white)
-    # the class colours of the bars are on screen: the strip map's ok green and the at-risk orange
-    for hex_colour in ("#4daf4a", "#ff7f00"):
+
+    def pixels(rgb, hex_colour):
         wanted = np.array([int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)])
-        assert (np.abs(rgb - wanted).max(axis=-1) <= 2).sum() > 100, hex_colour
+        return int((np.abs(rgb - wanted).max(axis=-1) <= 2).sum())
+
+    # the class colours are on screen: ok green, and the orange of segment 2 (400-600 m) at risk of intervention
+    assert pixels(shot, "#4daf4a") > 1000 and pixels(shot, "#ff7f00") > 100
+    # zoomed to 450-550 m, within segment 2: every panel follows the one range, so its orange (the at-risk row,
+    # the P_intervention step) spans the width of the panels instead of a fifth of it
+    assert pixels(zoomed, "#ff7f00") > 3 * pixels(shot, "#ff7f00"), (pixels(zoomed, "#ff7f00"),
+                                                                     pixels(shot, "#ff7f00"))
