@@ -43,6 +43,7 @@ class PageLoad:
     errors: list[str] = field(default_factory=list)
     requests: list[str] = field(default_factory=list)
     screenshots: list[bytes] = field(default_factory=list)
+    results: list = field(default_factory=list)
     ready: bool = False
 
     @property
@@ -115,10 +116,30 @@ def _record(load: PageLoad, event: dict) -> None:
         load.requests.append(params.get("request", {}).get("url", ""))
 
 
+class Page:
+    """The loaded page, handed to each action of :func:`load_page`."""
+
+    def __init__(self, pipe: _Pipe, session: str, load: PageLoad):
+        self.pipe, self.session, self.load = pipe, session, load
+
+    def evaluate(self, expression: str):
+        """The value of a JavaScript expression (JSON-able), awaited if a promise."""
+        result = self.pipe.call("Runtime.evaluate", {"expression": expression, "returnByValue": True,
+                                                     "awaitPromise": True}, session=self.session)
+        return result.get("result", {}).get("value")
+
+    def mouse(self, x: float, y: float) -> None:
+        """Move the mouse to (x, y) px of the viewport."""
+        self.pipe.call("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y}, session=self.session)
+
+
 def load_page(url: str, *, ready: str = "document.readyState === 'complete'", actions=(), width: int = 1400,
               height: int = 1300, timeout: float = 30.0, settle: float = 0.3) -> PageLoad:
     """Load ``url`` in headless Chromium, wait until the JavaScript ``ready`` is true, take a screenshot; then
-    evaluate each JavaScript expression of ``actions`` and take another after each (``ready`` again, ``settle``).
+    run each of ``actions`` and take another after each (``ready`` again, ``settle``).
+
+    An action is a JavaScript expression, or a callable given the :class:`Page` (the screenshots so far in
+    ``page.load.screenshots``); what it gives is kept in ``results``.
 
     ``ready`` is polled every 50 ms after the load event (up to ``timeout`` s; ``ready`` of the result says
     whether it became true); ``settle`` s later the screenshot is taken and the console events so far are
@@ -177,8 +198,9 @@ def load_page(url: str, *, ready: str = "document.readyState === 'complete'", ac
             return became
 
         load.ready = wait_and_shoot()
+        page = Page(pipe, session, load)
         for action in actions:
-            pipe.call("Runtime.evaluate", {"expression": action}, session=session)
+            load.results.append(page.evaluate(action) if isinstance(action, str) else action(page))
             load.ready = wait_and_shoot() and load.ready
         for event in pipe.events:
             _record(load, event)

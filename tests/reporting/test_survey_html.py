@@ -258,31 +258,53 @@ def test_the_browser_check_sees_console_errors(tmp_path):
     assert "console.error: bad" in load.errors[0] and "not_a_function" in load.errors[1]
 
 
+def rgb_of(png: bytes) -> np.ndarray:
+    from matplotlib import image
+
+    return np.round(255 * image.imread(io.BytesIO(png), format="png")[..., :3]).astype(int)
+
+
+def pixels_of(rgb: np.ndarray, hex_colour: str) -> np.ndarray:
+    """Where a screenshot shows a colour (within 2 of 255 per channel)."""
+    wanted = np.array([int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)])
+    return np.abs(rgb - wanted).max(axis=-1) <= 2
+
+
+# every text node of the page, through the shadow roots Bokeh draws its tooltips in, joined by "|"
+PAGE_TEXT = """(() => { const out = []; const walk = (n) => { if (n.shadowRoot) walk(n.shadowRoot);
+    for (const c of n.childNodes) { if (c.nodeType === 3) out.push(c.textContent); else walk(c); } };
+    walk(document.body); return out.join('|'); })()"""
+
+
+def hover_the_at_risk_row(page):
+    """The mouse onto the middle of the widest orange band of the last screenshot: the at-risk row of e)."""
+    rows = np.flatnonzero(pixels_of(rgb_of(page.load.screenshots[-1]), "#ff7f00").mean(axis=1) > 0.5)
+    assert rows.size > 5, "no orange row across the zoomed page"
+    page.mouse(600, float(np.median(rows)))
+
+
 def test_survey_html_renders_in_headless_chromium_without_console_errors(tmp_path, drawn_line, drawn_page):
     browser_or_skip()
     segments, _ = drawn_page
     path = H.write_survey_html(drawn_line, segments, tmp_path / "survey.html")
-    zoom = (f"Bokeh.documents[0].get_model_by_name('{H.X_RANGE_NAME}').setv({{start: 0.45, end: 0.55}})")
-    load = load_page(file_url(path), ready=BOKEH_READY, actions=[zoom], width=1200, height=1300)
+    zoom = f"Bokeh.documents[0].get_model_by_name('{H.X_RANGE_NAME}').setv({{start: 0.45, end: 0.55}})"
+    load = load_page(file_url(path), ready=BOKEH_READY, actions=[zoom, hover_the_at_risk_row, PAGE_TEXT],
+                     width=1200, height=1300)
     assert load.ready, "Bokeh's document never became idle (rendered)"
     assert load.errors == []
     assert [u for u in load.requests if not u.startswith(("data:", file_url(path)))] == []  # no CDN, no network
-    from matplotlib import image
-
-    shot, zoomed = (np.round(255 * image.imread(io.BytesIO(png), format="png")[..., :3]).astype(int)
-                    for png in load.screenshots)
+    shot, zoomed = rgb_of(load.screenshots[0]), rgb_of(load.screenshots[1])
     colours = np.unique(shot.reshape(-1, 3), axis=0)
     not_white = (shot < 245).any(axis=-1).mean()
     assert shot.shape[:2] == (1300, 1200)
     assert len(colours) > 50 and not_white > 0.05, (len(colours), not_white)
-
-    def pixels(rgb, hex_colour):
-        wanted = np.array([int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)])
-        return int((np.abs(rgb - wanted).max(axis=-1) <= 2).sum())
-
     # the class colours are on screen: ok green, and the orange of segment 2 (400-600 m) at risk of intervention
-    assert pixels(shot, "#4daf4a") > 1000 and pixels(shot, "#ff7f00") > 100
+    orange = int(pixels_of(shot, "#ff7f00").sum())
+    assert pixels_of(shot, "#4daf4a").sum() > 1000 and orange > 100
     # zoomed to 450-550 m, within segment 2: every panel follows the one range, so its orange (the at-risk row,
     # the P_intervention step) spans the width of the panels instead of a fifth of it
-    assert pixels(zoomed, "#ff7f00") > 3 * pixels(shot, "#ff7f00"), (pixels(zoomed, "#ff7f00"),
-                                                                     pixels(shot, "#ff7f00"))
+    assert pixels_of(zoomed, "#ff7f00").sum() > 3 * orange
+    # hovering it shows segment 2's row of segments.csv, column by column as the file holds it
+    table = pd.read_csv(S.write_segments_csv(segments, tmp_path / "segments.csv"), dtype=str, keep_default_na=False)
+    shown = "| |".join(f"{name}: |{table[name][2]}" for name in table.columns) + "|"  # a blank between rows
+    assert shown.startswith("segment_start: |400.0|") and shown in load.results[2]
