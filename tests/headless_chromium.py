@@ -134,7 +134,7 @@ class Page:
 
 
 def load_page(url: str, *, ready: str = "document.readyState === 'complete'", actions=(), width: int = 1400,
-              height: int = 1300, timeout: float = 30.0, settle: float = 0.3) -> PageLoad:
+              height: int = 1300, timeout: float = 30.0, settle: float = 0.2) -> PageLoad:
     """Load ``url`` in headless Chromium, wait until the JavaScript ``ready`` is true, take a screenshot; then
     run each of ``actions`` and take another after each (``ready`` again, ``settle``).
 
