@@ -12,9 +12,12 @@ Panels
     (``inferred_profile +- 2 inferred_profile_std``) and the actual profile when known;
     b) its D1 (the 3-25 m band of :func:`railmc.track_quality`, the level the segments are
     classified by) with the isolated-defect limits as +-mean-to-peak lines, the actual D1
-    when known; c) D1 standard deviation and d) D1 mean to peak per segment as bars coloured
-    by the limit class of :mod:`railmc.quality` (the colours of the strip map,
-    :data:`~railmc.reporting.survey_report.CLASS_COLOURS`), with the posterior draws' 90 %
+    when known and, with posterior draws, the draws' band: per bin (see Decimation) from
+    the 5 % quantile over the draws of each draw's min to the 95 % quantile of its max (per
+    sample where the profile is drawn sample by sample); c) D1 standard deviation and d) D1
+    mean to peak per segment as bars coloured by the limit class of :mod:`railmc.quality`
+    (the colours of the strip map, :data:`~railmc.reporting.survey_report.CLASS_COLOURS`),
+    with the posterior draws' 90 %
     interval as a whisker when the survey has draws; e) the classes per segment in rows: the
     EN 13848-5 class, the actual class when known, and with draws the EN 13848-6 class A-E
     (:data:`QUALITY_CLASS_COLOURS`) and the risk class of the segments at risk; f) with draws,
@@ -56,11 +59,14 @@ from typing import Any, cast
 
 import numpy as np
 import pandas as pd
+import xarray as xr
 
 from ..io import atomic_output
 from ..quality.limits import LIMIT_CLASSES
+from ..quality.profile import track_quality
 from .survey import MM_PER_M, check_line, check_new_files, line_quality, segments_frame, segments_limits
 from .survey_defects import line_defects
+from .survey_draws import INTERVAL_QUANTILES
 
 __all__ = ["HTML_BINS", "OVERVIEW_BINS", "X_RANGE_NAME", "QUALITY_CLASS_COLOURS", "min_max_bins", "survey_page",
            "write_survey_html"]
@@ -173,7 +179,28 @@ def _profile_source(line, bins: int) -> dict:
         series["actual_D1"] = MM_PER_M * np.asarray(line_quality(line, "actual_profile")["D1"].values)
     for name, values in series.items():
         data[name] = _f32(values if k == 1 else _pairs(values, k))
+    if "inferred_profile_samples" in line.variables:
+        data["D1_draws_lower"], data["D1_draws_upper"] = (_f32(v) for v in _draws_d1_band(line, k))
     return data
+
+
+def _draws_d1_band(line, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The posterior draws' D1 per bin of ``k`` samples (mm): the 5 % quantile over the draws of each draw's
+    min in the bin, and the 95 % quantile of its max (:data:`INTERVAL_QUANTILES`), twice per bin when ``k > 1``.
+    Each draw's D1 is :func:`railmc.track_quality`'s, as the survey grades it; one draw at a time, so that a long
+    line holds its bins alone."""
+    x = np.asarray(line["x"].values, dtype=float)
+    lows, highs = [], []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN bins (not inferred): NaN, a gap
+        for row in np.asarray(line["inferred_profile_samples"].values, dtype=float):
+            d1 = MM_PER_M * np.asarray(track_quality(xr.DataArray(row, dims="x", coords={"x": x}))["D1"].values)
+            grid = _rows(d1, k)
+            lows.append(np.nanmin(grid, axis=1))
+            highs.append(np.nanmax(grid, axis=1))
+        lo, hi = INTERVAL_QUANTILES
+        lower, upper = np.nanquantile(np.stack(lows), lo, axis=0), np.nanquantile(np.stack(highs), hi, axis=0)
+    return (lower, upper) if k == 1 else (np.repeat(lower, 2), np.repeat(upper, 2))
 
 
 def _csv_text(segments) -> pd.DataFrame:
@@ -340,6 +367,9 @@ def survey_page(line, segments, *, limits=None, bins: int = HTML_BINS, title: st
     p_b = panel(200, "D1 (mm)", "b) D1, the 3-25 m band; dashed: the isolated-defect limits, ± mean to peak")
     if "actual_D1" in profile.data:
         p_b.line(x="x", y="actual_D1", source=profile, color="black", line_width=0.8, legend_label="actual")
+    if "D1_draws_lower" in profile.data:
+        p_b.varea(x="x", y1="D1_draws_lower", y2="D1_draws_upper", source=profile, fill_color="steelblue",
+                  fill_alpha=0.25, legend_label="posterior draws, 90 %")
     p_b.line(x="x", y="D1", source=profile, color="steelblue", line_width=1, legend_label="inferred")
     for name in LIMIT_CLASSES[1:]:
         value = MM_PER_M * getattr(limits, f"d1_{name}")

@@ -180,6 +180,29 @@ def test_the_page_holds_every_segment_with_its_csv_row_as_the_hover(tmp_path, dr
     assert [f["attributes"]["booleans"] for f in filters] == [[False, False, True, False, False]]
 
 
+@pytest.mark.parametrize("bins", [H.HTML_BINS, 1000])
+def test_the_draws_d1_band_spans_the_draws(drawn_line, bins):
+    """Panel b)'s band of the draws: per sample (10 001 samples, drawn as they are) and per bin of 11 samples, from
+    the 5 % quantile over the draws of each draw's min to the 95 % of its max (the draws' D1 by track_quality)."""
+    segments = S.survey_segments(drawn_line)
+    profile = source(H.survey_page(drawn_line, segments, bins=bins), "profile")
+    draws = np.asarray(drawn_line["inferred_profile_samples"].values)
+    d1 = np.stack([1e3 * railmc.track_quality(xr.DataArray(row, dims="x", coords={"x": X}))["D1"].values
+                   for row in draws])
+    k = 1 if bins == H.HTML_BINS else 11
+    n = -(-X.size // k)
+    padded = np.full((d1.shape[0], n * k), np.nan)
+    padded[:, :X.size] = d1
+    low = np.nanmin(padded.reshape(d1.shape[0], n, k), axis=2)
+    high = np.nanmax(padded.reshape(d1.shape[0], n, k), axis=2)
+    lower, upper = np.quantile(low, 0.05, axis=0), np.quantile(high, 0.95, axis=0)
+    if k > 1:
+        lower, upper = np.repeat(lower, 2), np.repeat(upper, 2)
+    np.testing.assert_allclose(profile["D1_draws_lower"], lower, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(profile["D1_draws_upper"], upper, rtol=1e-6, atol=1e-6)
+    assert np.nanmin(lower) < -5 and np.nanmin(profile["D1"]) > -1  # the dip of 3 draws in 10, not in the mean
+
+
 def test_the_page_is_self_contained_and_names_the_limits(drawn_page):
     _, page = drawn_page
     assert "<script src=" not in page and "cdn.bokeh.org" not in page and "<link " not in page
