@@ -213,15 +213,12 @@ def _csv_text(segments) -> pd.DataFrame:
 
 def _segment_source(segments, table: pd.DataFrame) -> dict:
     """One row per segment: its CSV row (text, for the hover) and what the glyphs draw (names starting ``_``)."""
-    lo = segments.attrs.get("inferred_start", -np.inf)
-    hi = segments.attrs.get("inferred_end", np.inf)
-    start = np.maximum(np.asarray(segments["segment_start"].values, dtype=float), lo)
-    end = np.minimum(np.asarray(segments["segment_end"].values, dtype=float), hi)
+    from .survey_report import CLASS_COLOURS, inferred_extent
+
+    start, end = inferred_extent(segments)
     data: dict = {name: list(table[name]) for name in table.columns}
     data.update(_left=_f32(_KM * start), _right=_f32(_KM * end), _mid=_f32(_KM * 0.5 * (start + end)),
                 _width=_f32(_KM * (end - start)))
-    from .survey_report import CLASS_COLOURS
-
     for name in ("limit_class", "actual_limit_class", "risk_class"):
         if name in segments:
             data[f"_colour_{name}"] = [CLASS_COLOURS[str(c)] for c in np.asarray(segments[name].values)]
@@ -236,12 +233,6 @@ def _segment_source(segments, table: pd.DataFrame) -> dict:
         if name in segments:
             data[f"_{name}"] = _f32(np.asarray(segments[name].values, dtype=float))
     return data
-
-
-def _not_inferred(x: np.ndarray, finite: np.ndarray) -> list[tuple[float, float]]:
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], (~finite).astype(int), [0]])))
-    return [(float(x[lo - 1] if lo > 0 else x[0]), float(x[min(hi, x.size - 1)]))
-            for lo, hi in zip(edges[::2], edges[1::2])]
 
 
 # -- the page -----------------------------------------------------------------------------------------------------
@@ -298,7 +289,7 @@ def survey_page(line, segments, *, limits=None, bins: int = HTML_BINS, title: st
     from bokeh.plotting import figure
     from bokeh.resources import INLINE
 
-    from .survey_report import CLASS_COLOURS
+    from .survey_report import CLASS_COLOURS, not_inferred_spans
 
     check_line(line)
     limits = segments_limits(segments) if limits is None else limits
@@ -313,7 +304,7 @@ def survey_page(line, segments, *, limits=None, bins: int = HTML_BINS, title: st
     seg = ColumnDataSource(_segment_source(segments, table), name="segments")
     x_range = Range1d(start=_KM * x[0], end=_KM * x[-1], bounds=(_KM * x[0], _KM * x[-1]), name=X_RANGE_NAME)
     hover = [(name, f"@{{{name}}}") for name in table.columns]
-    spans = _not_inferred(x, finite)
+    spans = not_inferred_spans(x, finite)
     defects = line_defects(line)
 
     def panel(height, y_label, heading, **extra):

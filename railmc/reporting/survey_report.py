@@ -39,7 +39,8 @@ from .survey_draw_report import draw_blocks
 from .survey_files import SURVEY_FILES
 from .survey_model import model_blocks
 
-__all__ = ["SURVEY_FILES", "CLASS_COLOURS", "PLOT_BINS", "fig_strip_map", "strip_map", "write_survey"]
+__all__ = ["SURVEY_FILES", "CLASS_COLOURS", "PLOT_BINS", "fig_strip_map", "strip_map", "write_survey",
+           "inferred_extent", "not_inferred_spans"]
 
 #: Fixed colour of each limit class in the figures.
 CLASS_COLOURS = {"ok": "#4daf4a", "alert": "#ffbf00", "intervention": "#ff7f00", "immediate_action": "#e41a1c"}
@@ -49,17 +50,18 @@ def _array(line, name) -> np.ndarray:
     return np.asarray(line[name].values, dtype=float)
 
 
-def _not_inferred_spans(x, finite):
-    """(start, end) of every stretch of the line where nothing was inferred (m)."""
+def not_inferred_spans(x, finite) -> list[tuple[float, float]]:
+    """(start, end) of every stretch of the line where nothing was inferred (m): ``x`` the line's positions,
+    ``finite`` where its inferred profile is (the strip map and ``survey.html`` grey them)."""
     spans = []
     edges = np.flatnonzero(np.diff(np.concatenate([[0], (~finite).astype(int), [0]])))
     for lo, hi in zip(edges[::2], edges[1::2]):
-        spans.append((x[lo - 1] if lo > 0 else x[0], x[min(hi, x.size - 1)]))
+        spans.append((float(x[lo - 1] if lo > 0 else x[0]), float(x[min(hi, x.size - 1)])))
     return spans
 
 
-def _inferred_extent(segments):
-    """Start and end (m) of each segment's inferred part."""
+def inferred_extent(segments) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (m) of each segment's inferred part (the bars of the strip map and of ``survey.html``)."""
     lo, hi = segments.attrs.get("inferred_start", -np.inf), segments.attrs.get("inferred_end", np.inf)
     return (np.maximum(np.asarray(segments["segment_start"].values, dtype=float), lo),
             np.minimum(np.asarray(segments["segment_end"].values, dtype=float), hi))
@@ -67,7 +69,7 @@ def _inferred_extent(segments):
 
 def _segment_bars(ax, segments, name, km, classes, long: bool = False):
     """Bars of the segments' ``name`` coloured by class; on a ``long`` line (narrow bars) without the white edges."""
-    start, end = _inferred_extent(segments)
+    start, end = inferred_extent(segments)
     values = MM_PER_M * np.asarray(segments[name].values, dtype=float)
     ax.bar(km * start, np.nan_to_num(values), width=km * (end - start), align="edge",
            color=[CLASS_COLOURS[c] for c in classes], **({"linewidth": 0} if long else
@@ -77,7 +79,7 @@ def _segment_bars(ax, segments, name, km, classes, long: bool = False):
 def _actual_steps(ax, segments, name, km, long: bool = False):
     if f"actual_{name}" not in segments:
         return
-    start, end = (km * v for v in _inferred_extent(segments))
+    start, end = (km * v for v in inferred_extent(segments))
     values = MM_PER_M * np.asarray(segments[f"actual_{name}"].values, dtype=float)
     xs = np.column_stack([start, end]).ravel()
     ax.plot(xs, np.repeat(values, 2), color="k", lw=0.6 if long else 1.0, label="actual")
@@ -87,7 +89,7 @@ def _interval_shades(ax, segments, name, km):
     """The draws' 90 % interval of ``name`` per segment as a grey band over its bar (segments with draws only)."""
     if f"{name}_lo" not in segments:
         return
-    start, end = (km * v for v in _inferred_extent(segments))
+    start, end = (km * v for v in inferred_extent(segments))
     lo = MM_PER_M * np.asarray(segments[f"{name}_lo"].values, dtype=float)
     hi = MM_PER_M * np.asarray(segments[f"{name}_hi"].values, dtype=float)
     ax.bar(start, hi - lo, bottom=lo, width=end - start, align="edge", color="0.2", alpha=0.3, linewidth=0,
@@ -101,7 +103,7 @@ def _risk_marks(axes, segments, km):
     flagged = np.asarray(segments["at_risk"].values, dtype=bool)
     if not flagged.any():
         return
-    start, end = _inferred_extent(segments)
+    start, end = inferred_extent(segments)
     centres = km * 0.5 * (start + end)[flagged]
     for ax in axes:
         ax.plot(centres, np.full(centres.size, 0.97), "v", color="k", ms=5, ls="none",
@@ -171,7 +173,7 @@ def fig_strip_map(line, segments, *, limits=None) -> Figure:
     ax_m.set_xlabel("Position along the line (km)")
     ax_m.set_title("c) D1 mean to peak per segment, isolated-defect limits", loc="left", fontsize="medium")
 
-    spans = _not_inferred_spans(x, finite)
+    spans = not_inferred_spans(x, finite)
     defects = line_defects(line)
     for ax in (ax_p, ax_s, ax_m):
         for lo, hi in spans:
