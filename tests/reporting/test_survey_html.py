@@ -10,6 +10,7 @@ import base64
 import gzip
 import io
 import json
+import logging
 import os
 import re
 
@@ -209,10 +210,12 @@ def test_the_page_is_self_contained_and_names_the_limits(drawn_page):
     assert "EN 13848-5 limits for 150 km/h" in page
 
 
-def test_a_10_km_page_is_small_and_keeps_the_profiles_extremes():
+def test_a_10_km_page_is_small_and_keeps_the_profiles_extremes(caplog):
     line = synthetic_line(10000.0, settling=300.0)
     segments = S.survey_segments(line)
-    page = H.survey_page(line, segments)
+    with caplog.at_level(logging.WARNING, logger="bokeh"):
+        page = H.survey_page(line, segments)
+    assert [r.getMessage() for r in caplog.records] == []  # Bokeh's validation (e.g. a column a glyph lacks)
     assert len(page.encode()) < 3e6  # 10 km of 150 001 samples
     profile = source(page, "profile")
     assert profile["x"].size <= 2 * H.HTML_BINS and profile["x"].dtype == np.float32
