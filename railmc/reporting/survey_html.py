@@ -23,7 +23,7 @@ Panels
     (:data:`QUALITY_CLASS_COLOURS`) and the risk class of the segments at risk; f) with draws,
     ``P_alert``, ``P_intervention`` and ``P_immediate_action`` per segment with the risk level.
     Hovering a segment in c) to f) shows its row of ``segments.csv``: every column, as the
-    CSV's text.
+    CSV's text, with its unit (m for the positions, mm for the lengths).
 
 Decimation
     A profile of ``n`` samples is drawn from at most ``2 bins`` points (:data:`HTML_BINS`
@@ -211,6 +211,16 @@ def _csv_text(segments) -> pd.DataFrame:
     return pd.read_csv(buffer, dtype=str, keep_default_na=False)
 
 
+def _csv_unit(segments, name: str) -> str:
+    """The unit of a column of ``segments.csv`` as the hover shows it after the value: " m" for the positions,
+    " mm" for a length (a variable of ``segments`` in m), none for the rest (shares, classes, flags)."""
+    if name in ("segment_start", "segment_end"):
+        return " m"
+    if name in segments.variables and segments[name].attrs.get("units") == "m":
+        return " mm"
+    return ""
+
+
 def _segment_source(segments, table: pd.DataFrame) -> dict:
     """One row per segment: its CSV row (text, for the hover) and what the glyphs draw (names starting ``_``)."""
     from .survey_report import CLASS_COLOURS, inferred_extent
@@ -303,7 +313,7 @@ def survey_page(line, segments, *, limits=None, bins: int = HTML_BINS, title: st
     profile = ColumnDataSource(_profile_source(line, bins), name="profile")
     seg = ColumnDataSource(_segment_source(segments, table), name="segments")
     x_range = Range1d(start=_KM * x[0], end=_KM * x[-1], bounds=(_KM * x[0], _KM * x[-1]), name=X_RANGE_NAME)
-    hover = [(name, f"@{{{name}}}") for name in table.columns]
+    hover = [(name, f"@{{{name}}}{_csv_unit(segments, name)}") for name in table.columns]
     spans = not_inferred_spans(x, finite)
     defects = line_defects(line)
 

@@ -106,6 +106,15 @@ def source(page: str, name: str) -> dict:
     return {key: decoded(value) for key, value in found[0]["attributes"]["data"]["entries"]}
 
 
+def unit(column: str) -> str:
+    """The unit the hover gives a column of segments.csv (README's table: positions m, lengths mm)."""
+    if column in ("segment_start", "segment_end"):
+        return " m"
+    if column.startswith("P_") or column.endswith("_class") or column in ("inferred_fraction", "at_risk"):
+        return ""
+    return " mm"
+
+
 @pytest.fixture(scope="module")
 def drawn_line():
     """Five segments of 200 m with posterior draws: segment 2's dip in 3 of 10 draws, segment 4's in 1."""
@@ -170,7 +179,7 @@ def test_the_page_holds_every_segment_with_its_csv_row_as_the_hover(tmp_path, dr
     for column in table.columns:
         assert list(data[column]) == list(table[column]), column
     tooltips = [tool["attributes"]["tooltips"] for tool in models(documents(page), "HoverTool")]
-    assert tooltips and all(t == [[c, f"@{{{c}}}"] for c in table.columns] for t in tooltips)
+    assert tooltips and all(t == [[c, f"@{{{c}}}{unit(c)}"] for c in table.columns] for t in tooltips)
     # the bars and the classes are drawn from the same rows: positions in km, lengths in mm
     np.testing.assert_allclose(data["_left"], 1e-3 * table["segment_start"].astype(float), rtol=1e-6)
     np.testing.assert_allclose(data["_D1_max"], table["D1_max"].astype(float), atol=1e-3)
@@ -332,5 +341,5 @@ def test_survey_html_renders_in_headless_chromium_without_console_errors(tmp_pat
     assert pixels_of(zoomed, "#ff7f00").sum() > 3 * orange
     # hovering it shows segment 2's row of segments.csv, column by column as the file holds it
     table = pd.read_csv(S.write_segments_csv(segments, tmp_path / "segments.csv"), dtype=str, keep_default_na=False)
-    shown = "| |".join(f"{name}: |{table[name][2]}" for name in table.columns) + "|"  # a blank between rows
-    assert shown.startswith("segment_start: |400.0|") and shown in load.results[2]
+    shown = "| |".join(f"{name}: |{table[name][2]}{unit(name)}" for name in table.columns) + "|"  # rows apart
+    assert shown.startswith("segment_start: |400.0 m|") and shown in load.results[2]
