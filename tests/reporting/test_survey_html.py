@@ -318,10 +318,11 @@ def hover_the_at_risk_row(page):
     page.mouse(600, float(np.median(rows)))
 
 
-def test_survey_html_renders_in_headless_chromium_without_console_errors(tmp_path, drawn_line, drawn_page):
+def test_survey_html_renders_in_headless_chromium_without_console_errors(tmp_path, drawn_page):
     browser_or_skip()
-    segments, _ = drawn_page
-    path = H.write_survey_html(drawn_line, segments, tmp_path / "survey.html")
+    segments, page = drawn_page
+    path = tmp_path / "survey.html"
+    path.write_text(page, encoding="utf-8")  # as write_survey_html writes it (tested above)
     zoom = f"Bokeh.documents[0].get_model_by_name('{H.X_RANGE_NAME}').setv({{start: 0.45, end: 0.55}})"
     load = load_page(file_url(path), ready=BOKEH_READY, actions=[zoom, hover_the_at_risk_row, PAGE_TEXT],
                      width=1200, height=1300)
@@ -329,7 +330,7 @@ def test_survey_html_renders_in_headless_chromium_without_console_errors(tmp_pat
     assert load.errors == []
     assert [u for u in load.requests if not u.startswith(("data:", file_url(path)))] == []  # no CDN, no network
     shot, zoomed = rgb_of(load.screenshots[0]), rgb_of(load.screenshots[1])
-    colours = np.unique(shot.reshape(-1, 3), axis=0)
+    colours = np.unique(shot[..., 0] * 65536 + shot[..., 1] * 256 + shot[..., 2])
     not_white = (shot < 245).any(axis=-1).mean()
     assert shot.shape[:2] == (1300, 1200)
     assert len(colours) > 50 and not_white > 0.05, (len(colours), not_white)
