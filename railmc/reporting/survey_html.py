@@ -17,8 +17,8 @@ Panels
     sample where the profile is drawn sample by sample); c) D1 standard deviation and d) D1
     mean to peak per segment as bars coloured by the limit class of :mod:`railmc.quality`
     (the colours of the strip map, :data:`~railmc.reporting.survey_report.CLASS_COLOURS`),
-    with the posterior draws' 90 %
-    interval as a whisker when the survey has draws; e) the classes per segment in rows: the
+    with the posterior draws' 90 % interval as a whisker when the survey has draws, the
+    actual values as black steps when known; e) the classes per segment in rows: the
     EN 13848-5 class, the actual class when known, and with draws the EN 13848-6 class A-E
     (:data:`QUALITY_CLASS_COLOURS`) and the risk class of the segments at risk; f) with draws,
     ``P_alert``, ``P_intervention`` and ``P_immediate_action`` per segment with the risk level.
@@ -46,7 +46,9 @@ Reproducible bytes
     and the page's elements by random UUIDs; :func:`survey_page` renames both in order of
     first appearance (``p1000``, ``p1001``, ... and ``railmc-survey-0``, ...), so that the
     same line and segments give the same bytes in any process and run, for a given Bokeh
-    (the page names its version).
+    (the page names its version): nothing else in it varies (the same bytes from processes
+    of different hash seeds, and from one process twice). Defects the line lists are
+    dotted lines, what was not inferred grey, in every panel.
 """
 from __future__ import annotations
 
