@@ -5,7 +5,9 @@ inlined, :data:`bokeh.resources.INLINE`: no server, no CDN, no network; it opens
 disk); :func:`write_survey_html` writes it atomically; :func:`railmc.write_survey` writes it
 beside ``segments.csv``, ``strip_map.png`` and ``survey.md``. Every panel shares one x range
 (km along the line): an overview at the top whose box (Bokeh's range tool) pans and zooms
-the others, and the wheel, box and pan tools along x in each panel.
+the others, and the wheel, box and pan tools along x in each panel. The overview draws the
+whole line's profile (:data:`OVERVIEW_BINS`), the segments' classes as a strip and, with a
+risk level, a triangle over each segment at risk: where to look first on a long line.
 
 Panels
     a) the inferred profile (mm) with its +-2 sigma posterior band
@@ -351,6 +353,14 @@ def survey_page(line, segments, *, limits=None, bins: int = HTML_BINS, title: st
     overview.line(_f32(ox), _f32(oy), color="steelblue", line_width=1)
     overview.quad(left="_left", right="_right", bottom=0, top=0, source=seg, line_color="_colour_limit_class",
                   line_width=6)
+    at_risk = [str(v) == "True" for v in table["at_risk"]] if "at_risk" in table else []
+    if any(at_risk):  # where to look first on a long line: the segments at risk, marked above the profile
+        top = float(np.nanmax(oy)) if np.isfinite(oy).any() else 0.0
+        overview.scatter(x="_mid", y=top, source=seg, marker="inverted_triangle", size=9, color="black",
+                         view=CDSView(filter=BooleanFilter(booleans=at_risk)),
+                         legend_label=f"at risk (P ≥ {float(segments.attrs['risk']):g})")
+        legend_inside(overview)
+        cast(Any, overview.y_range).range_padding = 0.35  # the marks whole, above the profile
     box = RangeTool(x_range=x_range)
     box.overlay.fill_color = "navy"
     box.overlay.fill_alpha = 0.15
@@ -428,7 +438,7 @@ def survey_page(line, segments, *, limits=None, bins: int = HTML_BINS, title: st
         else:  # the segments at risk alone, in their risk class's colour
             r = p_e.rect(x="_mid", y=constant(row), width="_width", height=0.85, source=seg,
                          fill_color="_colour_risk_class", line_color="white", line_width=edge,
-                         view=CDSView(filter=BooleanFilter(booleans=[str(v) == "True" for v in table["at_risk"]])))
+                         view=CDSView(filter=BooleanFilter(booleans=at_risk)))
         class_renderers.append(r)
     segment_hover(p_e, class_renderers)
     panels = [overview, p_a, p_b, bars["c"], bars["d"], p_e]

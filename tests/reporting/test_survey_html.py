@@ -187,7 +187,8 @@ def test_the_page_holds_every_segment_with_its_csv_row_as_the_hover(tmp_path, dr
     rows = [r["attributes"]["factors"] for r in models(documents(page), "FactorRange")]
     assert rows == [["at risk (P ≥ 0.3)", "EN 13848-6", "EN 13848-5"]]  # from the bottom up
     filters = models(documents(page), "BooleanFilter")
-    assert [f["attributes"]["booleans"] for f in filters] == [[False, False, True, False, False]]
+    assert [f["attributes"]["booleans"] for f in filters] == [[False, False, True, False, False]] * 2  # the
+    # segments at risk: marked in the overview, and their row of e)
 
 
 @pytest.mark.parametrize("bins", [H.HTML_BINS, 1000])
