@@ -163,9 +163,10 @@ def load_page(url: str, *, ready: str = "document.readyState === 'complete'", ac
     profile = tempfile.mkdtemp(prefix="railmc-chromium-")
     args = [browser, "--headless", "--remote-debugging-pipe", "--disable-gpu", "--no-first-run",
             "--no-default-browser-check", "--disable-extensions", "--hide-scrollbars", f"--user-data-dir={profile}",
-            f"--window-size={width},{height}"]
-    if hasattr(os, "geteuid") and os.geteuid() == 0:
-        args.append("--no-sandbox")  # Chromium refuses to run as root with its sandbox
+            f"--window-size={width},{height}",
+            # the page is a file of the test's own: no sandbox (which refuses root, and needs user namespaces a CI
+            # container often lacks), and no /dev/shm (small in containers)
+            "--no-sandbox", "--disable-dev-shm-usage"]
     proc = subprocess.Popen(args + ["about:blank"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, preexec_fn=onto_3_and_4, pass_fds=(3, 4))
     os.close(high_r)
