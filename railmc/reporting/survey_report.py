@@ -1,8 +1,9 @@
 """The strip map and the written survey of a line (:mod:`railmc.reporting.survey`).
 
 :func:`fig_strip_map` draws the line's profile, its posterior band and the classes of its
-segments along the line; :func:`write_survey` writes ``segments.csv``, ``strip_map.png`` and
-``survey.md`` into a directory, atomically. Everything is computed from the line.
+segments along the line; :func:`write_survey` writes ``segments.csv``, ``strip_map.png``,
+``survey.html`` (:mod:`~railmc.reporting.survey_html`) and ``survey.md`` into a directory,
+atomically. Everything is computed from the line.
 """
 from __future__ import annotations
 
@@ -38,7 +39,8 @@ from .survey_draw_report import draw_blocks
 from .survey_files import SURVEY_FILES
 from .survey_model import model_blocks
 
-__all__ = ["SURVEY_FILES", "CLASS_COLOURS", "PLOT_BINS", "fig_strip_map", "strip_map", "write_survey"]
+__all__ = ["SURVEY_FILES", "CLASS_COLOURS", "PLOT_BINS", "fig_strip_map", "strip_map", "write_survey",
+           "inferred_extent", "not_inferred_spans"]
 
 #: Fixed colour of each limit class in the figures.
 CLASS_COLOURS = {"ok": "#4daf4a", "alert": "#ffbf00", "intervention": "#ff7f00", "immediate_action": "#e41a1c"}
@@ -48,17 +50,18 @@ def _array(line, name) -> np.ndarray:
     return np.asarray(line[name].values, dtype=float)
 
 
-def _not_inferred_spans(x, finite):
-    """(start, end) of every stretch of the line where nothing was inferred (m)."""
+def not_inferred_spans(x, finite) -> list[tuple[float, float]]:
+    """(start, end) of every stretch of the line where nothing was inferred (m): ``x`` the line's positions,
+    ``finite`` where its inferred profile is (the strip map and ``survey.html`` grey them)."""
     spans = []
     edges = np.flatnonzero(np.diff(np.concatenate([[0], (~finite).astype(int), [0]])))
     for lo, hi in zip(edges[::2], edges[1::2]):
-        spans.append((x[lo - 1] if lo > 0 else x[0], x[min(hi, x.size - 1)]))
+        spans.append((float(x[lo - 1] if lo > 0 else x[0]), float(x[min(hi, x.size - 1)])))
     return spans
 
 
-def _inferred_extent(segments):
-    """Start and end (m) of each segment's inferred part."""
+def inferred_extent(segments) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (m) of each segment's inferred part (the bars of the strip map and of ``survey.html``)."""
     lo, hi = segments.attrs.get("inferred_start", -np.inf), segments.attrs.get("inferred_end", np.inf)
     return (np.maximum(np.asarray(segments["segment_start"].values, dtype=float), lo),
             np.minimum(np.asarray(segments["segment_end"].values, dtype=float), hi))
@@ -66,7 +69,7 @@ def _inferred_extent(segments):
 
 def _segment_bars(ax, segments, name, km, classes, long: bool = False):
     """Bars of the segments' ``name`` coloured by class; on a ``long`` line (narrow bars) without the white edges."""
-    start, end = _inferred_extent(segments)
+    start, end = inferred_extent(segments)
     values = MM_PER_M * np.asarray(segments[name].values, dtype=float)
     ax.bar(km * start, np.nan_to_num(values), width=km * (end - start), align="edge",
            color=[CLASS_COLOURS[c] for c in classes], **({"linewidth": 0} if long else
@@ -76,7 +79,7 @@ def _segment_bars(ax, segments, name, km, classes, long: bool = False):
 def _actual_steps(ax, segments, name, km, long: bool = False):
     if f"actual_{name}" not in segments:
         return
-    start, end = (km * v for v in _inferred_extent(segments))
+    start, end = (km * v for v in inferred_extent(segments))
     values = MM_PER_M * np.asarray(segments[f"actual_{name}"].values, dtype=float)
     xs = np.column_stack([start, end]).ravel()
     ax.plot(xs, np.repeat(values, 2), color="k", lw=0.6 if long else 1.0, label="actual")
@@ -86,7 +89,7 @@ def _interval_shades(ax, segments, name, km):
     """The draws' 90 % interval of ``name`` per segment as a grey band over its bar (segments with draws only)."""
     if f"{name}_lo" not in segments:
         return
-    start, end = (km * v for v in _inferred_extent(segments))
+    start, end = (km * v for v in inferred_extent(segments))
     lo = MM_PER_M * np.asarray(segments[f"{name}_lo"].values, dtype=float)
     hi = MM_PER_M * np.asarray(segments[f"{name}_hi"].values, dtype=float)
     ax.bar(start, hi - lo, bottom=lo, width=end - start, align="edge", color="0.2", alpha=0.3, linewidth=0,
@@ -100,7 +103,7 @@ def _risk_marks(axes, segments, km):
     flagged = np.asarray(segments["at_risk"].values, dtype=bool)
     if not flagged.any():
         return
-    start, end = _inferred_extent(segments)
+    start, end = inferred_extent(segments)
     centres = km * 0.5 * (start + end)[flagged]
     for ax in axes:
         ax.plot(centres, np.full(centres.size, 0.97), "v", color="k", ms=5, ls="none",
@@ -170,7 +173,7 @@ def fig_strip_map(line, segments, *, limits=None) -> Figure:
     ax_m.set_xlabel("Position along the line (km)")
     ax_m.set_title("c) D1 mean to peak per segment, isolated-defect limits", loc="left", fontsize="medium")
 
-    spans = _not_inferred_spans(x, finite)
+    spans = not_inferred_spans(x, finite)
     defects = line_defects(line)
     for ax in (ax_p, ax_s, ax_m):
         for lo, hi in spans:
@@ -314,7 +317,9 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
                      "the posterior correlation between elevations, which the line does not hold)."),
                ("table", mm_table(worst, rename), False)]
     blocks += draw_blocks(segments)
-    blocks += [("h2", "Strip map"), ("p", "![Track quality along the line](strip_map.png)")]
+    blocks += [("h2", "Strip map"), ("p", "![Track quality along the line](strip_map.png)"),
+               ("p", "The same map to zoom into, each segment's row of segments.csv shown on hover: "
+                     f"[{SURVEY_FILES['html']}]({SURVEY_FILES['html']}) (open it in a browser; it needs no network).")]
     if detection is not None:
         blocks += [("h2", "Detection against the actual profile"),
                    ("p", "Segments at or above each class by the actual and by the inferred profile; hits are at or "
@@ -334,14 +339,14 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
 
 
 def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool = False, risk=None) -> dict:
-    """Write the survey of a line: ``segments.csv``, ``strip_map.png`` and ``survey.md``.
+    """Write the survey of a line: ``segments.csv``, ``strip_map.png``, ``survey.html`` and ``survey.md``.
 
     Parameters
     ----------
     line : xarray.Dataset
         A line (see :mod:`railmc.reporting.survey`).
     out_dir : str or path-like
-        Directory, created if missing. The three files are written beside it first and
+        Directory, created if missing. The four files are written beside it first and
         moved in together once complete (:func:`railmc.io.atomic_output` with
         ``merge=True``); other files in it are left alone.
     limits, speed_kmh, risk
@@ -354,7 +359,8 @@ def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool 
     -------
     dict
         Path of each file by key of :data:`SURVEY_FILES` (``segments``, ``strip_map``,
-        ``report``). The report holds the line's extent and speed, the limits and their
+        ``html``, ``report``). ``survey.html`` is the page to zoom into of
+        :mod:`~railmc.reporting.survey_html`. The report holds the line's extent and speed, the limits and their
         source, the assumed vehicle and track (:mod:`~railmc.reporting.survey_model`), the
         segments per class, the 10 worst segments and, when the line's truth
         is known, :func:`~railmc.reporting.survey.detection_table` and
@@ -377,10 +383,14 @@ def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool 
     elif line_defects(line):
         notes.append(f"The line lists {len(line_defects(line))} defects but holds no actual profile: they are "
                      "marked on the strip map, not judged.")
+    from .survey_html import survey_page  # here: it imports this module's colours
+
     fig = fig_strip_map(line, segments, limits=limits)
+    page = survey_page(line, segments, limits=limits)
     blocks = _report_blocks(line, segments, limits, detection, defects, notes)
     with atomic_output(out_dir, merge=True) as tmp:
         segments_frame(segments).to_csv(tmp / SURVEY_FILES["segments"], index=False, na_rep="")
         _save_png(fig, tmp / SURVEY_FILES["strip_map"])
+        (tmp / SURVEY_FILES["html"]).write_text(page, encoding="utf-8")
         (tmp / SURVEY_FILES["report"]).write_text(render_markdown(blocks), encoding="utf-8")
     return paths

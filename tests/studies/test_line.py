@@ -537,7 +537,7 @@ def test_no_level_step_at_the_cuts(line_store, whole, truth, plan, recording):
 # -- 7. the survey and report commands ---------------------------------------------------------------------------
 
 SEGMENT_COLUMNS = ["segment_start", "segment_end", "D1_std", "D2_std", "D1_max", "D2_max", "limit_class"]
-SURVEY_FILES = ("segments.csv", "strip_map.png", "survey.md")
+SURVEY_FILES = ("segments.csv", "strip_map.png", "survey.html", "survey.md")
 
 
 def check_survey(out):
@@ -661,6 +661,8 @@ def test_survey_and_report(line_store, rec_file, tmp_path, capsys, dask_client):
     print(f"\nsurvey (resumed, nothing to run) {wall:.1f} s, report {time.perf_counter() - t1:.1f} s")
     assert "(a line)" in capsys.readouterr().out
     pd.testing.assert_frame_equal(check_survey(tmp_path / "report"), table)
+    # the page to zoom into as well, byte for byte (Bokeh's ids renamed: its counter ran on between the two)
+    assert (tmp_path / "report" / "survey.html").read_bytes() == (out / "survey.html").read_bytes()
     assert "segment" in (tmp_path / "report" / "survey.md").read_text(encoding="utf-8").lower()
     # a second survey into the same directory, or a second report, is refused before any work
     stamps = {name: (out / name).read_bytes() for name in SURVEY_FILES}
