@@ -18,13 +18,13 @@ from ..quality.filters import band_pass
 from .document import render_markdown
 from .survey import DETECTION_CLASSES, detection_table, mm_table, survey_segments
 
-__all__ = ["REALISM_FILES", "D1_BAND", "realism_scores", "realism_table", "check_report_target",
+__all__ = ["REALISM_FILES", "D1_BAND", "D2_BAND", "realism_scores", "realism_table", "check_report_target",
            "write_realism_report"]
 
 #: The report's files in the study's output directory.
 REALISM_FILES = ("realism.csv", "realism.md")
-#: The D1 band (m) of the RMS error.
-D1_BAND = (3.0, 25.0)
+#: The bands (m) of the RMS errors: D1 and D2 (the longer waves a bias and drift reach first).
+D1_BAND, D2_BAND = (3.0, 25.0), (25.0, 70.0)
 _MM = 1e3
 
 
@@ -41,8 +41,8 @@ def realism_scores(line, limits=None) -> dict:
     Returns
     -------
     dict
-        ``D1_error`` (RMS of the D1-band error over the inferred samples), ``D1_std_bias`` (mean
-        of inferred minus actual D1 standard deviation per segment), ``D1_max_low`` and
+        ``D1_error`` and ``D2_error`` (RMS of the D1- and D2-band error over the inferred
+        samples), ``D1_std_bias`` (mean of inferred minus actual D1 standard deviation per segment), ``D1_max_low`` and
         ``D1_max_low_worst`` (mean and largest of actual minus inferred D1 peak per segment),
         ``segments``, and per class of :data:`DETECTION_CLASSES` ``<class>_actual``,
         ``_hits``, ``_misses``, ``_false_alarms``.
@@ -53,9 +53,11 @@ def realism_scores(line, limits=None) -> dict:
     x = np.asarray(line["x"].values, dtype=float)
     inside = np.isfinite(inferred)
     error = band_pass(inferred[inside] - actual[inside], float(x[1] - x[0]), D1_BAND)
+    error_d2 = band_pass(inferred[inside] - actual[inside], float(x[1] - x[0]), D2_BAND)
     std_error = np.asarray(segments["D1_std"].values - segments["actual_D1_std"].values, dtype=float)
     low = np.asarray(segments["actual_D1_max"].values - segments["D1_max"].values, dtype=float)
-    out = {"D1_error": _MM * float(np.sqrt(np.mean(error**2))), "D1_std_bias": _MM * float(np.nanmean(std_error)),
+    out = {"D1_error": _MM * float(np.sqrt(np.mean(error**2))), "D2_error": _MM * float(np.sqrt(np.mean(error_d2**2))),
+           "D1_std_bias": _MM * float(np.nanmean(std_error)),
            "D1_max_low": _MM * float(np.nanmean(low)), "D1_max_low_worst": _MM * float(np.nanmax(low)),
            "segments": int(segments.sizes["segment"])}
     for row in detection_table(segments).itertuples():
@@ -94,6 +96,7 @@ def _blocks(study, table: pd.DataFrame) -> list:
     line = study.line
     speeds = f"{min(line.speed_kmh):g} to {max(line.speed_kmh):g} km/h"
     score_cols = {"condition": "condition", "treatment": "treatment", "D1_error": "D1 RMS error (mm)",
+                  "D2_error": "D2 RMS error (mm)",
                   "D1_std_bias": "D1 std bias (mm)", "D1_max_low": "D1 peaks low (mm)",
                   "D1_max_low_worst": "worst peak low (mm)"}
     scores = mm_table(table[list(score_cols)], score_cols)
@@ -111,10 +114,10 @@ def _blocks(study, table: pd.DataFrame) -> list:
                   "and model (railmc.LoggerParams), which the survey's model follows. Neither corrects a gain, an "
                   "odometer's scale or a vehicle not as believed: that is a calibration's job."),
             ("h2", "Errors against the truth"),
-            ("p", "D1 (3-25 m) RMS error of the stitched profile over its inferred samples; the mean of the "
-                  "inferred minus the actual D1 standard deviation per segment; the mean and the largest of the "
-                  "actual minus the inferred D1 peak (mean to peak) per segment. Scored at the actual profile under "
-                  "the wheel at each sample's time."),
+            ("p", "D1 (3-25 m) and D2 (25-70 m) RMS error of the stitched profile over its inferred samples; the "
+                  "mean of the inferred minus the actual D1 standard deviation per segment; the mean and the largest "
+                  "of the actual minus the inferred D1 peak (mean to peak) per segment. Scored at the actual profile "
+                  "under the wheel at each sample's time."),
             ("table", scores, False),
             ("h2", "Segments found"),
             ("p", "Per class (EN 13848-5 limits for the line's speed): segments at or above it by both the actual "
