@@ -517,7 +517,7 @@ def open_line(path) -> xr.Dataset:
     if not path.exists():
         raise StoreError(f"no line store at {path}")
     try:
-        ds = xr.open_zarr(path, consolidated=False)
+        ds = xr.open_zarr(path, consolidated=False, chunks=None)
     except Exception as exc:
         raise StoreError(f"{path} is not a railmc line store ({type(exc).__name__}: {exc})") from None
     LINE.check_version(ds, str(path))

@@ -483,7 +483,7 @@ def _open_store(path: Path) -> xr.Dataset:
     if not path.exists():
         raise StoreError(f"no such store: {str(path)!r}")
     try:
-        return xr.open_zarr(path, consolidated=False)
+        return xr.open_zarr(path, consolidated=False, chunks=None)
     except Exception as exc:  # zarr raises several kinds for a non-store
         raise StoreError(f"{path} is not a railmc store ({type(exc).__name__}: {exc})") from None
 
@@ -527,7 +527,7 @@ READABLE_VERSIONS = {3: {"level": "uncertainty"}}
 
 
 def open_results(path) -> xr.Dataset:
-    """Open a study's store as an xarray Dataset (lazily, through Dask).
+    """Open a study's store as an xarray Dataset (lazily: each variable read when first used).
 
     A store of an older version of :data:`READABLE_VERSIONS` is read with its names brought
     to this version's (version 3's dim ``level`` is ``uncertainty``), its
