@@ -95,7 +95,7 @@ def dask_client():
     """One local Dask cluster (2 single-threaded worker processes) for every test that needs any cluster.
 
     The studies are given the client; dask's own collections that a test process computes
-    (a stores' variables are read without dask, ``open_results``, ``open_line``) use dask's
+    (a store's variables are read without dask, ``open_results``, ``open_line``) use dask's
     threads in this process, as ``railmc report`` would with no cluster, instead of a round trip
     through the cluster's scheduler and workers for each small computation.
     """
