@@ -160,6 +160,14 @@ def tiny_store(tmp_path_factory, dask_client):
 
 
 @pytest.fixture
+def survey_figures_not_drawn(monkeypatch):
+    """:func:`report_helpers.write_placeholder_survey_figures` for one test."""
+    from report_helpers import write_placeholder_survey_figures
+
+    write_placeholder_survey_figures(monkeypatch)
+
+
+@pytest.fixture
 def figures_not_drawn(monkeypatch):
     """:func:`report_helpers.write_placeholder_figures` for one test."""
     from report_helpers import write_placeholder_figures

@@ -9,6 +9,9 @@ import railmc
 from railmc.cli import main
 from railmc.io import read_dataset
 
+#: the surveys' strip maps and pages are placeholders: these tests read the surveys' tables and text
+pytestmark = pytest.mark.usefixtures("survey_figures_not_drawn")
+
 
 @pytest.fixture(scope="module")
 def sim_file(tmp_path_factory):

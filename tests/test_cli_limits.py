@@ -19,6 +19,9 @@ import railmc.studies.line
 from railmc.cli import EXIT_USAGE, main
 from railmc.quality import LIMITS_FILE
 
+#: the surveys' strip maps and pages are placeholders: these tests read the surveys' tables and text
+pytestmark = pytest.mark.usefixtures("survey_figures_not_drawn")
+
 #: Where the inference is cut short once reached: its message, read back from stderr.
 REACHED = "the inference was reached"
 

@@ -24,6 +24,9 @@ from railmc.cli.messages import cli_message
 from railmc.cli.parser import subparser
 from railmc.studies.line import LineRun, infer_pieces, line_profile, open_line, piece_path
 
+#: the surveys' strip maps and pages are placeholders: these tests read the surveys' tables and text
+pytestmark = pytest.mark.usefixtures("survey_figures_not_drawn")
+
 #: The library's keywords, which a message of the command line must not name (it names the flags).
 API_WORDS = re.compile(r"\b(split_at_gaps|max_gap|min_speed|max_acceleration|start_chainage|speed_kmh|speed_smoothing|"
                        r"(time|speed|position|acceleration)_units|overwrite)\b|\b\w+=(True\b|\s|$)")

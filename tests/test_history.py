@@ -28,6 +28,9 @@ from railmc.cli import EXIT_USAGE, main
 from railmc.history import SCHEMA_VERSION, SEGMENT_COLUMNS, file_sha256, params_fingerprint, recording_date
 from railmc.provenance import git_commit
 
+#: the surveys' strip maps and pages are placeholders: these tests read the surveys' tables and text
+pytestmark = pytest.mark.usefixtures("survey_figures_not_drawn")
+
 #: Columns a later survey adds (issue 19, item 2), none of them a typed column of the history.
 EXTRA = ("P_alert", "P_intervention", "P_immediate_action", "D1_std_lo", "D1_std_hi", "en13848_6_class")
 

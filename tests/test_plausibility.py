@@ -30,6 +30,9 @@ from railmc.recording.plausibility import (
 )
 from railmc.studies.line import LineSettings, check_line_plausibility, infer_line
 
+#: the surveys' strip maps and pages are placeholders: these tests read the surveys' tables and text
+pytestmark = pytest.mark.usefixtures("survey_figures_not_drawn")
+
 LENGTH = 300.0
 KMH = (120.0, 150.0)
 

@@ -39,7 +39,7 @@ from .survey_draw_report import draw_blocks
 from .survey_files import SURVEY_FILES
 from .survey_model import model_blocks
 
-__all__ = ["SURVEY_FILES", "CLASS_COLOURS", "PLOT_BINS", "fig_strip_map", "strip_map", "write_survey",
+__all__ = ["SURVEY_FILES", "CLASS_COLOURS", "PLOT_BINS", "fig_strip_map", "strip_map", "save_png", "write_survey",
            "inferred_extent", "not_inferred_spans"]
 
 #: Fixed colour of each limit class in the figures.
@@ -203,7 +203,8 @@ def fig_strip_map(line, segments, *, limits=None) -> Figure:
     return fig
 
 
-def _save_png(fig: Figure, path: Path) -> None:
+def save_png(fig: Figure, path: Path) -> None:
+    """Write a survey's figure as a PNG of :data:`PNG_DPI` whose metadata hold only the software (no date)."""
     import matplotlib
 
     fig.savefig(path, format="png", dpi=PNG_DPI, metadata={"Software": f"matplotlib {matplotlib.__version__}"})
@@ -231,7 +232,7 @@ def strip_map(line, segments, path, *, limits=None, overwrite: bool = False) -> 
         check_new_files([path])
     fig = fig_strip_map(line, segments, limits=limits)
     with atomic_output(path, overwrite=overwrite) as target:
-        _save_png(fig, target)
+        save_png(fig, target)
     return path
 
 
@@ -390,7 +391,7 @@ def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool 
     blocks = _report_blocks(line, segments, limits, detection, defects, notes)
     with atomic_output(out_dir, merge=True) as tmp:
         segments_frame(segments).to_csv(tmp / SURVEY_FILES["segments"], index=False, na_rep="")
-        _save_png(fig, tmp / SURVEY_FILES["strip_map"])
+        save_png(fig, tmp / SURVEY_FILES["strip_map"])
         (tmp / SURVEY_FILES["html"]).write_text(page, encoding="utf-8")
         (tmp / SURVEY_FILES["report"]).write_text(render_markdown(blocks), encoding="utf-8")
     return paths

@@ -585,6 +585,7 @@ def test_a_line_store_of_another_version_is_refused_and_replaced_with_overwrite(
     assert replaced.sizes["segment"] == 1 and replaced.sizes["scan"] == short.sizes["scan"]
 
 
+@pytest.mark.usefixtures("survey_figures_not_drawn")
 def test_a_segment_that_stops_short_is_stored_and_named_by_the_survey(line_store, recording, plan, tmp_path):
     """Segment 1 inferred again with one conjugate-gradient iteration: one step cannot bring the residual of the
     normal equations of a few thousand unknowns to the solver's relative tolerance, so it must stop at the cap."""
@@ -677,6 +678,7 @@ def test_survey_and_report(line_store, rec_file, tmp_path, capsys, dask_client):
     one_line_error(capsys, re.escape(str(store)), "--resume", "--overwrite")
 
 
+@pytest.mark.usefixtures("survey_figures_not_drawn")
 def test_the_survey_appends_its_pass_to_the_history(line_store, rec_file, tmp_path, capsys, dask_client):
     """``survey --history``: the pass's rows are its ``segments.csv`` (read back through railmc.History, and counted in
     the file with sqlite3); the same pass again is refused before any work, and replaced with ``--replace``."""

@@ -7,6 +7,9 @@ import xarray as xr
 from railmc.reporting.survey import comb_text
 from railmc.studies.line import LineSettings, line_profile, plan_segments
 
+#: the surveys' strip maps and pages are placeholders: these tests read the surveys' tables and text
+pytestmark = pytest.mark.usefixtures("survey_figures_not_drawn")
+
 SETTINGS = LineSettings(segment_length=200.0, settling=30.0)  # overlap 60 m
 SPACING = 0.1
 COMB = (6.0, 2.0, 1.2)  # the default vehicle's axle spacing is 3 m

@@ -20,6 +20,9 @@ from railmc.studies.line import (
 )
 from railmc.studies.schema import LINE, line_schema
 
+#: the surveys' strip maps and pages are placeholders: these tests read the surveys' tables and text
+pytestmark = pytest.mark.usefixtures("survey_figures_not_drawn")
+
 K = 4
 SETTINGS = LineSettings(segment_length=300.0, settling=30.0, samples=K, seed=3)
 
