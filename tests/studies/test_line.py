@@ -136,13 +136,19 @@ def line_store(line_dir, recording, truth, dask_client):
     return path
 
 
+def serial_segments(recording, plan, segments):
+    """The given segments inferred serially in this process, by segment."""
+    t0 = time.perf_counter()
+    records = {k: infer_segment(recording, SETTINGS, plan, k) for k in segments}
+    print(f"\nserial segments {list(segments)}: {time.perf_counter() - t0:.1f} s")
+    return records
+
+
 @pytest.fixture(scope="module")
 def serial(recording, plan):
-    """Each segment inferred serially in this process."""
-    t0 = time.perf_counter()
-    records = [infer_segment(recording, SETTINGS, plan, k) for k in range(plan.n_segments)]
-    print(f"\nserial segments: {time.perf_counter() - t0:.1f} s")
-    return records
+    """The first segment (the line's settling) and the last (the short one) inferred serially in this process; every
+    segment in the slow test_every_stored_segment_equals_serial_inference."""
+    return serial_segments(recording, plan, (0, plan.n_segments - 1))
 
 
 # -- 1. the plan ---------------------------------------------------------------------------------------------
@@ -226,13 +232,24 @@ def test_a_short_last_remainder_is_merged(total, n):
 # -- 2. stitched equals serial; 3. one and two workers agree --------------------------------------------------
 
 def test_stored_segments_equal_serial_inference(line_store, serial, plan, recording):
+    check_stored_segments(line_store, serial, plan, recording)
+
+
+@pytest.mark.slow
+def test_every_stored_segment_equals_serial_inference(line_store, plan, recording):
+    """The middle segments too (in CI the first and the last: test_stored_segments_equal_serial_inference)."""
+    check_stored_segments(line_store, serial_segments(recording, plan, range(1, plan.n_segments - 1)), plan,
+                          recording)
+
+
+def check_stored_segments(line_store, serial, plan, recording):
     ds = open_line(line_store)
     assert list(ds["status"].values.astype(str)) == ["ok"] * plan.n_segments
     for name, value in (("segment_first_scan", plan.first), ("segment_last_scan", plan.last),
                         ("keep_first_scan", plan.keep_first), ("keep_last_scan", plan.keep_last)):
         np.testing.assert_array_equal(ds[name].values, value, err_msg=name)
     rows, rows_std = ds["segment_profile"].values, ds["segment_profile_std"].values
-    for k, record in enumerate(serial):
+    for k, record in serial.items():
         size = int(plan.last[k] - plan.first[k]) + 1
         assert record["profile"].shape == (size,)
         assert segment_recording(recording, plan, k).sizes["scan"] == size
@@ -261,11 +278,16 @@ def stitch(profiles, stds, plan, x):
     return profile, std
 
 
-def test_line_profile_is_the_serial_segments_stitched(line_store, serial, plan, truth, recording):
-    """The serial segments stitched, their axle comb aligned by railmc.inference.comb_corrections first (and not when
-    the store says so)."""
+def test_line_profile_is_the_stored_segments_stitched(line_store, serial, plan, truth, recording):
+    """The stored segments (those inferred serially too: bitwise the same, test_stored_segments_equal_serial_inference)
+    stitched, their axle comb aligned by railmc.inference.comb_corrections first (and not when the store says so)."""
     x = recording["x"].values
-    profiles, stds = [r["profile"] for r in serial], [r["profile_std"] for r in serial]
+    ds = open_line(line_store)
+    sizes = [int(plan.last[k] - plan.first[k]) + 1 for k in range(plan.n_segments)]
+    profiles = [ds["segment_profile"].values[k, :n] for k, n in enumerate(sizes)]
+    stds = [ds["segment_profile_std"].values[k, :n] for k, n in enumerate(sizes)]
+    for k, record in serial.items():
+        assert_bitwise(profiles[k], record["profile"], f"segment {k}")
     rows = np.full((plan.n_segments, plan.max_scans), np.nan)
     for k, p in enumerate(profiles):
         rows[k, :p.size] = p
@@ -290,11 +312,11 @@ def test_line_profile_is_the_serial_segments_stitched(line_store, serial, plan, 
     assert_bitwise(plain["inferred_profile"].values, profile, "inferred_profile")
     assert_bitwise(plain["inferred_profile_std"].values, std, "inferred_profile_std")
     # only the line's own settling is left NaN: every later segment's settling lies outside its kept part
-    assert np.isnan(profile).sum() == np.isnan(serial[0]["profile"]).sum() > 0
+    assert np.isnan(profile).sum() == np.isnan(profiles[0]).sum() > 0
     assert np.isnan(profile[:int(np.isnan(profile).sum())]).all()
     assert line.attrs["segments_ok"] == line.attrs["segments"] == plan.n_segments
     # the noise the survey's observability line assumes: the median of the segments' own estimates
-    assert line.attrs["noise_level_estimate"] == np.median([r["noise_level_estimate"] for r in serial])
+    assert line.attrs["noise_level_estimate"] == np.median(ds["noise_level_estimate"].values)
     np.testing.assert_array_equal(line["actual_profile"].values, truth)
     assert line["speed"].dims == ("x",)
 
@@ -305,7 +327,8 @@ def test_one_and_two_workers_agree(line_store, recording, tmp_path):
     of one worker of its own (the first with the line's settling, the last the short one).
 
     In CI, test_kill_and_resume compares the segment its killed run stored on one worker of its own bit for bit with
-    the two-worker store, and test_stored_segments_equal_serial_inference every segment inferred in this process."""
+    the two-worker store, and test_stored_segments_equal_serial_inference the first and the last segment inferred
+    in this process."""
     path = with_segments_to_run(shutil.copytree(line_store, tmp_path / "one_worker.zarr"), [0, 3])
     t0 = time.perf_counter()
     run = infer_line(recording, path, settings=SETTINGS, workers=1, resume=True)
