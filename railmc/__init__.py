@@ -35,7 +35,8 @@ _LAYERS = {
         "check_plausibility": "recording.plausibility", "log_channels": "recording.logger",
     },
     "inference": {
-        "infer": "inference.entry", "add_noise": "inference.measurement", "perturb": "inference.uncertainty",
+        "infer": "inference.entry", "infer_passes": "inference.passes", "add_noise": "inference.measurement",
+        "perturb": "inference.uncertainty",
         "ssd_error": "inference.metrics", "profile_errors": "inference.metrics",
         "double_integration": "inference.double_integration", "observability": "inference.observability",
     },

@@ -41,6 +41,7 @@ from .recording.plausibility import check_plausibility as check_plausibility
 from .recording.logger import log_channels as log_channels
 # inference
 from .inference.entry import infer as infer
+from .inference.passes import infer_passes as infer_passes
 from .inference.measurement import add_noise as add_noise
 from .inference.uncertainty import perturb as perturb
 from .inference.metrics import (
