@@ -131,7 +131,9 @@ def add_recording_args(p) -> None:
 
 def add_survey_parser(sub) -> None:
     p = sub.add_parser("survey", help="a recording's track-quality map: infer the line on Dask, classify its segments")
-    p.add_argument("recording", help="a recording (.csv, .parquet or .nc: time, acceleration, speed or position)")
+    p.add_argument("recording", help="a recording (.csv, .parquet or .nc: time, acceleration, speed or position), "
+                                     "or a manifest of repeated passes of one line (.toml), fused by "
+                                     "railmc.infer_passes")
     p.add_argument("--out", required=True, help="output directory: segments.csv, strip_map.png, survey.md")
     p.add_argument("--store", default=None, help="the line store (default OUT/line.zarr)")
     add_limits_args(p)
@@ -637,6 +639,10 @@ def check_draw_flags(args) -> None:
 
 
 def cmd_survey(args) -> int:
+    from .passes import cmd_survey_passes, is_manifest
+
+    if is_manifest(args.recording):  # a manifest of repeated passes, fused by railmc.infer_passes
+        return cmd_survey_passes(args)
     out = Path(args.out)
     store = Path(args.store) if args.store else out / "line.zarr"
     # everything that can be refused before the recording is read and any cluster starts

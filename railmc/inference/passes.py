@@ -718,8 +718,9 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
     Returns
     -------
     xarray.Dataset
-        Over ``x`` (m, the first pass's positions, on its model's step): ``inferred_profile``
-        and ``inferred_profile_std`` (m, NaN where no pass has settled data); over ``pass``
+        Over ``x`` (m, the first pass's positions, on its model's step, from the earliest
+        pass's first sample to the latest's last): ``inferred_profile`` and
+        ``inferred_profile_std`` (m, NaN where no pass has settled data); over ``pass``
         (coords ``pass``: the names, ``date``): ``offset`` (m) and ``scale``
         (``x_first = offset + scale x_own``), ``alignment_correlation``, ``overlap`` (m),
         ``speed`` (mean, m/s), ``wheelbase`` (the vehicle's ``Lb``, m), ``pass_weight`` (the
@@ -800,6 +801,12 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
                                     spacings=[s * p.spacing / dx0 for p, s in zip(passes, scales)])
     for message in joint.stopped_short:
         warnings.warn(message, ConvergenceWarning, stacklevel=2)
+    # the grid from the earliest first sample to the latest last: the open starts' run-in before it holds no data
+    lo = min(o + s * p.start for p, o, s in zip(passes, offsets, scales))
+    hi = max(o + s * p.end for p, o, s in zip(passes, offsets, scales))
+    keep = (grid >= lo - _GRID_SLACK * dx0) & (grid <= hi + _GRID_SLACK * dx0)
+    grid, n_grid = grid[keep], int(np.count_nonzero(keep))
+    joint = JointResult(joint.estimate[keep], joint.std[keep], joint.iterations, joint.stopped_short)
     covered = np.zeros(n_grid, dtype=bool)
     pass_profile = np.full((n, n_grid), np.nan)
     pass_std = np.full((n, n_grid), np.nan)
