@@ -1,7 +1,8 @@
 """Repeated passes of one line by vehicles of different wheelbases: each pass alone against the joint solve.
 
 Run: ``python benchmarks/passes.py [--length 800] [--seed 1] [--wheelbases 3.0,2.5,2.8]
-[--speeds-kmh 150,120,135] [--cuts 40,65.37,52.71] [--odometer-errors 0,0,0]``.
+[--speeds-kmh 150,120,135] [--cuts 40,65.37,52.71] [--odometer-errors 0,0,0]``; a speed ``a-b``
+(km/h) runs from a at the line's start to b at its end (a varying speed).
 
 One FRA class 4 profile (waves 1-50 m, railmc's default band) of ``--length`` m plus room
 for the cuts; each pass simulated over it by railmc's default car with its own axle spacing
@@ -51,7 +52,8 @@ def main() -> None:
     parser.add_argument("--odometer-errors", default=None, help="each pass's odometer scale error (default 0)")
     parser.add_argument("--noise", type=float, default=0.03, help="fraction of each channel's std")
     args = parser.parse_args()
-    wheelbases, speeds, cuts = floats(args.wheelbases), floats(args.speeds_kmh), floats(args.cuts)
+    wheelbases, cuts = floats(args.wheelbases), floats(args.cuts)
+    speeds = [tuple(float(v) for v in text.split("-")) for text in args.speeds_kmh.split(",")]
     n = len(wheelbases)
     errors = floats(args.odometer_errors) if args.odometer_errors else [0.0] * n
     if not (len(speeds) == len(cuts) == len(errors) == n):
@@ -63,7 +65,9 @@ def main() -> None:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         for i, (vehicle, kmh, cut, error) in enumerate(zip(vehicles, speeds, cuts, errors)):
-            sim = railmc.simulate(profile, vehicle=vehicle, sim=railmc.SimulationParams(speed=kmh / 3.6))
+            speed = kmh[0] / 3.6 if len(kmh) == 1 else railmc.SpeedProfile(
+                over="position", at=(0.0, total), speed=(kmh[0] / 3.6, kmh[1] / 3.6))
+            sim = railmc.simulate(profile, vehicle=vehicle, sim=railmc.SimulationParams(speed=speed))
             noisy = railmc.add_noise(sim, args.noise, seed=args.seed + 100 + i)
             noisy["speed"] = noisy["speed"] * (1.0 + error)
             x = sim["x"].values
@@ -97,7 +101,7 @@ def main() -> None:
                       for w in (2 * lb, 2 * lb / 3)]
         alone, joint = d1_error(own, dx), d1_error(np.where(inside, error_fused, np.nan), dx)
         singles.append(alone)
-        print(f"pass {i} (Lb {lb:g} m, {speeds[i]:g} km/h, cut {cuts[i]:g} m): offset "
+        print(f"pass {i} (Lb {lb:g} m, {'-'.join(f'{v:g}' for v in speeds[i])} km/h, cut {cuts[i]:g} m): offset "
               f"{float(fused['offset'][i]):.4f} m (true {true_offset:.4f}, off by "
               f"{float(fused['offset'][i]) - true_offset:+.4f}), scale {float(fused['scale'][i]):.6f} (true "
               f"{true_scale:.6f}), correlation {float(fused['alignment_correlation'][i]):.3f}; D1 error alone "
@@ -118,6 +122,8 @@ def main() -> None:
           f"{fused.attrs['single_pass_wall_time']:.1f} s, alignment {fused.attrs['alignment_wall_time']:.1f} s, "
           f"joint {wall - fused.attrs['single_pass_wall_time'] - fused.attrs['alignment_wall_time']:.1f} s, "
           f"all {wall:.1f} s")
+    if fused.attrs["convergence_note"]:
+        print(f"convergence: {fused.attrs['convergence_note']}")
 
 
 if __name__ == "__main__":

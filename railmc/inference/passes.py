@@ -453,25 +453,37 @@ class _JointStationaryModel:
         assert self._dense is not None, "the exact variance needs the dense model"
         return np.diag(sla.cho_solve(self._dense, np.eye(self.n), check_finite=False)).copy()
 
-    @staticmethod
-    def _pass_symbol(model, f, ratio: float, kappa: np.ndarray) -> np.ndarray:
-        """A pass's data symbol on the common grid; ``ratio`` its spacing over the grid's."""
+    #: Places along a pass where its symbol is probed (and averaged): at a varying speed each place has its own step.
+    probes = 5
+
+    @classmethod
+    def _pass_symbol(cls, model, f, ratio, kappa: np.ndarray) -> np.ndarray:
+        """A pass's data symbol on the common grid; ``ratio`` its step over the grid's, one or one per unknown.
+
+        The model's normal matrix probed by unit elevations at :attr:`probes` places of the
+        pass's latter nine tenths (past an open start's run-in), each column's symbol read at
+        the common grid's wavenumbers through the step there, averaged.
+        """
         n = model.n
-        mid = n // 2
-        unit = np.zeros(n)
-        unit[mid] = 1.0
-        column = model.adjoint((f**2)[:, None] * model.forward(unit))
-        reach = min(mid, n - mid - 1)
-        h = column[mid:mid + reach + 1]
+        ratio = np.broadcast_to(np.asarray(ratio, dtype=float), (n,))
+        reach = max(1, min(n // 4, 4000))
+        places = np.unique(np.clip((0.1 + 0.9 * (np.arange(cls.probes) + 0.5) / cls.probes) * n, reach,
+                                   n - reach - 1).astype(np.int64))
+        unit = np.zeros((places.size, n))
+        unit[np.arange(places.size), places] = 1.0
+        columns = model.adjoint((f**2)[:, None] * model.forward(unit))
         size = fft.next_fast_len(4 * (reach + 1), real=True)
-        sequence = np.zeros(size)
-        sequence[:reach + 1] = h
-        if reach:
+        omega = 2.0 * math.pi * np.arange(size // 2 + 1) / size
+        out = np.zeros_like(kappa)
+        for column, k in zip(columns, places):
+            h = 0.5 * (column[k:k + reach + 1] + column[k - reach:k + 1][::-1])  # symmetric about the place
+            sequence = np.zeros(size)
+            sequence[:reach + 1] = h
             sequence[-reach:] = h[1:][::-1]
-        own = fft.rfft(sequence).real
-        omega = 2.0 * math.pi * np.arange(own.size) / size
-        at = kappa * ratio  # the common grid's wavenumbers in rad per pass spacing
-        return np.where(at <= math.pi, np.interp(at, omega, own) / ratio, 0.0)
+            own = fft.rfft(sequence).real
+            at = kappa * ratio[k]  # the common grid's wavenumbers in rad per pass step
+            out += np.where(at <= math.pi, np.interp(at, omega, own) / ratio[k], 0.0)
+        return out / places.size
 
     def data_normal(self, x: np.ndarray) -> np.ndarray:
         out = np.zeros_like(x)
@@ -543,9 +555,9 @@ def joint_least_squares(passes: Sequence[PassData], shifts: Sequence[sparse.spma
     solver : {"cg", "dense"}
         Conjugate gradients on the exact normal equations (each pass's single solve must
         have been ``"cg"``: its preconditioner is reused), or the dense oracle.
-    spacings : sequence of float, optional
-        Each pass's step (m) on the common grid's scale over the grid's spacing (the
-        circulant's reading of its symbol); default 1.
+    spacings : sequence of float or arrays, optional
+        Each pass's step on the common grid over the grid's spacing (the circulant's
+        reading of its symbol): one number, or one per unknown (a varying speed); default 1.
 
     Returns
     -------
@@ -579,7 +591,7 @@ def joint_least_squares(passes: Sequence[PassData], shifts: Sequence[sparse.spma
             raise ValueError("solver 'cg' reuses each pass's preconditioner: infer every pass with solver 'cg'")
         models.append(state.preconditioner)
         factors.append(w / state.weights)
-    ratios = np.ones(len(passes)) if spacings is None else np.asarray(spacings, dtype=float)
+    ratios = [1.0] * len(passes) if spacings is None else list(spacings)
     joint = _JointStationaryModel(models, factors, shifts, ratios, n, Q, lam, settings.dense_unknowns)
     inner: list[SolveInfo] = []
 
@@ -798,7 +810,7 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         joint = joint_least_squares(passes, shifts, noise, Q, lam, solver=solver, settings=settings, seed=seed,
-                                    spacings=[s * p.spacing / dx0 for p, s in zip(passes, scales)])
+                                    spacings=[np.gradient(m) / dx0 for m in mapped])
     for message in joint.stopped_short:
         warnings.warn(message, ConvergenceWarning, stacklevel=2)
     # the grid from the earliest first sample to the latest last: the open starts' run-in before it holds no data
