@@ -18,7 +18,9 @@
 - :mod:`.observability`: :func:`observability`, what a set of channels sees of each
   wavelength (the axle comb's notches, the posterior std relative to the prior);
 - :mod:`.comb`: :func:`comb_corrections`, the axle comb's error of segments inferred apart,
-  aligned through their overlaps (a line's stitching applies it).
+  aligned through their overlaps (a line's stitching applies it);
+- :mod:`.passes`: :func:`infer_passes`, repeated passes of one line aligned on the first and
+  inferred by one joint least squares (each pass's axle comb read by the others).
 """
 from .ce import EVALUATORS, cross_entropy, phase_windows
 from .comb import comb_corrections
@@ -27,6 +29,7 @@ from .entry import METHODS, InferenceProblem, infer
 from .measurement import add_noise
 from .metrics import profile_errors, ssd_error
 from .observability import observability
+from .passes import infer_passes
 from .quality import QualityLimits, limit_class, quality_limits, track_quality
 from .uncertainty import (
     DEFAULT_PROPERTIES,
@@ -49,5 +52,5 @@ __all__ = ["EVALUATORS", "cross_entropy", "phase_windows", "METHODS", "Inference
            "profile_errors", "ssd_error", "DEFAULT_PROPERTIES", "PROPERTY_OWNER", "check_properties", "perturb",
            "property_units", "DISTRIBUTIONS", "DESIGNS", "PropertyDistribution", "correlation_matrix", "design_points",
            "design_row", "draw_properties", "apply_properties", "AffineWindowResponse", "Window", "WindowSimulator",
-           "double_integration", "observability", "comb_corrections",
+           "double_integration", "observability", "comb_corrections", "infer_passes",
            "QualityLimits", "limit_class", "quality_limits", "track_quality"]

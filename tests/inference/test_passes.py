@@ -151,15 +151,23 @@ def test_one_pass_alone_the_joint_solve_is_the_single_solve(tmp_path):
     np.testing.assert_allclose(joint.std, alone.result.std, rtol=1e-6)
 
 
-def test_a_single_pass_is_inferred_as_infer_infers_it(two_passes):
+def test_one_recording_is_inferred_as_infer_infers_it(two_passes):
+    """Each pass alone is railmc.infer's least squares; one pass fused with none is the same profile."""
     recs, _, _ = two_passes
     vehicle = railmc.VehicleParams(Lb=2.5)
-    alone = single_pass(recs[1], vehicle)
+    fused = railmc.infer_passes([recs[1]], vehicles=vehicle)
     result = railmc.infer(recs[1], vehicle=vehicle)
     x = recs[1]["x"].values
     ok = np.isfinite(result["inferred_profile"].values)
-    np.testing.assert_allclose(np.interp(x[ok], alone.positions, alone.result.estimate),
-                               result["inferred_profile"].values[ok], rtol=0, atol=1e-12)
+    assert fused["offset"].values.tolist() == [0.0] and fused["scale"].values.tolist() == [1.0]
+    expected = result["inferred_profile"].values[ok]
+    alone = np.interp(x[ok], fused["x"].values, fused["pass_profile"].values[0])
+    np.testing.assert_allclose(alone, expected, rtol=0, atol=1e-10)  # the same solve
+    # the joint solve of the same system: the same to conjugate gradients' tolerance
+    joint = np.interp(x[ok], fused["x"].values, fused["inferred_profile"].values)
+    assert np.max(np.abs(joint - expected)) <= 1e-3 * np.max(np.abs(expected))
+    inside = np.isfinite(fused["inferred_profile"].values)
+    assert abs(fused["x"].values[inside][0] - 30.0) < 0.1  # the settling, as infer's
 
 
 def test_two_wheelbases_read_each_others_axle_comb(two_passes):
