@@ -70,7 +70,7 @@ LONGEST_FIRST = ("studies/test_line.py", "studies/test_runner.py", "reporting/te
                  "inference/test_least_squares.py", "test_cli_reading.py", "studies/test_factors.py",
                  "reporting/test_factor_report.py", "reporting/test_reproducible.py", "reporting/test_survey.py",
                  "test_simulation_speed.py", "test_simulation_ivp.py", "test_cli.py",
-                 "inference/test_recording_inference.py")
+                 "inference/test_recording_inference.py", "inference/test_passes.py")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -199,6 +199,34 @@ def test_two_wheelbases_read_each_others_axle_comb(two_passes):
     assert fused["noise_std"].dims == ("pass", "channel") and fused.attrs["converged"] == 1
 
 
+def test_a_pass_at_a_varying_speed_joins_through_its_per_wheel_model(tmp_path):
+    """A pass speeding up from 110 to 140 km/h (its preconditioner the per-wheel model) beside one at 150 km/h."""
+    profile = railmc.fra_profile(200.0, track_class=4, seed=3)
+    recs, starts, vehicles = [], [], []
+    for i, (lb, speed, cut) in enumerate(((3.0, 150.0 / 3.6, 20.0), (2.5, railmc.SpeedProfile(
+            over="position", at=(0.0, 200.0), speed=(110.0 / 3.6, 140.0 / 3.6)), 31.37))):
+        sim = railmc.simulate(profile, vehicle=railmc.VehicleParams(Lb=lb), sim=railmc.SimulationParams(speed=speed))
+        x = sim["x"].values
+        a, b = (int(k) for k in np.searchsorted(x, [cut, cut + 110.0]))
+        path = railmc.write_recording(railmc.add_noise(sim, 0.03, seed=100 + i).isel(scan=slice(a, b)),
+                                      tmp_path / f"pass{i}.csv")
+        recs.append(railmc.read_recording(path))
+        starts.append(float(x[a]))
+        vehicles.append(railmc.VehicleParams(Lb=lb))
+    fused = railmc.infer_passes(recs, vehicles=vehicles, ls=LSParams(posterior_samples=16))
+    assert fused.attrs["converged"] == 1, fused.attrs["convergence_note"]
+    assert abs(float(fused["offset"][1]) - (starts[1] - starts[0])) < 0.1
+    assert 110.0 / 3.6 < float(fused["speed"][1]) < 140.0 / 3.6
+    grid = fused["x"].values
+    actual = np.interp(grid + starts[0], sim["x"].values, sim["profile"].values)
+    both = np.all(np.isfinite(fused["pass_profile"].values), axis=0)
+    for i, lb in enumerate((3.0, 2.5)):
+        comb = (0.9 * 2 * lb, 1.1 * 2 * lb)
+        alone = float(np.std(band_pass((fused["pass_profile"].values[i] - actual)[both], grid[1] - grid[0], comb)))
+        joint = float(np.std(band_pass((fused["inferred_profile"].values - actual)[both], grid[1] - grid[0], comb)))
+        assert joint < 0.5 * alone, (lb, joint, alone)
+
+
 def test_refusals_name_the_field(two_passes):
     recs, _, _ = two_passes
     with pytest.raises(ValueError, match="at least one pass"):
