@@ -43,8 +43,10 @@ stationary or per-wheel model of its single solve) through its ``S_p``, itself s
 conjugate gradients preconditioned by a circulant whose symbol is the sum of the passes'
 symbols, each read at its own spacing. The posterior standard deviations as the single pass
 gives them: the spread of ``LSParams.posterior_samples`` draws from the joint stationary
-model's posterior. ``solver="dense"``: every pass's G itself, the joint normal matrix
-factored, everything exact (the oracle; small problems only).
+model's posterior (stopped at :data:`JOINT_SAMPLE_TOLERANCE`), or up to
+``LSParams.dense_unknowns`` its factored matrix's exact inverse. ``solver="dense"``: every
+pass's G itself, the joint normal matrix factored, everything exact (the oracle; small
+problems only).
 """
 from __future__ import annotations
 
@@ -64,7 +66,7 @@ import xarray as xr
 from ..errors import ConvergenceWarning
 from ..params import LS_SOLVERS, LSParams, TrackParams, VehicleParams
 from ..quality.filters import LEVEL_BANDS, band_pass
-from .approximations import SolveInfo, StationaryModel, band_matvec, upper_banded_t_matvec
+from .approximations import SolveInfo, band_matvec, upper_banded_t_matvec
 from .least_squares import LeastSquaresResult, least_squares, prior_precision
 from .recording_problem import (
     MIN_INFERRED_LENGTH,
@@ -80,7 +82,7 @@ from .response import RecordResponse
 __all__ = ["PassData", "Alignment", "JointResult", "shift_matrix", "single_pass", "align_passes",
            "joint_least_squares", "joint_weight", "infer_passes", "WEIGHT_RULE", "ALIGN_SPACING", "ALIGN_SCALE_STEP",
            "ALIGN_WINDOW", "ALIGN_SEARCH", "MIN_CORRELATION", "MIN_OVERLAP", "MAX_SCALE_ERROR",
-           "SCALE_MIN_OVERLAP"]
+           "SCALE_MIN_OVERLAP", "JOINT_SAMPLE_TOLERANCE"]
 
 #: The spacing (m) on which the passes' D1 profiles are correlated; the peak is interpolated between its lags.
 ALIGN_SPACING = 0.05
@@ -100,6 +102,13 @@ MIN_CORRELATION = 0.8
 #: An odometer's scale is searched only where two passes overlap by at least this much (m): on 200 m the windows'
 #: offsets fitted a scale 1e-3 off (0.2 m at the pass's ends), on 800 m 2e-6-8e-5.
 SCALE_MIN_OVERLAP = 400.0
+#: Relative residual at which the joint model's posterior draws stop by default, a single pass's own with its
+#: circulant alone. The joint circulant knows nothing of the passes' ends, and draws stopped early have too little
+#: spread there: one 40 m pass (S = I, 256 draws each) gave a median 0.82 of the single pass's std at 1e-2, 1.03 at
+#: 1e-3; on 100 m 1.02 and 1.03 (64 draws, 0.9 at both ends at either); on three 800 m passes the mean std 1.423 mm
+#: at 1e-2, 1.419 at 3e-3, 1.422 at 1e-3, the joint solve taking 20, 79 and 113 s; on three 250 m passes, one at
+#: 110-140 km/h, 1.70 and 1.61 mm at 1e-2 and 1e-3, 53 and 186 s.
+JOINT_SAMPLE_TOLERANCE = 1e-2
 #: A position on the common grid lies inside when it is at most this far (in grid spacings) outside its ends.
 _GRID_SLACK = 1e-6
 
@@ -537,7 +546,7 @@ class _JointStationaryModel:
 
 def joint_least_squares(passes: Sequence[PassData], shifts: Sequence[sparse.spmatrix], noise_std: Sequence,
                         Q: np.ndarray, lam: float, *, solver: str = "cg", settings: LSParams | None = None,
-                        seed=0, spacings=None) -> JointResult:
+                        seed=0, spacings=None, sample_tolerance: float = JOINT_SAMPLE_TOLERANCE) -> JointResult:
     """The common profile x of every pass's data: ``argmin sum_p |W_p (y_p - a0_p - G_p S_p x)|^2 + lam x^T Q x``.
 
     Parameters
@@ -558,6 +567,8 @@ def joint_least_squares(passes: Sequence[PassData], shifts: Sequence[sparse.spma
     spacings : sequence of float or arrays, optional
         Each pass's step on the common grid over the grid's spacing (the circulant's
         reading of its symbol): one number, or one per unknown (a varying speed); default 1.
+    sample_tolerance : float
+        The relative residual at which the posterior draws stop (:data:`JOINT_SAMPLE_TOLERANCE`).
 
     Returns
     -------
@@ -639,8 +650,7 @@ def joint_least_squares(passes: Sequence[PassData], shifts: Sequence[sparse.spma
     if joint.is_dense:
         variance = joint.variance()
     else:
-        samples, info = joint.posterior_samples(settings.posterior_samples, as_generator(seed),
-                                                StationaryModel.sample_tolerance)
+        samples, info = joint.posterior_samples(settings.posterior_samples, as_generator(seed), sample_tolerance)
         variance = np.mean(samples**2, axis=0)
         if info.capped:
             notes.append(f"the posterior samples' solve stopped at its cap of {info.max_iterations} iterations with "
@@ -693,7 +703,8 @@ WEIGHT_RULE = ("the geometric mean over the passes of their single-pass ML estim
 
 def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=None, channels=None, names=None,
                  dates=None, settling: float | None = None, start: str = "open", solver: str = "cg",
-                 ls: LSParams | None = None, seed=0, max_scale_error: float = MAX_SCALE_ERROR) -> xr.Dataset:
+                 ls: LSParams | None = None, seed=0, max_scale_error: float = MAX_SCALE_ERROR,
+                 sample_tolerance: float = JOINT_SAMPLE_TOLERANCE) -> xr.Dataset:
     """Repeated passes of one line: aligned on the first and inferred by one joint least squares.
 
     Parameters
@@ -726,6 +737,9 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
         Source of the posterior samples.
     max_scale_error : float
         The odometers' scale error searched (:func:`align_passes`); 0 holds every scale at 1.
+    sample_tolerance : float
+        Where the posterior draws of the joint model stop (:data:`JOINT_SAMPLE_TOLERANCE`,
+        1e-2): 1e-3 spreads them better near the passes' ends, at five times the cost.
 
     Returns
     -------
@@ -810,7 +824,7 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         joint = joint_least_squares(passes, shifts, noise, Q, lam, solver=solver, settings=settings, seed=seed,
-                                    spacings=[np.gradient(m) / dx0 for m in mapped])
+                                    spacings=[np.gradient(m) / dx0 for m in mapped], sample_tolerance=sample_tolerance)
     for message in joint.stopped_short:
         warnings.warn(message, ConvergenceWarning, stacklevel=2)
     # the grid from the earliest first sample to the latest last: the open starts' run-in before it holds no data

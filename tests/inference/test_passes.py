@@ -151,6 +151,26 @@ def test_one_pass_alone_the_joint_solve_is_the_single_solve(tmp_path):
     np.testing.assert_allclose(joint.std, alone.result.std, rtol=1e-6)
 
 
+@pytest.mark.slow
+def test_one_pass_alone_the_joint_draws_spread_as_the_single_pass_draws(tmp_path):
+    """Held as FFTs (no factored matrix), both std are the spread of draws of one posterior: the single pass's
+    preconditioned by its circulant and start block, the joint's by the joint circulant alone (about 18 s)."""
+    profile = railmc.fra_profile(160.0, track_class=4, seed=6)
+    recs, _, _ = recordings_of(profile, ((3.0, 150.0, 10.0),), 100.0, tmp_path)
+    settings = LSParams(posterior_samples=64, dense_unknowns=100)
+    alone = single_pass(recs[0], settling=5.0, settings=settings)
+    assert not alone.result.state.preconditioner.is_dense
+    n, dx = alone.response.n_unknowns, alone.spacing
+    S = shift_matrix(alone.positions, alone.positions[0], dx, n)
+    Q, _ = prior_precision(settings, n, dx, False, "open")
+    lam, _ = joint_weight([alone], dx)
+    joint = joint_least_squares([alone], [S], [alone.result.noise_std], Q, lam, settings=settings,
+                                sample_tolerance=1e-3)
+    ratio = joint.std / alone.result.std
+    # measured 1.03 (1.02 with the joint's draws stopped at 1e-2); 64 draws each: about 12 % per unknown
+    assert 0.93 < np.median(ratio) < 1.07, np.median(ratio)
+
+
 def test_one_recording_is_inferred_as_infer_infers_it(two_passes):
     """Each pass alone is railmc.infer's least squares; one pass fused with none is the same profile."""
     recs, _, _ = two_passes
