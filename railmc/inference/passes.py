@@ -337,7 +337,8 @@ def _refine(ref: tuple[float, np.ndarray], own: tuple[float, np.ndarray], spacin
 
 def align_passes(profiles, *, spacing: float = ALIGN_SPACING, band=LEVEL_BANDS["D1"],
                  max_scale_error: float = MAX_SCALE_ERROR, window: float = ALIGN_WINDOW, search: float = ALIGN_SEARCH,
-                 min_overlap: float = MIN_OVERLAP, min_correlation: float = MIN_CORRELATION) -> Alignment:
+                 min_overlap: float = MIN_OVERLAP, min_correlation: float = MIN_CORRELATION,
+                 names=None) -> Alignment:
     """Each profile's offset and scale against the first's, from their D1 bands: ``x_first = offset + scale x``.
 
     Parameters
@@ -357,6 +358,8 @@ def align_passes(profiles, *, spacing: float = ALIGN_SPACING, band=LEVEL_BANDS["
     min_overlap, min_correlation : float
         A pass overlaps the first when their best alignment shares at least ``min_overlap``
         m and half the shorter profile, and correlates at least ``min_correlation`` there.
+    names : sequence of str, optional
+        The passes' names in the messages (default ``pass 0``, ``pass 1``, ...).
         The scale is searched only where they may share :data:`SCALE_MIN_OVERLAP` m (the
         shorter profile's length), else held at 1.
 
@@ -388,7 +391,8 @@ def align_passes(profiles, *, spacing: float = ALIGN_SPACING, band=LEVEL_BANDS["
         coef, offset, scale, overlap = _coarse(grids[0], grids[i], spacing, scales if fit_scale else [1.0],
                                                min_overlap)
         if not (coef >= min_correlation):
-            raise ValueError(f"pass {i} does not overlap the first: its D1 profile correlates with the first's at "
+            label = f"pass {i}" if names is None else f"pass {i} ({names[i]})"
+            raise ValueError(f"{label} does not overlap the first: its D1 profile correlates with the first's at "
                              f"{coef:.2f} at best (at least {min_correlation:g} needed, over at least "
                              f"{max(min_overlap, 0.5 * shorter):.0f} m)"
                              + (f", over {overlap:.0f} m" if np.isfinite(coef) else ""))
@@ -807,7 +811,7 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
     t_single = time.perf_counter() - t0
     settled = [(p.positions >= p.start + p.settling) & (p.positions <= p.end) for p in passes]
     alignment = align_passes([(p.positions[s], p.result.estimate[s]) for p, s in zip(passes, settled)],
-                             max_scale_error=max_scale_error)
+                             max_scale_error=max_scale_error, names=labels)
     offsets, scales = alignment.offset, alignment.scale
     t_align = time.perf_counter() - t0 - t_single
     dx0 = passes[0].spacing

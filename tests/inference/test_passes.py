@@ -194,7 +194,8 @@ def test_two_wheelbases_read_each_others_axle_comb(two_passes):
     """Alone, each pass misses the waves near 2 Lb (6 m and 5 m); fused, the other pass sees them."""
     recs, starts, (x_true, profile_true) = two_passes
     vehicles = [railmc.VehicleParams(Lb=lb) for lb, _, _ in PASSES]
-    fused = railmc.infer_passes(recs, vehicles=vehicles, names=["a", "b"], dates=["2026-01-05", "2026-02-05"])
+    fused = railmc.infer_passes(recs, vehicles=vehicles, names=["a", "b"], dates=["2026-01-05", "2026-02-05"],
+                                ls=LSParams(posterior_samples=32))
     assert np.all(fused["scale"].values == 1.0)  # passes too short for an odometer's scale: held at 1
     assert list(fused["pass"].values) == ["a", "b"] and list(fused["date"].values) == ["2026-01-05", "2026-02-05"]
     assert abs(float(fused["offset"][1]) - (starts[1] - starts[0])) < 0.05
