@@ -753,6 +753,7 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
         ``inferred_profile_std`` (m, NaN where no pass has settled data); over ``pass``
         (coords ``pass``: the names, ``date``): ``offset`` (m) and ``scale``
         (``x_first = offset + scale x_own``), ``alignment_correlation``, ``overlap`` (m),
+        ``pass_start`` and ``pass_end`` (m, its settled stretch in the first pass's frame),
         ``speed`` (mean, m/s), ``wheelbase`` (the vehicle's ``Lb``, m), ``pass_weight`` (the
         single pass's ML weight), ``prior_variance`` (its estimate of ``q``, see
         :func:`joint_weight`), ``pass_iterations``; over (``pass``, ``channel``) ``noise_std``
@@ -860,6 +861,10 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
             "alignment_correlation": ("pass", alignment.correlation, {
                 "units": "1", "long_name": "correlation of the pass's D1 profile with the first's, aligned"}),
             "overlap": ("pass", alignment.overlap, {"units": "m", "long_name": "track shared with the first pass"}),
+            "pass_start": ("pass", [o + s * (p.start + p.settling) for p, o, s in zip(passes, offsets, scales)], {
+                "units": "m", "long_name": "where the pass's settled data begin, on the first pass's positions"}),
+            "pass_end": ("pass", [o + s * p.end for p, o, s in zip(passes, offsets, scales)], {
+                "units": "m", "long_name": "where the pass's data end, on the first pass's positions"}),
             "speed": ("pass", [p.spacing / p.response.model.sim.dt for p in passes],
                       {"units": "m/s", "long_name": "the pass's mean speed"}),
             "wheelbase": ("pass", [p.vehicle.Lb for p in passes],

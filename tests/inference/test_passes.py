@@ -204,6 +204,8 @@ def test_two_wheelbases_read_each_others_axle_comb(two_passes):
     actual = np.interp(grid + starts[0], x_true, profile_true)
     both = np.all(np.isfinite(fused["pass_profile"].values), axis=0)
     assert both.sum() * dx > 80.0
+    lo, hi = float(fused["pass_start"].max()), float(fused["pass_end"].min())  # where both are settled
+    assert abs(grid[both][0] - lo) < dx and abs(grid[both][-1] - hi) < dx
 
     def band_error(values, band):
         return float(np.std(band_pass((values - actual)[both], dx, band)))
