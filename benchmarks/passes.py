@@ -15,7 +15,9 @@ own, exact). Printed: each pass's offset and scale found against the truth (the 
 chainage less the first's; 1 / (1 + odometer error)), its D1 error alone (the std of the
 error band-passed to 3-25 m past its settling, mm) and its part at its own axle comb's waves
 (2 Lb and 2 Lb / 3, +-8 %), the fused profile's D1 error over the same stretch and over the
-stretch every pass covers, its posterior std there, and the times.
+stretch every pass covers, its posterior std there, and the times; with ``--weights 0.3,3`` also
+the fused D1 error at those multiples of the pooled weight (how far the pooled rule lies from the
+best weight for this truth).
 """
 from __future__ import annotations
 
@@ -51,6 +53,8 @@ def main() -> None:
     parser.add_argument("--cuts", default="40,65.37,52.71", help="where each recording starts on the line (m)")
     parser.add_argument("--odometer-errors", default=None, help="each pass's odometer scale error (default 0)")
     parser.add_argument("--noise", type=float, default=0.03, help="fraction of each channel's std")
+    parser.add_argument("--weights", default=None,
+                        help="also fuse at these multiples of the pooled weight, comma-separated (e.g. 0.3,3)")
     args = parser.parse_args()
     wheelbases, cuts = floats(args.wheelbases), floats(args.cuts)
     speeds = [tuple(float(v) for v in text.split("-")) for text in args.speeds_kmh.split(",")]
@@ -124,6 +128,14 @@ def main() -> None:
           f"all {wall:.1f} s")
     if fused.attrs["convergence_note"]:
         print(f"convergence: {fused.attrs['convergence_note']}")
+    for factor in floats(args.weights) if args.weights else []:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            other = railmc.infer_passes(recordings, vehicles=vehicles,
+                                        weight=factor * fused.attrs["regularisation_weight"])
+        print(f"at {factor:g} x the pooled weight: fused D1 error "
+              f"{d1_error(np.where(every, other['inferred_profile'].values - actual, np.nan), dx):.3f} mm over the "
+              "stretch every pass covers", flush=True)
 
 
 if __name__ == "__main__":

@@ -708,7 +708,7 @@ WEIGHT_RULE = ("the geometric mean over the passes of their single-pass ML estim
 def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=None, channels=None, names=None,
                  dates=None, settling: float | None = None, start: str = "open", solver: str = "cg",
                  ls: LSParams | None = None, seed=0, max_scale_error: float = MAX_SCALE_ERROR,
-                 sample_tolerance: float = JOINT_SAMPLE_TOLERANCE) -> xr.Dataset:
+                 sample_tolerance: float = JOINT_SAMPLE_TOLERANCE, weight: float | None = None) -> xr.Dataset:
     """Repeated passes of one line: aligned on the first and inferred by one joint least squares.
 
     Parameters
@@ -744,6 +744,9 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
     sample_tolerance : float
         Where the posterior draws of the joint model stop (:data:`JOINT_SAMPLE_TOLERANCE`,
         1e-2): 1e-3 spreads them better near the passes' ends, at five times the cost.
+    weight : float, optional
+        The joint prior's weight, the data in units of their noise std (the result's
+        ``regularisation_weight``); default the passes' pooled ML weight (:func:`joint_weight`).
 
     Returns
     -------
@@ -780,6 +783,9 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
             raise ValueError(f"recordings[{i}] is not a recording: read it with railmc.read_recording")
         check_recording(rec)
     settings = ls or LSParams()
+    if weight is not None and (isinstance(weight, bool) or not isinstance(weight, (int, float))
+                               or not (math.isfinite(weight) and weight > 0)):
+        raise ValueError(f"weight must be a finite number > 0 (the joint prior's weight) or None, got {weight!r}")
     if solver not in LS_SOLVERS:
         raise ValueError(f"solver must be one of {LS_SOLVERS}, got {solver!r}")
     vehicle_list = _per_pass(vehicles, VehicleParams, "vehicles", n)
@@ -825,6 +831,8 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
     shifts = [shift_matrix(m, float(grid[0]), dx0, n_grid) for m in mapped]
     Q, _ = prior_precision(settings, n_grid, dx0, False, "open")
     lam, q = joint_weight(passes, dx0, scales)
+    if weight is not None:
+        lam = float(weight)
     noise = [p.result.noise_std for p in passes]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
@@ -891,7 +899,8 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
     )
     ds.attrs.update(
         method="joint least squares over repeated passes", solver=solver, channels=" ".join(channels),
-        regularisation="pooled ml", weight_rule=WEIGHT_RULE, regularisation_weight=float(lam),
+        regularisation="pooled ml" if weight is None else "given", weight_rule=WEIGHT_RULE,
+        regularisation_weight=float(lam),
         iterations=int(joint.iterations), converged=int(joint.converged and all(p.result.converged for p in passes)),
         convergence_note="; ".join(joint.stopped_short), start="unknown", recording_start=start,
         settling_length=float(passes[0].settling),

@@ -267,6 +267,8 @@ def test_refusals_name_the_field(two_passes):
         railmc.infer_passes([recs[0], extra], channels=["bogie_pitch_rate"])
     with pytest.raises(ValueError, match=r"vehicles must hold one VehicleParams per recording \(2\), got 3"):
         railmc.infer_passes(recs, vehicles=[railmc.VehicleParams()] * 3)
+    with pytest.raises(ValueError, match=r"weight must be a finite number > 0"):
+        railmc.infer_passes(recs, weight=-1.0)
     with pytest.raises(ValueError, match="names must be distinct"):
         railmc.infer_passes(recs, names=["a", "a"])
     with pytest.raises(ValueError, match=r"dates must hold one per recording \(2\), got 1"):
