@@ -41,7 +41,8 @@ forward and one adjoint run of every pass's model per iteration, preconditioned 
 stationary model: each pass's own (:attr:`~.least_squares.SolveState.preconditioner`, the
 stationary or per-wheel model of its single solve) through its ``S_p``, itself solved by
 conjugate gradients preconditioned by a circulant whose symbol is the sum of the passes'
-symbols, each read at its own spacing. The posterior standard deviations as the single pass
+symbols, each read at its own spacing, with an exact block at the grid's start (the earliest
+pass's open start), as a single pass's stationary model has. The posterior standard deviations as the single pass
 gives them: the spread of ``LSParams.posterior_samples`` draws from the joint stationary
 model's posterior (stopped at :data:`JOINT_SAMPLE_TOLERANCE`), or up to
 ``LSParams.dense_unknowns`` its factored matrix's exact inverse. ``solver="dense"``: every
@@ -66,7 +67,7 @@ import xarray as xr
 from ..errors import ConvergenceWarning
 from ..params import LS_SOLVERS, LSParams, TrackParams, VehicleParams
 from ..quality.filters import LEVEL_BANDS, band_pass
-from .approximations import SolveInfo, band_matvec, upper_banded_t_matvec
+from .approximations import SolveInfo, StationaryModel, band_matvec, upper_banded_t_matvec
 from .least_squares import LeastSquaresResult, least_squares, prior_precision
 from .recording_problem import (
     MIN_INFERRED_LENGTH,
@@ -102,13 +103,12 @@ MIN_CORRELATION = 0.8
 #: An odometer's scale is searched only where two passes overlap by at least this much (m): on 200 m the windows'
 #: offsets fitted a scale 1e-3 off (0.2 m at the pass's ends), on 800 m 2e-6-8e-5.
 SCALE_MIN_OVERLAP = 400.0
-#: Relative residual at which the joint model's posterior draws stop by default, a single pass's own with its
-#: circulant alone. The joint circulant knows nothing of the passes' ends, and draws stopped early have too little
-#: spread there: one 40 m pass (S = I, 256 draws each) gave a median 0.82 of the single pass's std at 1e-2, 1.03 at
-#: 1e-3; on 100 m 1.02 and 1.03 (64 draws, 0.9 at both ends at either); on three 800 m passes the mean std 1.423 mm
-#: at 1e-2, 1.419 at 3e-3, 1.422 at 1e-3, the joint solve taking 20, 79 and 113 s; on three 250 m passes, one at
-#: 110-140 km/h, 1.70 and 1.61 mm at 1e-2 and 1e-3, 53 and 186 s.
-JOINT_SAMPLE_TOLERANCE = 1e-2
+#: Relative residual at which the joint model's posterior draws stop, as a single pass's stop where its start block
+#: preconditions (``StationaryModel.start_block_sample_tolerance``): conjugate gradients reach the directions of least
+#: precision last, and draws stopped early spread too little. One 40 m pass alone (S = I, 64 draws each): at 1e-2 the
+#: joint std fell to 0.1-0.5 of the single pass's over the record's last fifth (12 iterations), at 3e-3 and 1e-3
+#: within the draws' spread of it (46 and 49). Three 800 m passes: the joint solve 20 s at 1e-2, 41 s at 1e-3.
+JOINT_SAMPLE_TOLERANCE = 1e-3
 #: A position on the common grid lies inside when it is at most this far (in grid spacings) outside its ends.
 _GRID_SLACK = 1e-6
 
@@ -432,12 +432,17 @@ class _JointStationaryModel:
 
     Solved by conjugate gradients preconditioned by the circulant whose symbol is the passes'
     symbols (each probed from its model's normal matrix, read at the common grid's
-    wavenumbers through its own spacing) plus the prior's; up to ``dense_limit`` unknowns
-    held as a factored matrix instead (as a single pass's stationary model is): the
-    circulant knows nothing of the passes' ends, and short passes are mostly ends.
+    wavenumbers through its own spacing) plus the prior's, amended at the grid's start by an
+    exact block (``start_block`` unknowns, as a single pass's :class:`StationaryModel`'s):
+    there the earliest pass's open start leaves the unknowns to the prior and the trailing
+    wheels, which the circulant does not know. On two 250 m passes its inner solves took
+    24-33 iterations with the block, 220-300 without, the draws 9 against 64. Up to
+    ``dense_limit`` unknowns the model is held as a factored matrix instead (as a single
+    pass's stationary model is).
     """
 
-    def __init__(self, models, factors, shifts, ratios, n: int, Q: np.ndarray, lam: float, dense_limit: int = 0):
+    def __init__(self, models, factors, shifts, ratios, n: int, Q: np.ndarray, lam: float, dense_limit: int = 0,
+                 start_block: int = 0):
         self.models, self.factors, self.shifts = models, factors, shifts
         self.n, self.Q, self.lam = int(n), Q, float(lam)
         self.size = fft.next_fast_len(2 * self.n, real=True)
@@ -455,6 +460,19 @@ class _JointStationaryModel:
                 k1 = min(self.n, k0 + 256)
                 normal[k0:k1] = self.normal(np.eye(self.n)[k0:k1])
             self._dense = sla.cho_factor(0.5 * (normal + normal.T), lower=False, check_finite=False)
+        self._block = None
+        m = min(int(start_block), self.n)
+        if self._dense is None and 0 < m <= StationaryModel.start_block_limit:
+            columns = np.empty((m, self.n))
+            for k0 in range(0, m, 256):
+                k1 = min(m, k0 + 256)
+                columns[k0:k1] = self.normal(np.eye(m, self.n)[k0:k1])
+            columns = columns.T  # (n, m): the normal matrix's first m columns
+            try:
+                self._block = (m, columns, sla.cho_factor(0.5 * (columns[:m] + columns[:m].T), lower=False,
+                                                          check_finite=False))
+            except np.linalg.LinAlgError:
+                self._block = None
 
     @property
     def is_dense(self) -> bool:
@@ -508,8 +526,22 @@ class _JointStationaryModel:
     def normal(self, x: np.ndarray) -> np.ndarray:
         return self.data_normal(x) + self.lam * band_matvec(self.Q, x)
 
-    def precondition(self, r: np.ndarray) -> np.ndarray:
+    def _circulant(self, r: np.ndarray) -> np.ndarray:
         return fft.irfft(fft.rfft(r, self.size, axis=-1) / self.symbol, self.size, axis=-1)[..., :self.n]
+
+    def precondition(self, r: np.ndarray) -> np.ndarray:
+        """The circulant's solve; with a start block B (the grid's first unknowns, where the first pass's open start
+        leaves them to the prior and the trailing wheels), the symmetric block Gauss-Seidel
+        ``B + (I - B N) C^-1 (I - N B)`` of :meth:`StationaryModel._precondition`."""
+        if self._block is None:
+            return self._circulant(r)
+        m, columns, factor = self._block
+        r = np.atleast_2d(r)
+        z1 = sla.cho_solve(factor, r[:, :m].T, check_finite=False).T
+        z = self._circulant(r - z1 @ columns.T)
+        z[:, :m] += z1
+        z[:, :m] += sla.cho_solve(factor, (r[:, :m] - z @ columns).T, check_finite=False).T
+        return z
 
     def solve(self, rhs: np.ndarray, tolerance: float, max_iterations: int = 500) -> tuple[np.ndarray, SolveInfo]:
         """Conjugate gradients on this model for right sides (batch, n) (the dense model: its factor)."""
@@ -607,7 +639,14 @@ def joint_least_squares(passes: Sequence[PassData], shifts: Sequence[sparse.spma
         models.append(state.preconditioner)
         factors.append(w / state.weights)
     ratios = [1.0] * len(passes) if spacings is None else list(spacings)
-    joint = _JointStationaryModel(models, factors, shifts, ratios, n, Q, lam, settings.dense_unknowns)
+    # the grid's first unknowns, up to where every pass's data have their full weight (and a quarter more): there
+    # the prior and the trailing wheels hold them, which the circulant does not know (StationaryModel's start block)
+    full = [np.flatnonzero(np.asarray(p.response.row_weight if p.response.row_weight is not None else [1.0]) >= 1.0)
+            for p in passes]
+    reach = [int(S[int(k[0]) if k.size else 0].indices.max()) if S.shape[0] else 0 for S, k in zip(shifts, full)]
+    joint = _JointStationaryModel(models, factors, shifts, ratios, n, Q, lam, settings.dense_unknowns,
+                                  start_block=int(math.ceil((1.0 + StationaryModel.start_block_margin)
+                                                            * (min(reach) + 1))))
     inner: list[SolveInfo] = []
 
     def normal(v):
@@ -743,7 +782,8 @@ def infer_passes(recordings, vehicles=None, tracks=None, *, contact=None, sim=No
         The odometers' scale error searched (:func:`align_passes`); 0 holds every scale at 1.
     sample_tolerance : float
         Where the posterior draws of the joint model stop (:data:`JOINT_SAMPLE_TOLERANCE`,
-        1e-2): 1e-3 spreads them better near the passes' ends, at five times the cost.
+        1e-3); 1e-2 halves the joint solve's time and spreads the draws too little near the
+        passes' ends.
     weight : float, optional
         The joint prior's weight, the data in units of their noise std (the result's
         ``regularisation_weight``); default the passes' pooled ML weight (:func:`joint_weight`).

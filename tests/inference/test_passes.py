@@ -151,10 +151,9 @@ def test_one_pass_alone_the_joint_solve_is_the_single_solve(tmp_path):
     np.testing.assert_allclose(joint.std, alone.result.std, rtol=1e-6)
 
 
-@pytest.mark.slow
 def test_one_pass_alone_the_joint_draws_spread_as_the_single_pass_draws(tmp_path):
     """Held as FFTs (no factored matrix), both std are the spread of draws of one posterior: the single pass's
-    preconditioned by its circulant and start block, the joint's by the joint circulant alone (about 18 s)."""
+    preconditioned by its circulant and start block, the joint's by the joint circulant and its start block."""
     profile = railmc.fra_profile(160.0, track_class=4, seed=6)
     recs, _, _ = recordings_of(profile, ((3.0, 150.0, 10.0),), 100.0, tmp_path)
     settings = LSParams(posterior_samples=64, dense_unknowns=100)
@@ -164,11 +163,12 @@ def test_one_pass_alone_the_joint_draws_spread_as_the_single_pass_draws(tmp_path
     S = shift_matrix(alone.positions, alone.positions[0], dx, n)
     Q, _ = prior_precision(settings, n, dx, False, "open")
     lam, _ = joint_weight([alone], dx)
-    joint = joint_least_squares([alone], [S], [alone.result.noise_std], Q, lam, settings=settings,
-                                sample_tolerance=1e-3)
+    joint = joint_least_squares([alone], [S], [alone.result.noise_std], Q, lam, settings=settings)
     ratio = joint.std / alone.result.std
-    # measured 1.03 (1.02 with the joint's draws stopped at 1e-2); 64 draws each: about 12 % per unknown
-    assert 0.93 < np.median(ratio) < 1.07, np.median(ratio)
+    # 64 draws each: about 12 % per unknown; stopped at 1e-2 the joint draws fell to 0.1-0.5 over the last fifth
+    assert 0.9 < np.median(ratio) < 1.1, np.median(ratio)
+    last = ratio[-ratio.size // 5:]
+    assert np.median(last) > 0.8, np.median(last)
 
 
 def test_one_recording_is_inferred_as_infer_infers_it(two_passes):
