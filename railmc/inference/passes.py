@@ -463,11 +463,21 @@ class _JointStationaryModel:
         self._block = None
         m = min(int(start_block), self.n)
         if self._dense is None and 0 < m <= StationaryModel.start_block_limit:
-            columns = np.empty((m, self.n))
-            for k0 in range(0, m, 256):
-                k1 = min(m, k0 + 256)
-                columns[k0:k1] = self.normal(np.eye(m, self.n)[k0:k1])
-            columns = columns.T  # (n, m): the normal matrix's first m columns
+            # the normal matrix's first m columns, cut where they end (the kernels' reach): (reach, m)
+            parts, reach = [], m
+            for k0 in range(0, m, 64):
+                unit = np.zeros((min(m, k0 + 64) - k0, self.n))
+                unit[np.arange(unit.shape[0]), np.arange(k0, k0 + unit.shape[0])] = 1.0
+                rows = self.normal(unit)
+                big = np.flatnonzero(np.max(np.abs(rows), axis=0) > 1e-12 * np.max(np.abs(rows)))
+                end = max(m, int(big[-1]) + 1 if big.size else m)
+                reach = max(reach, end)
+                parts.append(rows[:, :end])
+            columns = np.zeros((reach, m))
+            k0 = 0
+            for rows in parts:
+                columns[:rows.shape[1], k0:k0 + rows.shape[0]] = rows.T
+                k0 += rows.shape[0]
             try:
                 self._block = (m, columns, sla.cho_factor(0.5 * (columns[:m] + columns[:m].T), lower=False,
                                                           check_finite=False))
@@ -537,10 +547,13 @@ class _JointStationaryModel:
             return self._circulant(r)
         m, columns, factor = self._block
         r = np.atleast_2d(r)
+        reach = columns.shape[0]
         z1 = sla.cho_solve(factor, r[:, :m].T, check_finite=False).T
-        z = self._circulant(r - z1 @ columns.T)
+        r1 = r.copy()
+        r1[:, :reach] -= z1 @ columns.T
+        z = self._circulant(r1)
         z[:, :m] += z1
-        z[:, :m] += sla.cho_solve(factor, (r[:, :m] - z @ columns).T, check_finite=False).T
+        z[:, :m] += sla.cho_solve(factor, (r[:, :m] - z[:, :reach] @ columns).T, check_finite=False).T
         return z
 
     def solve(self, rhs: np.ndarray, tolerance: float, max_iterations: int = 500) -> tuple[np.ndarray, SolveInfo]:
