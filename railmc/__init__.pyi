@@ -45,6 +45,7 @@ from .recording.sensor import sense_channels as sense_channels
 from .recording.sensor import odometer_speed as odometer_speed
 # inference
 from .inference.entry import infer as infer
+from .inference.passes import infer_passes as infer_passes
 from .inference.measurement import add_noise as add_noise
 from .inference.uncertainty import perturb as perturb
 from .inference.metrics import (
