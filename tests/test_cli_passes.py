@@ -7,6 +7,7 @@ from cli_errors import one_line_error
 
 import railmc
 from railmc.cli import main
+from railmc.quality.repeatability import REPEATABILITY_COLUMNS, pass_repeatability
 
 #: Two passes of one line: (axle spacing (m), speed (km/h), where the recording starts on it (m)).
 PASSES = ((3.0, 150.0, 20.0), (2.5, 130.0, 31.37))
@@ -39,7 +40,7 @@ def test_a_manifest_of_passes_is_fused_and_surveyed(manifest, tmp_path, capsys):
     assert main(["survey", str(path), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "2 passes fused" in printed and "february" in printed
-    for name in ("segments.csv", "strip_map.png", "survey.md", "passes.csv", "passes.nc"):
+    for name in ("segments.csv", "strip_map.png", "survey.md", "passes.csv", "repeatability.csv", "passes.nc"):
         assert (out / name).is_file(), name
     table = pd.read_csv(out / "passes.csv")
     assert list(table["pass"]) == ["pass0", "february"] and list(table["date"]) == ["2026-01-05", "2026-02-05"]
@@ -49,6 +50,20 @@ def test_a_manifest_of_passes_is_fused_and_surveyed(manifest, tmp_path, capsys):
     assert len(segments) >= 1 and segments["segment_start"][0] == pytest.approx(0.0, abs=0.1)
     with xr.open_dataset(out / "passes.nc") as fused:
         assert fused["pass_profile"].dims == ("pass", "x")
+        fused = fused.load()
+    expected = pass_repeatability(fused)
+    # 130 m passes cover no 200 m segment whole: compared over 15 m segments instead, two good passes agree (too short
+    # for a coherence: tests/quality/test_repeatability.py checks it)
+    short = pass_repeatability(fused, segment_length=15.0)
+    both = short[short["passes"] == 2]
+    assert len(both) >= 2 and both["max_difference"].max() < 3.2 and both["within_tolerance"].all()  # mm
+    # repeatability: the table of the passes' own profiles, and its section of survey.md
+    repeat = pd.read_csv(out / "repeatability.csv")
+    assert list(repeat.columns) == list(REPEATABILITY_COLUMNS)
+    assert list(repeat["passes"]) == list(expected["passes"]) and (repeat["passes"] < 2).all()
+    md = (out / "survey.md").read_text(encoding="utf-8")
+    assert "## Repeatability between the passes" in md and "No segment is covered by two passes" in md
+    assert md.index("## Repeatability") < md.index("## Files") and "[passes.nc](passes.nc)" in md
     # a second run refuses to overwrite
     assert main(["survey", str(path), "--out", str(out)]) == 2
     one_line_error(capsys, "exists: replace it with --overwrite")

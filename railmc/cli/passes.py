@@ -19,8 +19,9 @@ Every recording is read with the reading flags (``--speed-column``, ``--spacing`
 inferred together: the survey of the fused profile is written as a single recording's
 (``segments.csv``, ``strip_map.png``, ``survey.md``, :func:`railmc.write_survey`, the line's
 speed the fastest pass's), with ``passes.csv`` (each pass's offset, scale, noise, speed,
-wheelbase and date) and ``passes.nc`` (:func:`railmc.infer_passes`' whole result, with each
-pass's own profile).
+wheelbase and date), ``repeatability.csv`` (per segment, how the passes' own profiles agree:
+:func:`railmc.quality.repeatability.pass_repeatability`, a section of ``survey.md``) and
+``passes.nc`` (:func:`railmc.infer_passes`' whole result, with each pass's own profile).
 """
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..reporting.repeatability import REPEATABILITY_FILE
 from .common import UsageError, refuse_given
 
 __all__ = ["MANIFEST_KEYS", "PASS_KEYS", "PASSES_FILES", "is_manifest", "read_manifest", "cmd_survey_passes"]
@@ -37,7 +39,7 @@ __all__ = ["MANIFEST_KEYS", "PASS_KEYS", "PASSES_FILES", "is_manifest", "read_ma
 MANIFEST_KEYS = ("pass", "channels")
 PASS_KEYS = ("file", "date", "name", "vehicle", "track")
 #: The files a survey of passes writes beside the survey's own.
-PASSES_FILES = {"passes": "passes.csv", "result": "passes.nc"}
+PASSES_FILES = {"passes": "passes.csv", "repeatability": REPEATABILITY_FILE, "result": "passes.nc"}
 #: ``railmc survey``'s options that are for a single recording's line (on Dask, its store and history).
 SINGLE_ONLY = ("store", "samples", "property_uncertainty", "risk", "split_at_gaps", "resume", "history", "line_name",
                "date", "vehicle_name", "replace", "scheduler", "workers", "connect_timeout", "segment_length",
@@ -129,6 +131,8 @@ def cmd_survey_passes(args) -> int:
     from ..inference.passes import infer_passes
     from ..io import atomic_output
     from ..params import TrackParams, VehicleParams
+    from ..quality.repeatability import pass_repeatability
+    from ..reporting.repeatability import repeatability_blocks
     from ..reporting.survey_report import write_survey
     from .line import (
         check_directory,
@@ -178,8 +182,11 @@ def cmd_survey_passes(args) -> int:
                                                       "channels": fused.attrs["channels"].replace(" ", ",")})
     limits = line_limits(line, args)
     given = args.limits is not None or args.line_speed_kmh is not None
+    repeatability = pass_repeatability(fused, segment_length=limits.std_segment_length)
     try:
-        paths = write_survey(line, out, limits=limits if given else None, overwrite=args.overwrite)
+        paths = write_survey(line, out, limits=limits if given else None, overwrite=args.overwrite,
+                             sections=repeatability_blocks(repeatability),
+                             files=[PASSES_FILES["repeatability"], PASSES_FILES["passes"], PASSES_FILES["result"]])
     except (RailmcError, ValueError, TypeError, OSError) as exc:
         raise UsageError(str(exc)) from None
     table = pd.DataFrame({
@@ -191,6 +198,8 @@ def cmd_survey_passes(args) -> int:
     })
     with atomic_output(out / PASSES_FILES["passes"], overwrite=True) as tmp:
         table.to_csv(tmp, index=False)
+    with atomic_output(out / PASSES_FILES["repeatability"], overwrite=True) as tmp:
+        repeatability.to_csv(tmp, index=False, float_format="%.4f")
     with atomic_output(out / PASSES_FILES["result"], overwrite=True) as tmp:
         fused.to_netcdf(tmp)
     print(f"railmc survey: {args.recording} ({len(passes)} passes fused, {fused.attrs['iterations']} iterations, "

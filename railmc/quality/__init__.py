@@ -10,7 +10,11 @@
   :class:`LimitsTable` of speed bands) and each segment's class (:func:`limit_class`);
 - :mod:`.profile`: :func:`track_quality`, all of it for one profile;
 - :mod:`.classes`: the EN 13848-6 quality classes A-E of the D1 standard deviation
-  (:func:`quality_class_bounds`, :func:`quality_class`; boundaries as data with their source).
+  (:func:`quality_class_bounds`, :func:`quality_class`; boundaries as data with their source);
+- :mod:`.repeatability`: how repeated passes' own profiles agree per segment
+  (:func:`pass_repeatability`, EN 13848-2's comparison and 49 CFR 213.333's 3.2 mm);
+- :mod:`.trends`: each segment's trend over the passes' dates and when it reaches a limit
+  (:func:`segment_trends`, from a history's segments).
 
 Importing this package loads no scipy (the filters import it on first use).
 """
@@ -37,8 +41,10 @@ from .limits import (
     read_limits_file,
 )
 from .profile import SPACING_TOLERANCE, track_quality, uniform_spacing
+from .repeatability import REPEATABILITY_TOLERANCE, pass_repeatability
 from .segments import Segments, cut_segments
 from .statistics import SEGMENT_EXTENTS, SEGMENT_STATISTICS, segment_statistics
+from .trends import TREND_STATISTICS, segment_trends
 
 __all__ = [
     # filters
@@ -55,4 +61,6 @@ __all__ = [
     "SPACING_TOLERANCE", "uniform_spacing", "track_quality",
     # EN 13848-6 classes
     "QUALITY_CLASSES", "QUALITY_CLASSES_FILE", "QualityClassBounds", "quality_class_bounds", "quality_class",
+    # repeated passes: repeatability and trends
+    "REPEATABILITY_TOLERANCE", "pass_repeatability", "TREND_STATISTICS", "segment_trends",
 ]

@@ -13,8 +13,12 @@ whose settled stretch covers it:
   position (the level a geometry car reports), and whether it is within ``tolerance``;
 - ``coherence_D1``, ``coherence_D2``: the magnitude-squared coherence between the passes'
   profiles (:func:`scipy.signal.coherence`, Welch windows of the band's longest wavelength,
-  half overlapping), averaged over the band's wavelengths and over the pairs of passes: 1
-  where the passes agree, about ``S / (S + N)`` for a signal S read with independent errors N.
+  half overlapping, at least :data:`MIN_WINDOWS` of them), averaged over the band's
+  wavelengths and over the pairs of passes: 1 where the passes agree, about ``S / (S + N)`` for
+  a signal S read with independent errors N.
+
+A pass covers a segment where its D1 band is defined over :data:`MIN_COVER` of it: its settled
+stretch less :data:`EDGE` at either end (the band filter's transients).
 
 Lengths are in mm, as ``segments.csv``'s.
 """
@@ -31,7 +35,8 @@ from .filters import LEVEL_BANDS, band_pass
 from .profile import uniform_spacing
 from .segments import cut_segments
 
-__all__ = ["REPEATABILITY_TOLERANCE", "COHERENCE_BANDS", "MIN_COVER", "REPEATABILITY_COLUMNS", "pass_repeatability"]
+__all__ = ["REPEATABILITY_TOLERANCE", "COHERENCE_BANDS", "MIN_COVER", "EDGE", "MIN_WINDOWS", "REPEATABILITY_COLUMNS",
+           "pass_repeatability"]
 
 #: 49 CFR 213.333: repeated runs of a geometry measurement system agree within 1/8 in (m).
 REPEATABILITY_TOLERANCE = 3.175e-3
@@ -39,6 +44,11 @@ REPEATABILITY_TOLERANCE = 3.175e-3
 COHERENCE_BANDS = ("D1", "D2")
 #: The share of a segment a pass's settled stretch must cover to be compared there.
 MIN_COVER = 0.95
+#: What is left out at either end of each pass's settled stretch (m): the D1 band filter's transients reach this
+#: far (the band's longest wavelength).
+EDGE = LEVEL_BANDS["D1"][1]
+#: The fewest Welch windows (half overlapping) a coherence is estimated from; a shorter segment gives none (NaN).
+MIN_WINDOWS = 4
 #: The columns of :func:`pass_repeatability`.
 REPEATABILITY_COLUMNS = ("segment_start", "segment_end", "passes", "D1_std_mean", "D1_std_range", "D1_max_mean",
                          "D1_max_range", "max_difference", "within_tolerance",
@@ -47,13 +57,17 @@ _MM = 1e3
 
 
 def _band_of_finite(values: np.ndarray, spacing: float, band) -> np.ndarray:
-    """The band-passed values over their finite section, NaN elsewhere (a pass is finite on one stretch)."""
+    """The band-passed values over their finite section, NaN elsewhere (a pass is finite on one stretch) and within
+    :data:`EDGE` of its ends, where the filter's start and end transients lie."""
     out = np.full(values.shape, np.nan)
     finite = np.flatnonzero(np.isfinite(values))
     if finite.size < 2:
         return out
     a, b = finite[0], finite[-1] + 1
     out[a:b] = band_pass(values[a:b], spacing, band)
+    edge = int(round(EDGE / spacing))
+    out[a:min(a + edge, b)] = np.nan
+    out[max(b - edge, a):b] = np.nan
     return out
 
 
@@ -61,7 +75,7 @@ def _coherence(p: np.ndarray, q: np.ndarray, spacing: float, band) -> float:
     from scipy import signal
 
     n = int(round(band[1] / spacing))
-    if p.size < n:
+    if p.size < MIN_WINDOWS * n // 2 + n // 2:  # fewer windows than that: the coherence of too few is near 1 anyway
         return math.nan
     f, c = signal.coherence(p, q, fs=1.0 / spacing, nperseg=n, noverlap=n // 2, detrend="linear")
     inside = (f >= 1.0 / band[1] - 1e-12) & (f <= 1.0 / band[0] + 1e-12)
@@ -107,8 +121,7 @@ def pass_repeatability(passes: xr.Dataset, *, segment_length: float = 200.0,
     d1 = np.array([_band_of_finite(p, spacing, LEVEL_BANDS["D1"]) for p in profiles])
     rows = []
     for s0, s1, a, b in zip(seg.start, seg.end, seg.first + start, seg.stop + start):
-        covering = [k for k in range(profiles.shape[0])
-                    if np.isfinite(profiles[k, a:b]).sum() >= MIN_COVER * (b - a)]
+        covering = [k for k in range(profiles.shape[0]) if np.isfinite(d1[k, a:b]).sum() >= MIN_COVER * (b - a)]
         row = {"segment_start": float(s0), "segment_end": float(s1), "passes": len(covering)}
         if len(covering) >= 2:
             parts = [d1[k, a:b] for k in covering]
@@ -125,7 +138,8 @@ def pass_repeatability(passes: xr.Dataset, *, segment_length: float = 200.0,
                     if both.sum() >= 2:
                         values.append(_coherence(profiles[i, a:b][both], profiles[j, a:b][both], spacing,
                                                  LEVEL_BANDS[band]))
-                row[f"coherence_{band}"] = float(np.nanmean(values)) if values else math.nan
+                finite = [v for v in values if math.isfinite(v)]  # NaN: a segment shorter than the band's window
+                row[f"coherence_{band}"] = float(np.mean(finite)) if finite else math.nan
         rows.append(row)
     out = pd.DataFrame(rows)
     for name in REPEATABILITY_COLUMNS:

@@ -339,7 +339,8 @@ def _report_blocks(line, segments, limits, detection, defects, notes) -> list[Bl
     return blocks
 
 
-def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool = False, risk=None) -> dict:
+def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool = False, risk=None,
+                 sections=(), files=()) -> dict:
     """Write the survey of a line: ``segments.csv``, ``strip_map.png``, ``survey.html`` and ``survey.md``.
 
     Parameters
@@ -355,6 +356,11 @@ def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool 
     overwrite : bool
         Replace the survey's files when they exist (else refused before anything is
         written).
+    sections : sequence of blocks, optional
+        More of ``survey.md`` (:mod:`railmc.reporting.document` blocks, a heading first), put
+        before its list of files: e.g. a survey of repeated passes' repeatability.
+    files : sequence of str, optional
+        Names of files written beside the survey by its caller, linked in its list of files.
 
     Returns
     -------
@@ -389,6 +395,9 @@ def write_survey(line, out_dir, *, limits=None, speed_kmh=None, overwrite: bool 
     fig = fig_strip_map(line, segments, limits=limits)
     page = survey_page(line, segments, limits=limits)
     blocks = _report_blocks(line, segments, limits, detection, defects, notes)
+    at = max(k for k, block in enumerate(blocks) if block == ("h2", "Files"))
+    blocks[at:at] = list(sections)
+    blocks[-1] = ("list", [*blocks[-1][1], *(f"[{name}]({name})" for name in files)])
     with atomic_output(out_dir, merge=True) as tmp:
         segments_frame(segments).to_csv(tmp / SURVEY_FILES["segments"], index=False, na_rep="")
         save_png(fig, tmp / SURVEY_FILES["strip_map"])
