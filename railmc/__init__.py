@@ -38,6 +38,7 @@ _LAYERS = {
         "infer": "inference.entry", "add_noise": "inference.measurement", "perturb": "inference.uncertainty",
         "ssd_error": "inference.metrics", "profile_errors": "inference.metrics",
         "double_integration": "inference.double_integration", "observability": "inference.observability",
+        "calibrate": "inference.calibration", "Calibration": "inference.calibration", "read_reference": "io",
     },
     "quality": {
         "track_quality": "quality.profile", "quality_limits": "quality.limits",

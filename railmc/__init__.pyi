@@ -49,6 +49,8 @@ from .inference.metrics import (
 )
 from .inference.double_integration import double_integration as double_integration
 from .inference.observability import observability as observability
+from .inference.calibration import calibrate as calibrate, Calibration as Calibration
+from .io import read_reference as read_reference
 # quality
 from .quality.profile import track_quality as track_quality
 from .quality.limits import (

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import math
 import os
 import shutil
 import tempfile
@@ -20,7 +21,7 @@ import xarray as xr
 from .errors import DataFileError
 
 __all__ = ["SUFFIXES", "ZARR_FORMAT", "check_output_path", "atomic_output", "write_dataset", "read_dataset",
-           "read_utf8", "read_profile_csv", "read_params", "params_toml"]
+           "read_utf8", "read_profile_csv", "read_reference", "REFERENCE_UNITS", "read_params", "params_toml"]
 
 SUFFIXES = (".nc", ".zarr")
 #: Zarr format written: version 2 has a stable specification for fixed-width strings.
@@ -172,6 +173,97 @@ def read_profile_csv(path) -> xr.DataArray:
         raise DataFileError(f"{path}: needs at least two rows of x (m) and elevation (m), found {len(rows)}")
     data = np.asarray(rows)
     return xr.DataArray(data[:, 1], dims="x", coords={"x": data[:, 0]}, name="profile", attrs={"units": "m"})
+
+
+#: Units of a reference section's columns (:func:`read_reference`) and their factor to m; the first is the default.
+REFERENCE_UNITS = {"x": {"m": 1.0, "km": 1000.0}, "elevation": {"m": 1.0, "mm": 1e-3}}
+#: A reference's elevation varying by more than this (m) about its median is refused (millimetres read as metres).
+REFERENCE_MAX_ELEVATION = 1.0
+
+
+def read_reference(path) -> tuple[np.ndarray, np.ndarray]:
+    """A reference section's longitudinal level from a CSV file: ``(x m, elevation m)``.
+
+    A header row names the columns; ``x`` (the reference's own chainage) and ``elevation``
+    are read, any other is ignored. A ``# units: x=m; elevation=mm`` comment line before the
+    header states their units (:data:`REFERENCE_UNITS`: x in m or km, the elevation in m or
+    mm), as a recording's file states them (:func:`railmc.read_recording`); by default m.
+    Other lines starting with ``#`` are comments. Refused (DataFileError, one line naming
+    the file, the line and the field): a missing column, a unit not allowed, a value that is
+    not a finite number, a row of the wrong length, x not increasing, fewer than 16 rows, an
+    elevation varying by more than :data:`REFERENCE_MAX_ELEVATION` (millimetres read as metres).
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise DataFileError(f"{path} is a directory, not a reference CSV file")
+    if not path.is_file():
+        raise FileNotFoundError(f"no such file: {str(path)!r}")
+    units: dict[str, str] = {}
+    names = None
+    rows: list[list[float]] = []
+    lines: list[int] = []
+    for number, line in enumerate(read_utf8(path, DataFileError).splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            body = stripped[1:].strip()
+            if body.lower().startswith("units:"):
+                if names is not None:
+                    raise DataFileError(f"{path}:{number}: a '# units:' line must come before the header")
+                for pair in body[len("units:"):].split(";"):
+                    if not pair.strip():
+                        continue
+                    name, sep, unit = pair.partition("=")
+                    if not sep or not name.strip() or not unit.strip():
+                        raise DataFileError(f"{path}:{number}: units must be 'column=unit' pairs separated by ';', "
+                                            f"got {pair.strip()!r}")
+                    units[name.strip()] = " ".join(unit.split())
+            continue
+        fields = [f.strip() for f in next(csv.reader([stripped]))]
+        if names is None:
+            names = fields
+            missing = [n for n in ("x", "elevation") if n not in names]
+            if missing:
+                raise DataFileError(f"{path}:{number}: the header must name the columns x and elevation, got "
+                                    f"{fields} (missing {missing})")
+            continue
+        if len(fields) != len(names):
+            raise DataFileError(f"{path}:{number}: {len(fields)} field(s), the header names {len(names)}")
+        values = []
+        for name in ("x", "elevation"):
+            text = fields[names.index(name)]
+            try:
+                value = float(text)
+            except ValueError:
+                value = math.nan
+            if not math.isfinite(value):
+                raise DataFileError(f"{path}:{number}: {name} is not a finite number: {text!r}")
+            values.append(value)
+        rows.append(values)
+        lines.append(number)
+    if names is None:
+        raise DataFileError(f"{path}: no header row naming the columns x and elevation")
+    factors = []
+    for name in ("x", "elevation"):
+        unit = units.get(name, next(iter(REFERENCE_UNITS[name])))
+        if unit not in REFERENCE_UNITS[name]:
+            raise DataFileError(f"{path}: column {name!r} has units {unit!r}; allowed: "
+                                f"{', '.join(map(repr, REFERENCE_UNITS[name]))}")
+        factors.append(REFERENCE_UNITS[name][unit])
+    if len(rows) < 16:
+        raise DataFileError(f"{path}: {len(rows)} data row(s) of x and elevation, at least 16 are needed")
+    data = np.asarray(rows) * np.asarray(factors)
+    step = np.diff(data[:, 0])
+    if not np.all(step > 0):
+        row = int(np.flatnonzero(step <= 0)[0]) + 1
+        raise DataFileError(f"{path}:{lines[row]}: x must increase from row to row, got {data[row, 0]:.6g} m after "
+                            f"{data[row - 1, 0]:.6g} m")
+    e = data[:, 1]
+    if np.max(np.abs(e - np.median(e))) > REFERENCE_MAX_ELEVATION:
+        raise DataFileError(f"{path}: elevation varies by {np.ptp(e):.4g} m: a longitudinal level in mm? state "
+                            "'# units: elevation=mm' before the header")
+    return data[:, 0].copy(), e.copy()
 
 
 def read_params(path, cls):

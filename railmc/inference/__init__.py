@@ -17,9 +17,13 @@
 - :mod:`.double_integration`: :func:`double_integration`, the naive baseline;
 - :mod:`.observability`: :func:`observability`, what a set of channels sees of each
   wavelength (the axle comb's notches, the posterior std relative to the prior);
+- :mod:`.calibration`: :func:`calibrate`, a recording's sensors' gain and bias, its
+  odometer and the sensitive properties from a reference section of known geometry
+  (:class:`Calibration`);
 - :mod:`.comb`: :func:`comb_corrections`, the axle comb's error of segments inferred apart,
   aligned through their overlaps (a line's stitching applies it).
 """
+from .calibration import Calibration, calibrate
 from .ce import EVALUATORS, cross_entropy, phase_windows
 from .comb import comb_corrections
 from .double_integration import double_integration
@@ -49,5 +53,5 @@ __all__ = ["EVALUATORS", "cross_entropy", "phase_windows", "METHODS", "Inference
            "profile_errors", "ssd_error", "DEFAULT_PROPERTIES", "PROPERTY_OWNER", "check_properties", "perturb",
            "property_units", "DISTRIBUTIONS", "DESIGNS", "PropertyDistribution", "correlation_matrix", "design_points",
            "design_row", "draw_properties", "apply_properties", "AffineWindowResponse", "Window", "WindowSimulator",
-           "double_integration", "observability", "comb_corrections",
+           "double_integration", "observability", "comb_corrections", "Calibration", "calibrate",
            "QualityLimits", "limit_class", "quality_limits", "track_quality"]
