@@ -21,6 +21,7 @@ import xarray as xr
 
 import railmc.history
 import railmc.inference
+import railmc.inference.calibration
 import railmc.inference.measurement
 import railmc.io
 import railmc.model.irregularity
@@ -58,6 +59,8 @@ VALUES = {
     "line": "Down Main", "since_date": "2024-01-01", "until_date": "2024-12-31", "chainage_from": "100",
     "chainage_to": "900", "export": "{tmp}/export.csv",
     "samples": "4", "property_uncertainty": "0.05", "risk": "0.2", "logger": "{tmp}/logger.toml",
+    "calibration": "{tmp}/calibration.toml", "reference": "{tmp}/other_ref.csv", "odometer_scale": "0.995",
+    "odometer_offset": "3.5", "scale_std": "0.002", "offset_std": "5",
 }
 #: A survey's history that the options of the history change.
 SURVEY_HISTORY = ["--history", "{tmp}/history.sqlite", "--line-name", "Up Main", "--date", "2023-01-01"]
@@ -68,7 +71,7 @@ CONTEXT = {"evaluator": ["--method", "ce"], "band": ["--method", "double_integra
            "property_uncertainty": ["--samples", "4"], "risk": ["--samples", "4"]}
 #: An output's suffix by branch, for --out.
 OUT_SUFFIX = {"simulate": ".nc", "infer simulation": ".nc", "infer recording": ".zarr", "run study": ".zarr",
-              "run line study": ".zarr", "sensitivity": ".zarr"}
+              "run line study": ".zarr", "sensitivity": ".zarr", "calibrate": ".toml"}
 #: The branches of each sub-command: its arguments before any option.
 BRANCHES = {
     "simulate": ("simulate", []),
@@ -82,6 +85,8 @@ BRANCHES = {
     "report line": ("report", ["{tmp}/line_store.zarr", "--out", "{tmp}/report"]),
     "reproduce": ("reproduce", [str(REPO / "studies" / "quick.toml")]),
     "history": ("history", ["{tmp}/history.sqlite"]),
+    "calibrate": ("calibrate", ["{tmp}/rec.csv", "--reference", "{tmp}/ref.csv", "--out",
+                                "{tmp}/cal/calibration.toml"]),
 }
 
 
@@ -170,7 +175,21 @@ def files(tmp_path_factory):
     (tmp / "logger.toml").write_text('filter = "butterworth"\norder = 2\ncutoff_hz = 110.0\n')
     shutil.copy(REPO / "railmc" / "data" / "track_quality_limits.toml", tmp / "limits.toml")
     xr.Dataset(attrs={"line_store_version": 1}).to_zarr(tmp / "line_store.zarr", consolidated=False)
+    for name, step in (("ref.csv", 0.25), ("other_ref.csv", 0.5)):
+        x = np.arange(40) * step
+        pd.DataFrame({"x": x, "elevation": 1e-3 * np.sin(x)}).to_csv(tmp / name, index=False)
+    _calibration().to_toml(tmp / "calibration.toml")
     return tmp
+
+
+def _calibration():
+    from railmc.inference.calibration import Calibration
+
+    priors = {"gain.bogie_acceleration": (1.0, 0.05), "bias.bogie_acceleration": (0.0, 0.1),
+              "odometer_scale": (1.0, 0.01), "odometer_offset": (0.0, 2.0)}
+    return Calibration(VehicleParams(mb=5700.0), TrackParams(), ("bogie_acceleration",), {"bogie_acceleration": 1.02},
+                       {"bogie_acceleration": 0.02}, 0.995, 1.5, priors=priors,
+                       residual_rms={"bogie_acceleration": 0.05}, residual_fraction={"bogie_acceleration": 0.03})
 
 
 @pytest.fixture
@@ -261,6 +280,9 @@ def work(monkeypatch, files):
         (railmc.reporting.report, "write_report"): fake("write_report",
                                                         lambda store, out, **k: Path(out) / "report.md"),
         (railmc.history, "History"): History,
+        (railmc.inference.calibration, "calibrate"): fake("calibrate", lambda *a, **k: _calibration()),
+        (railmc.inference.calibration.Calibration, "to_toml"): fake("Calibration.to_toml"),
+        (railmc.inference.calibration.Calibration, "write_report"): fake("Calibration.write_report"),
     }
     for (module, name), replacement in patches.items():
         monkeypatch.setattr(module, name, replacement)

@@ -32,7 +32,8 @@ READING_OPTIONS = ("format", "time_units", "acceleration_units", "speed_units", 
                    "max_gap", "min_speed", "max_acceleration", "split_at_gaps", "start_chainage", "speed_smoothing",
                    "logger")
 #: The options of a recording and of its line; refused for a simulation.
-RECORDING_OPTIONS = ("vehicle", "track", "time_column", "acceleration_column", "speed_column", "position_column",
+RECORDING_OPTIONS = ("vehicle", "track", "calibration", "time_column", "acceleration_column", "speed_column",
+                     "position_column",
                      *READING_OPTIONS, "segment_length", "overlap", "settling", "segment_start",
                      "no_comb_alignment", "resume", "scheduler", "workers", "connect_timeout")
 #: The options of ``railmc infer`` for a simulation alone: a recording is measured, inferred with the given model.
@@ -51,7 +52,7 @@ def add_recording_args(p) -> None:
         SUFFIX_FORMATS,
         UNITS,
     )
-    from ..recording.read import normal_unit, parse_units
+    from ..recording.read import normal_unit
 
     p.add_argument("--vehicle", default=None,
                    help="the car's properties (TOML, VehicleParams fields; default the paper's)")
@@ -69,31 +70,12 @@ def add_recording_args(p) -> None:
                        help=f"recording: the {role}'s units, one of {', '.join(map(repr, UNITS[role]))} "
                             "(default: the file's" + ("; a column of timestamps is read in s from its first sample"
                                                       if role == "time" else "") + ")")
-    def units_type(text):
-        try:
-            return parse_units(text)
-        except ValueError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-
-    p.add_argument("--units", type=units_type, default=None, metavar="'COLUMN=UNIT; ...'",
-                   help="recording: the units of channel columns (a column named as a railmc channel, e.g. "
-                        "axle_box_acceleration_1: 'm s-2' or 'g'; a pitch acceleration: 'rad s-2'; a pitch rate: "
-                        "'rad/s'), over the file's")
-    def logger_type(text):
-        from ..params import LoggerParams
-
-        try:
-            return LoggerParams.from_toml(text)
-        except FileNotFoundError:
-            raise argparse.ArgumentTypeError(f"no such file {text!r}") from None
-        except (OSError, ValueError, TypeError) as exc:  # tomllib's decode error is a ValueError
-            raise argparse.ArgumentTypeError(f"{text}: {exc}") from None
-
-    p.add_argument("--logger", type=logger_type, default=None, metavar="FILE.toml",
-                   help="recording: the logger its channels passed through (TOML of LoggerParams fields: filter "
-                        "'butterworth' or 'none', order, cutoff_hz, phase 'causal', sample_rate, quantisation_step, "
-                        "drift 'high-pass' or 'none', drift_wavelength), over the file's own '# logger:' line; the "
-                        "model then passes its channels through the same filter")
+    units_option(p)
+    logger_option(p)
+    p.add_argument("--calibration", default=None, metavar="FILE.toml",
+                   help="recording: a calibration on a reference section ('railmc calibrate'): its gains and biases "
+                        "taken out of the channels, its odometer's positions (the reference's chainage) and its "
+                        "vehicle and track used (not with --vehicle or --track)")
     p.add_argument("--spacing", type=positive, default=None, metavar="METRES",
                    help="recording: scan spacing (m; default mean speed x the median time step)")
     p.add_argument("--max-gap", type=positive, default=None, metavar="SECONDS",
@@ -127,6 +109,57 @@ def add_recording_args(p) -> None:
                         "1.2 m for a 3 m axle spacing) not aligned through their overlaps")
     p.add_argument("--resume", action="store_true", help="line: run only the segments of the store not yet ok")
     add_cluster_args(p)
+
+
+def units_option(p) -> None:
+    """``--units 'COLUMN=UNIT; ...'``: read_recording's ``units=``."""
+    from ..recording.read import parse_units
+
+    def units_type(text):
+        try:
+            return parse_units(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    p.add_argument("--units", type=units_type, default=None, metavar="'COLUMN=UNIT; ...'",
+                   help="recording: the units of channel columns (a column named as a railmc channel, e.g. "
+                        "axle_box_acceleration_1: 'm s-2' or 'g'; a pitch acceleration: 'rad s-2'; a pitch rate: "
+                        "'rad/s'), over the file's")
+
+
+def logger_option(p) -> None:
+    """``--logger FILE.toml``: read_recording's ``logger=``."""
+    def logger_type(text):
+        from ..params import LoggerParams
+
+        try:
+            return LoggerParams.from_toml(text)
+        except FileNotFoundError:
+            raise argparse.ArgumentTypeError(f"no such file {text!r}") from None
+        except (OSError, ValueError, TypeError) as exc:  # tomllib's decode error is a ValueError
+            raise argparse.ArgumentTypeError(f"{text}: {exc}") from None
+
+    p.add_argument("--logger", type=logger_type, default=None, metavar="FILE.toml",
+                   help="recording: the logger its channels passed through (TOML of LoggerParams fields: filter "
+                        "'butterworth' or 'none', order, cutoff_hz, phase 'causal', sample_rate, quantisation_step, "
+                        "drift 'high-pass' or 'none', drift_wavelength), over the file's own '# logger:' line; the "
+                        "model then passes its channels through the same filter")
+
+
+def calibration_of(args):
+    """The --calibration file (a :class:`railmc.Calibration`), read once; None when not given."""
+    if getattr(args, "calibration", None) is None:
+        return None
+    if not hasattr(args, "_calibration"):
+        from ..errors import DataFileError
+        from ..inference.calibration import Calibration
+
+        refuse_given(args, ("vehicle", "track"), "with --calibration, which holds the calibrated vehicle and track")
+        try:
+            args._calibration = Calibration.from_toml(args.calibration)
+        except (DataFileError, FileNotFoundError) as exc:
+            raise UsageError(f"--calibration: {exc}") from None
+    return args._calibration
 
 
 def add_survey_parser(sub) -> None:
@@ -205,6 +238,13 @@ def read_recording_file(args, path):
         raise UsageError(str(exc)) from None
     for warning in caught:  # the pieces dropped, on one line each
         print(f"note: {warning.message}")
+    calibration = calibration_of(args)
+    if calibration is not None:
+        try:
+            recording = ([calibration.apply(piece) for piece in recording] if isinstance(recording, list)
+                         else calibration.apply(recording))
+        except (ValueError, TypeError) as exc:
+            raise UsageError(f"--calibration {args.calibration}: {exc}") from None
     if args.split_at_gaps:
         unknown = [piece for piece in recording if piece.attrs.get("position_origin", "data row 1") != "data row 1"]
         if unknown:
@@ -277,9 +317,12 @@ def line_settings(args, method_options: dict | None = None):
     from ..params import TrackParams, VehicleParams
     from ..studies.line import LineSettings
 
+    calibration = calibration_of(args)
     try:
         vehicle = read_params(args.vehicle, VehicleParams) if args.vehicle else VehicleParams()
         track = read_params(args.track, TrackParams) if args.track else TrackParams()
+        if calibration is not None:
+            vehicle, track = calibration.vehicle, calibration.track
         options = {name: getattr(args, name) for name in ("segment_length", "overlap", "settling")
                    if getattr(args, name) is not None}
         if args.segment_start is not None:

@@ -19,7 +19,7 @@ __all__ = ["ALIASES", "TRANSLATED", "cli_message"]
 ALIASES = {"time": "time_column", "acceleration": "acceleration_column", "speed": "speed_column",
            "position": "position_column", "speed_kmh": "line_speed_kmh"}
 #: The sub-commands whose messages are rewritten: those that pass the API's errors on.
-TRANSLATED = ("infer", "survey", "report")
+TRANSLATED = ("infer", "survey", "report", "calibrate")
 
 _QUOTED = re.compile(r"""((?<!\w)'[^']*'(?!\w)|(?<!\w)"[^"]*"(?!\w))""")  # not an apostrophe
 _NAME = re.compile(r"(?<![\w.\-/])([a-z][a-z0-9_]*)(=True\b|\s?=\s?)?")

@@ -5,7 +5,7 @@ import argparse
 import os
 import sys
 
-from . import history, infer, line, simulate, study
+from . import calibrate, history, infer, line, simulate, study
 from .common import EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_USAGE, Interrupted, Parser, UsageError
 from .messages import TRANSLATED, cli_message
 
@@ -19,6 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_parser(sub)
     infer.add_parser(sub)
     line.add_survey_parser(sub)
+    calibrate.add_parser(sub)
     study.add_parsers(sub)
     history.add_parser(sub)
     return parser

@@ -268,6 +268,15 @@ class Calibration:
             lines.append(f"| {name} | {unit} | {value:.6g} | {std:.3g} | {mean:.6g} | {prior_std:.3g} | {z:+.2f} |")
         return "\n".join(lines) + "\n"
 
+    def write_report(self, path, overwrite: bool = False) -> Path:
+        """Write :meth:`report` (Markdown) to ``path``, atomically; an existing file only with ``overwrite``."""
+        from ..io import atomic_output
+
+        path = Path(path)
+        with atomic_output(path, overwrite=overwrite) as tmp:
+            tmp.write_text(self.report(), encoding="utf-8")
+        return path
+
     # ---------------------------------------------------------------- TOML
     def to_toml(self, path, overwrite: bool = False) -> Path:
         """Write the calibration as TOML (read back by :meth:`from_toml`), atomically; an existing file only with
