@@ -123,7 +123,7 @@ def main() -> None:
     parser.add_argument("--reference", type=float, default=600.0, help="the reference section, from its start (m)")
     parser.add_argument("--chainage-shift", type=float, default=2.0,
                         help="the reference's chainage less the recording's position at its first sample (m)")
-    parser.add_argument("--dips", default="750:13,1050:14,1450:13,1800:15",
+    parser.add_argument("--dips", default="700:13,1100:14,1500:13,1700:15",
                         help="dips 'at:depth_mm,...' along the recording (8 m long)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--vehicle-seed", type=int, default=2)
@@ -155,7 +155,8 @@ def main() -> None:
         scale = calibration.odometer_scale
         print(f"against the truth: gain {100 * (gain / GAIN - 1):+.3f} %, bias "
               f"{calibration.bias['bogie_acceleration'] - BIAS:+.4f} m s-2, odometer scale "
-              f"{100 * (scale * ODOMETER_LONG - 1):+.4f} %, offset "
+              f"{100 * (scale * ODOMETER_LONG - 1):+.4f} % (the sleeper-passing line's "
+              f"{100 * (calibration.sleeper_scale * ODOMETER_LONG - 1):+.4f} %), offset "
               f"{calibration.odometer_offset - args.chainage_shift:+.3f} m; properties (estimate / truth - 1): "
               + ", ".join(
                   f"{p} {100 * (v / float(drawn.sel(property=p)) - 1):+.1f} %" if p in drawn["property"].values

@@ -42,6 +42,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import xarray as xr
@@ -55,13 +56,17 @@ from .uncertainty import PROPERTY_OWNER, check_properties, with_properties
 
 __all__ = ["Calibration", "calibrate", "CANDIDATE_PROPERTIES", "GEOMETRY_PROPERTIES",
            "MAX_PROPERTIES", "CALIBRATION_SETTLING", "GAIN_STD", "BIAS_STD", "SCALE_STD",
-           "OFFSET_STD", "PROPERTY_STD", "MAX_ITERATIONS"]
+           "OFFSET_STD", "PROPERTY_STD", "MAX_ITERATIONS", "SleeperLine", "sleeper_line_scale", "SLEEPER_SEARCH",
+           "SLEEPER_PROMINENCE"]
 
 #: The properties :func:`calibrate` chooses among by their sensitivity when ``properties=None``: the Monte Carlo
 #: study's eight and the bogie's mass.
 CANDIDATE_PROPERTIES = ("kpw", "cpw", "ks", "cs", "mb", "kp", "kba", "ksb", "mba")
-#: The most properties chosen by sensitivity.
-MAX_PROPERTIES = 6
+#: The most properties chosen by sensitivity: every candidate. Measured by ``benchmarks/calibration.py`` (2 km,
+#: eight properties 5 % off), the gain came out 0.68 % and 0.35 % low (two draws) with the six most sensitive,
+#: 0.38 % and 0.18 % low with all nine (the residual the same: the nine share the model's error more evenly), for
+#: 18 s against 28 s on 600 m of reference.
+MAX_PROPERTIES = len(CANDIDATE_PROPERTIES)
 #: Properties that lay out the record (the wheels' spacing, the car's length, the sleepers'): refused, as the
 #: posterior draws refuse them.
 GEOMETRY_PROPERTIES = ("Lv", "Lb", "Ls")
@@ -83,6 +88,10 @@ STEP_TOLERANCE = 1e-3
 LOG_STEP, SCALE_STEP = 1e-3, 1e-4
 #: The start's cross-correlation windows (m) of the bounce along the reference.
 WINDOW = 60.0
+#: The sleeper-passing line is searched within this fraction of ``1 / Ls`` (:func:`sleeper_line_scale`).
+SLEEPER_SEARCH = 0.03
+#: A sleeper-passing line must stand this many times above the median of the spectrum searched.
+SLEEPER_PROMINENCE = 10.0
 #: The start's search of the odometer's shift reaches this many prior stds of the offset and scale.
 SEARCH_STDS = 3.0
 
@@ -133,13 +142,42 @@ def _check_reference(x, e, where: str, error) -> None:
 class Calibration:
     """What :func:`calibrate` found: a recording's sensors, odometer and model, with posterior stds and priors.
 
-    ``gain``, ``bias`` (the channel's SI unit), their stds and priors are mappings by
-    channel; ``properties`` and ``property_std`` by property (the property's own unit);
-    ``priors`` maps every estimate's name (``gain.<channel>``, ``bias.<channel>``,
-    ``odometer_scale``, ``odometer_offset``, ``<property>``) to its prior ``(mean, std)``
-    (a property's std relative, on its logarithm). ``residual_rms`` (each channel's unit)
-    and ``residual_fraction`` (of the channel's std over the rows fitted) are the fit's
-    residual; ``vehicle`` and ``track`` the believed ones with the estimated properties set.
+    Written by :meth:`to_toml`, read back by :meth:`from_toml` (``railmc survey
+    --calibration`` and ``railmc infer RECORDING --calibration`` read it), applied to a
+    recording by :meth:`apply`; :meth:`table` and :meth:`report` set the estimates against
+    their priors.
+
+    Attributes
+    ----------
+    vehicle, track : VehicleParams, TrackParams
+        The believed ones with the estimated properties set.
+    channels : tuple of str
+        The channels calibrated.
+    gain, bias : dict
+        By channel: recorded = gain x true + bias (bias in the channel's SI unit).
+    odometer_scale, odometer_offset : float
+        chainage = offset (m) + scale x recorded position.
+    gain_std, bias_std, odometer_scale_std, odometer_offset_std
+        Their posterior stds (the Gauss-Newton Hessian's).
+    properties, property_std : dict
+        The estimated properties (each in its own unit) and their posterior stds.
+    priors : dict
+        Every estimate's prior ``(mean, std)`` by name (``gain.<channel>``,
+        ``bias.<channel>``, ``odometer_scale``, ``odometer_offset``, ``<property>``; a
+        property's std relative, on its logarithm).
+    residual_rms, residual_fraction : dict
+        The fit's residual by channel: RMS (the channel's unit) and as a fraction of the
+        channel's std over the rows fitted.
+    fitted_length : float
+        The stretch (m) of the reference the fitted rows cover.
+    iterations, converged
+        Gauss-Newton's iterations, and whether it met its tolerance.
+    reference, reference_extent
+        Where the reference came from, and its first and last x (m).
+    sleeper_scale : float
+        The odometer scale the bounce's sleeper-passing line reads over the whole recording
+        (:func:`sleeper_line_scale`; NaN when no line stands out): a check of
+        ``odometer_scale`` without the reference.
     """
 
     vehicle: VehicleParams
@@ -163,6 +201,8 @@ class Calibration:
     converged: bool = True
     reference: str = ""  #: where the reference came from
     reference_extent: tuple = (math.nan, math.nan)  #: (first, last) x of the reference (m)
+    #: the odometer scale the sleeper-passing line reads (:func:`sleeper_line_scale`, NaN: no line), a check
+    sleeper_scale: float = math.nan
 
     # ---------------------------------------------------------------- applying it
     def apply(self, recording: xr.Dataset) -> xr.Dataset:
@@ -245,6 +285,8 @@ class Calibration:
         for c in self.channels:
             lines.append(f"residual {c}: RMS {self.residual_rms[c]:.4g} ({100 * self.residual_fraction[c]:.2f} % of "
                          "the channel's std)")
+        lines.append(f"odometer scale by the sleeper-passing line (a check without the reference): "
+                     f"{self.sleeper_scale:.6g}")
         lines.append(f"fitted {self.fitted_length:.1f} m of the reference ({self.reference}); {self.iterations} "
                      f"Gauss-Newton iteration(s), {'converged' if self.converged else 'NOT converged'}")
         return "\n".join(lines)
@@ -258,6 +300,8 @@ class Calibration:
                  "## Fit residual", "", "| channel | RMS | share of the channel's std |", "|---|---|---|"]
         lines += [f"| {c} | {self.residual_rms[c]:.4g} | {100 * self.residual_fraction[c]:.2f} % |"
                   for c in self.channels]
+        lines += ["", f"The odometer scale the sleeper-passing line reads over the whole recording, a check without "
+                  f"the reference: {self.sleeper_scale:.6g}."]
         lines += ["", "## Estimates against priors", "",
                   "Posterior std from the Gauss-Newton Hessian (white residuals assumed: a lower bound where they "
                   "are not); z = (estimate - prior mean) / prior std.", "",
@@ -290,7 +334,8 @@ class Calibration:
                  f"reference_extent = [{q(self.reference_extent[0])}, {q(self.reference_extent[1])}]",
                  f"fitted_length = {q(self.fitted_length)}", f"iterations = {int(self.iterations)}",
                  f"converged = {'true' if self.converged else 'false'}",
-                 f"channels = [{', '.join(json.dumps(c) for c in self.channels)}]", "",
+                 f"channels = [{', '.join(json.dumps(c) for c in self.channels)}]",
+                 f"sleeper_scale = {q(self.sleeper_scale)}", "",
                  "[odometer]  # chainage = offset + scale x recorded position",
                  f"scale = {q(self.odometer_scale)}", f"scale_std = {q(self.odometer_scale_std)}",
                  f"scale_prior = [{q(self.priors['odometer_scale'][0])}, {q(self.priors['odometer_scale'][1])}]",
@@ -382,7 +427,8 @@ class Calibration:
         return cls(vehicle, track, channels, gain, bias, scale, offset, gain_std, bias_std,
                    float(odo.get("scale_std", math.nan)), float(odo.get("offset_std", math.nan)), props, prop_std,
                    priors, rms, frac, float(meta.get("fitted_length", math.nan)), int(meta.get("iterations", 0)),
-                   bool(meta.get("converged", True)), str(meta.get("reference", "")), extent)
+                   bool(meta.get("converged", True)), str(meta.get("reference", "")), extent,
+                   float(meta.get("sleeper_scale", math.nan)))
 
 
 def _toml_float(value) -> str:
@@ -560,6 +606,60 @@ def _align(fit: _Fit, theta, data, rows, scale_std: float, offset_std: float):
     slope, icpt = np.polyfit(cx[use], sx[use], 1, w=wx[use])
     # chainage_new = c + icpt + slope c, c = offset + scale p
     return scale * (1 + slope), offset * (1 + slope) + icpt, int(use.sum())
+
+
+class SleeperLine(NamedTuple):
+    """The sleeper-passing line of :func:`sleeper_line_scale`."""
+
+    scale: float  #: the odometer scale it reads (chainage per recorded metre), NaN when no line stands out
+    prominence: float  #: the line's power over the median of the spectrum searched
+    wavelength: float  #: the line's period in recorded metres
+
+
+def sleeper_line_scale(recording: xr.Dataset, track: TrackParams | None = None, channel: str = "bogie_acceleration",
+                       search: float = SLEEPER_SEARCH) -> SleeperLine:
+    """The odometer's scale from the sleeper-passing line, without a reference.
+
+    The wheels pass a sleeper every ``track.Ls`` m of true distance, so a channel over the
+    recording's (uniform) positions holds a line at ``Ls / scale`` recorded metres, whatever
+    the speed: strongest in an axle box's channel (measured on 150 m of FRA class 5 at 130
+    km/h with 3 % noise: 3000 times the spectrum's median, the scale read to 0.003 %), weak
+    in the bounce (8 times there; 18 times on 2 km, the scale to 0.02 %). The line is the
+    peak of the channel's periodogram over its positions (Hann window, zero-padded
+    eightfold, the peak interpolated by a parabola in its logarithm) within ``search``
+    (relative) of ``1 / Ls``; a line whose power is under :data:`SLEEPER_PROMINENCE` times
+    the median there is reported as none (scale NaN).
+    """
+    track = track or TrackParams()
+    if channel not in recording or recording[channel].dims != ("scan",):
+        raise ValueError(f"the recording holds no channel {channel!r} over its scans")
+    x = recording["x"].values.astype(float)
+    a = recording[channel].values.astype(float)
+    dx = float(np.median(np.diff(x)))
+    n = a.size
+    pad = 8 * n
+    power = np.abs(np.fft.rfft((a - a.mean()) * np.hanning(n), pad)) ** 2
+    f = np.fft.rfftfreq(pad, dx)
+    inside = np.flatnonzero(np.abs(f * track.Ls - 1.0) <= search)
+    if inside.size < 5:
+        return SleeperLine(math.nan, math.nan, math.nan)
+    k = int(inside[np.argmax(power[inside])])
+    prominence = float(power[k] / np.median(power[inside]))
+    peak = f[k]
+    if 0 < k < f.size - 1 and np.all(power[k - 1:k + 2] > 0):
+        lo, mid, hi = np.log(power[k - 1:k + 2])
+        den = lo - 2 * mid + hi
+        if den < 0:
+            peak += 0.5 * (lo - hi) / den * (f[1] - f[0])
+    if prominence < SLEEPER_PROMINENCE:
+        return SleeperLine(math.nan, prominence, 1.0 / peak)
+    return SleeperLine(float(peak * track.Ls), prominence, float(1.0 / peak))
+
+
+def _sleeper_channel(channels) -> str:
+    """The channel whose sleeper-passing line is clearest: an axle box's (a wheel on the rail), else the bounce."""
+    boxes = [c for c in channels if c.startswith("axle_box_acceleration")]
+    return boxes[0] if boxes else ("bogie_acceleration" if "bogie_acceleration" in channels else channels[0])
 
 
 def calibrate(recording: xr.Dataset, reference, vehicle: VehicleParams | None = None,
@@ -771,4 +871,5 @@ def calibrate(recording: xr.Dataset, reference, vehicle: VehicleParams | None = 
         residual_rms={c: float(np.sqrt(np.mean(r[i] ** 2))) for i, c in enumerate(channels)},
         residual_fraction={c: float(np.sqrt(np.mean(r[i] ** 2)) / np.std(y[i])) for i, c in enumerate(channels)},
         fitted_length=float(chain[-1] - chain[0]), iterations=iterations, converged=converged,
-        reference=reference_name or where, reference_extent=(float(x_ref[0]), float(x_ref[-1])))
+        reference=reference_name or where, reference_extent=(float(x_ref[0]), float(x_ref[-1])),
+        sleeper_scale=sleeper_line_scale(recording, track, _sleeper_channel(held)).scale)

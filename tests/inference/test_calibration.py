@@ -99,10 +99,10 @@ def test_the_posterior_std_matches_the_scatter_over_noise_seeds(line, tmp_path):
 def test_the_toml_round_trip_gives_the_calibration_back(calibrated, tmp_path):
     _, cal = calibrated
     path = cal.to_toml(tmp_path / "calibration.toml")
-    assert Calibration.from_toml(path) == cal
+    np.testing.assert_equal(dataclasses.asdict(Calibration.from_toml(path)), dataclasses.asdict(cal))  # NaN == NaN
     with pytest.raises(FileExistsError):
         cal.to_toml(path)
-    text = path.read_text().replace("scale = ", "scale_was = ", 1)
+    text = path.read_text().replace("\nscale = ", "\nscale_was = ", 1)
     (tmp_path / "bad.toml").write_text(text)
     with pytest.raises(DataFileError, match=r"bad.toml: lacks \[odometer\] scale"):
         Calibration.from_toml(tmp_path / "bad.toml")
@@ -135,6 +135,21 @@ def test_apply_removes_the_gain_and_bias_and_maps_the_positions():
     np.testing.assert_array_equal(rec["bogie_acceleration"].values, np.linspace(-1.0, 2.0, n))  # not changed
     with pytest.raises(ValueError, match="lacks the calibrated channel"):
         cal.apply(rec.drop_vars("axle_box_acceleration_1"))
+
+
+def test_the_sleeper_passing_line_reads_the_odometer_scale(line):
+    """An axle box's channel over positions 0.4 % long: the line at Ls x 1.004 recorded metres."""
+    from railmc.inference.calibration import sleeper_line_scale
+
+    sim, a, b = line
+    noisy = railmc.add_noise(sim, 0.03, seed=5, channels=["axle_box_acceleration_1"]).isel(scan=slice(a, b))
+    long = noisy.assign_coords(x=LONG * (noisy["x"] - noisy["x"][0]))
+    found = sleeper_line_scale(long, channel="axle_box_acceleration_1")
+    assert abs(found.scale * LONG - 1) < 2e-4 and found.prominence > 100
+    assert math.isclose(found.wavelength, railmc.TrackParams().Ls * LONG, rel_tol=2e-4)
+    flat = long.assign(axle_box_acceleration_1=long["axle_box_acceleration_1"] * 0
+                       + np.random.default_rng(0).standard_normal(long.sizes["scan"]))
+    assert math.isnan(sleeper_line_scale(flat, channel="axle_box_acceleration_1").scale)  # white noise: no line
 
 
 def test_calibrate_refuses_geometry_properties_and_channels_not_held(calibrated, line):
