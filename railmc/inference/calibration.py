@@ -31,9 +31,13 @@ data as well as a 2 % gain when the profile is unknown; with it known, only the 
 the odometer (the reference's features must fall where the data show them) and the bias, and
 each evaluation is two linear runs instead of a banded factorisation of the whole problem.
 
-The posterior std assumes white residuals at each channel's RMS; model error and a sensor's
-pink noise are correlated in time, so it is a lower bound there (measured in
-``benchmarks/calibration.py``).
+The residual is rarely white: the model's remaining error, a sensor's pink noise and the
+odometer's own wander are correlated in time. The posterior std weighs each channel's rows by
+the inverse of its residual's correlation length (:func:`correlation_length`, ``1 + 2 sum
+rho_k`` to the autocorrelation's first zero; 1 for white noise), as many rows counting as one
+independent one; the estimates themselves are unweighted. What remains unmodelled (the
+odometer's wander is not an affine map) can still put an estimate several stds off: see
+``benchmarks/calibration.py``.
 """
 from __future__ import annotations
 
@@ -54,7 +58,7 @@ from ..params import ContactParams, LoggerParams, SimulationParams, TrackParams,
 from .recording_problem import OPEN_START_RUN, recording_channels, recording_problem
 from .uncertainty import PROPERTY_OWNER, check_properties, with_properties
 
-__all__ = ["Calibration", "calibrate", "CANDIDATE_PROPERTIES", "GEOMETRY_PROPERTIES",
+__all__ = ["Calibration", "calibrate", "correlation_length", "CANDIDATE_PROPERTIES", "GEOMETRY_PROPERTIES",
            "MAX_PROPERTIES", "CALIBRATION_SETTLING", "GAIN_STD", "BIAS_STD", "SCALE_STD",
            "OFFSET_STD", "PROPERTY_STD", "MAX_ITERATIONS", "SleeperLine", "sleeper_line_scale", "SLEEPER_SEARCH",
            "SLEEPER_PROMINENCE"]
@@ -168,6 +172,11 @@ class Calibration:
     residual_rms, residual_fraction : dict
         The fit's residual by channel: RMS (the channel's unit) and as a fraction of the
         channel's std over the rows fitted.
+    residual_correlation : dict
+        By channel, how many rows of its residual carry one row's worth of information
+        (:func:`correlation_length`; 1 for white noise): the posterior stds weigh each
+        channel's rows by its inverse, so that a residual correlated in time (the model's
+        error, pink noise, the odometer's own wander) does not make them overconfident.
     fitted_length : float
         The stretch (m) of the reference the fitted rows cover.
     iterations, converged
@@ -196,6 +205,8 @@ class Calibration:
     priors: dict = field(default_factory=dict)
     residual_rms: dict = field(default_factory=dict)
     residual_fraction: dict = field(default_factory=dict)
+    #: by channel, the rows of residual per independent one (:func:`correlation_length`), which the stds take in
+    residual_correlation: dict = field(default_factory=dict)
     fitted_length: float = math.nan  #: m of the reference the fitted rows cover
     iterations: int = 0
     converged: bool = True
@@ -284,7 +295,8 @@ class Calibration:
                          f"{z:>+6.2f}")
         for c in self.channels:
             lines.append(f"residual {c}: RMS {self.residual_rms[c]:.4g} ({100 * self.residual_fraction[c]:.2f} % of "
-                         "the channel's std)")
+                         f"the channel's std; {self.residual_correlation.get(c, math.nan):.3g} rows per independent "
+                         "one)")
         lines.append(f"odometer scale by the sleeper-passing line (a check without the reference): "
                      f"{self.sleeper_scale:.6g}")
         lines.append(f"fitted {self.fitted_length:.1f} m of the reference ({self.reference}); {self.iterations} "
@@ -297,14 +309,15 @@ class Calibration:
                  f"Reference: {self.reference}, x {self.reference_extent[0]:.6g}-{self.reference_extent[1]:.6g} m; "
                  f"fitted over {self.fitted_length:.1f} m of it in {self.iterations} Gauss-Newton iteration(s) "
                  f"({'converged' if self.converged else 'not converged'}).", "",
-                 "## Fit residual", "", "| channel | RMS | share of the channel's std |", "|---|---|---|"]
-        lines += [f"| {c} | {self.residual_rms[c]:.4g} | {100 * self.residual_fraction[c]:.2f} % |"
-                  for c in self.channels]
+                 "## Fit residual", "", "| channel | RMS | share of the channel's std | rows per independent one |",
+                 "|---|---|---|---|"]
+        lines += [f"| {c} | {self.residual_rms[c]:.4g} | {100 * self.residual_fraction[c]:.2f} % | "
+                  f"{self.residual_correlation.get(c, math.nan):.3g} |" for c in self.channels]
         lines += ["", f"The odometer scale the sleeper-passing line reads over the whole recording, a check without "
                   f"the reference: {self.sleeper_scale:.6g}."]
         lines += ["", "## Estimates against priors", "",
-                  "Posterior std from the Gauss-Newton Hessian (white residuals assumed: a lower bound where they "
-                  "are not); z = (estimate - prior mean) / prior std.", "",
+                  "Posterior std from the Gauss-Newton Hessian, each channel's rows weighed by its residual's "
+                  "correlation; z = (estimate - prior mean) / prior std.", "",
                   "| estimate | unit | value | posterior std | prior mean | prior std | z |",
                   "|---|---|---|---|---|---|---|"]
         for name, unit, value, std, mean, prior_std in self.rows():
@@ -348,7 +361,8 @@ class Calibration:
                       f"bias = {q(self.bias[c])}", f"bias_std = {q(self.bias_std.get(c, math.nan))}",
                       f"bias_prior = [{q(self.priors[f'bias.{c}'][0])}, {q(self.priors[f'bias.{c}'][1])}]",
                       f"residual_rms = {q(self.residual_rms.get(c, math.nan))}",
-                      f"residual_fraction = {q(self.residual_fraction.get(c, math.nan))}"]
+                      f"residual_fraction = {q(self.residual_fraction.get(c, math.nan))}",
+                      f"residual_correlation = {q(self.residual_correlation.get(c, math.nan))}"]
         for name in self.properties:
             lines += ["", f"[properties.{name}]  # prior: mean and relative std (on the logarithm)",
                       f"value = {q(self.properties[name])}", f"std = {q(self.property_std[name])}",
@@ -389,7 +403,7 @@ class Calibration:
         try:
             channels = tuple(str(c) for c in get("calibration", "channels"))
             sensor = data.get("sensor", {})
-            gain, bias, gain_std, bias_std, rms, frac, priors = {}, {}, {}, {}, {}, {}, {}
+            gain, bias, gain_std, bias_std, rms, frac, corr, priors = {}, {}, {}, {}, {}, {}, {}, {}
             for c in channels:
                 if c not in sensor:
                     raise DataFileError(f"{path}: lacks [sensor.{c}] of the channel {c!r} it names")
@@ -401,6 +415,7 @@ class Calibration:
                     raise DataFileError(f"{path}: [sensor.{c}] bias must be a finite number, got {bias[c]!r}")
                 gain_std[c], bias_std[c] = float(s.get("gain_std", math.nan)), float(s.get("bias_std", math.nan))
                 rms[c], frac[c] = float(s.get("residual_rms", math.nan)), float(s.get("residual_fraction", math.nan))
+                corr[c] = float(s.get("residual_correlation", math.nan))
                 priors[f"gain.{c}"] = tuple(float(v) for v in s.get("gain_prior", (1.0, math.nan)))
                 priors[f"bias.{c}"] = tuple(float(v) for v in s.get("bias_prior", (0.0, math.nan)))
             odo = data.get("odometer", {})
@@ -426,7 +441,7 @@ class Calibration:
             raise DataFileError(f"{path}: {exc}") from None
         return cls(vehicle, track, channels, gain, bias, scale, offset, gain_std, bias_std,
                    float(odo.get("scale_std", math.nan)), float(odo.get("offset_std", math.nan)), props, prop_std,
-                   priors, rms, frac, float(meta.get("fitted_length", math.nan)), int(meta.get("iterations", 0)),
+                   priors, rms, frac, corr, float(meta.get("fitted_length", math.nan)), int(meta.get("iterations", 0)),
                    bool(meta.get("converged", True)), str(meta.get("reference", "")), extent,
                    float(meta.get("sleeper_scale", math.nan)))
 
@@ -537,6 +552,21 @@ class _Fit:
         lead = problem.model.layout.lead_x
         n_before = int(np.searchsorted(lead, 0.0))
         return problem.data(self.channels, n_before, n_before + self.steps.size - 1)
+
+
+def correlation_length(residual: np.ndarray) -> float:
+    """How many rows of ``residual`` carry one row's worth of information: ``1 + 2 sum_k rho_k`` over its
+    autocorrelation ``rho_k`` up to its first lag at or below 0 (1 for white noise, at least 1)."""
+    r = np.asarray(residual, dtype=float) - np.mean(residual)
+    n = r.size
+    spectrum = np.fft.rfft(r, 2 * n)
+    acf = np.fft.irfft(np.abs(spectrum) ** 2, 2 * n)[:n]
+    if acf[0] <= 0:
+        return 1.0
+    rho = acf / acf[0]
+    stop = np.flatnonzero(rho[1:] <= 0.0)
+    end = int(stop[0]) + 1 if stop.size else n
+    return float(max(1.0, 1.0 + 2.0 * np.sum(rho[1:end])))
 
 
 def _linear(y, p, w: float, g0, sg, b0, sb):
@@ -839,10 +869,14 @@ def calibrate(recording: xr.Dataset, reference, vehicle: VehicleParams | None = 
             converged = True
             break
     assert H is not None
-    cov = np.linalg.inv(H)
+    r = y - gains[:, None] * P - biases[:, None]
+    # the Hessian with each channel's rows weighed by its residual's correlation (white: 1)
+    inflation = np.array([correlation_length(r[c]) for c in range(nc)])
+    Jc = J[:, :, cols] * np.sqrt(w / inflation)[:, None, None]
+    Jc = Jc.reshape(-1, cols.size)
+    cov = np.linalg.inv(Jc.T @ Jc + np.diag(1.0 / prior_std**2))
     std_full = np.full(theta.size + 2 * nc, np.nan)
     std_full[cols] = np.sqrt(np.diag(cov))
-    r = y - gains[:, None] * P - biases[:, None]
     k = len(names)
     chosen = [j for j in range(k) if active[j]]
     values = np.exp(theta[:k])
@@ -870,6 +904,7 @@ def calibrate(recording: xr.Dataset, reference, vehicle: VehicleParams | None = 
         priors=priors,
         residual_rms={c: float(np.sqrt(np.mean(r[i] ** 2))) for i, c in enumerate(channels)},
         residual_fraction={c: float(np.sqrt(np.mean(r[i] ** 2)) / np.std(y[i])) for i, c in enumerate(channels)},
+        residual_correlation={c: float(inflation[i]) for i, c in enumerate(channels)},
         fitted_length=float(chain[-1] - chain[0]), iterations=iterations, converged=converged,
         reference=reference_name or where, reference_extent=(float(x_ref[0]), float(x_ref[-1])),
         sleeper_scale=sleeper_line_scale(recording, track, _sleeper_channel(held)).scale)

@@ -96,6 +96,19 @@ def test_the_posterior_std_matches_the_scatter_over_noise_seeds(line, tmp_path):
     assert 0.25 * std < np.std(offsets, ddof=1) < 2.0 * std, (offsets, std)
 
 
+def test_the_correlation_length_of_white_and_ar1_noise():
+    from railmc.inference.calibration import correlation_length
+
+    rng = np.random.default_rng(1)
+    white = rng.standard_normal(20000)
+    assert 0.9 < correlation_length(white) < 1.1
+    ar = np.zeros(white.size)
+    for i in range(1, ar.size):
+        ar[i] = 0.8 * ar[i - 1] + white[i]
+    # AR(1): 1 + 2 sum 0.8^k = (1 + 0.8) / (1 - 0.8) = 9
+    assert 8.0 < correlation_length(ar) < 10.0
+
+
 def test_the_toml_round_trip_gives_the_calibration_back(calibrated, tmp_path):
     _, cal = calibrated
     path = cal.to_toml(tmp_path / "calibration.toml")
