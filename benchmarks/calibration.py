@@ -18,11 +18,13 @@ read back. The reference: the true longitudinal level over the recording's first
 The recording is calibrated on the reference (:func:`railmc.calibrate`, properties chosen
 by sensitivity) and surveyed as a line (:func:`railmc.infer_line`, 600 m segments, on
 ``--workers`` local workers) twice: as read under the believed vehicle and track, and with
-the calibration applied (:meth:`railmc.Calibration.apply`, its vehicle and track). Printed:
+the calibration applied (:meth:`railmc.Calibration.apply`, its vehicle and track), and with
+``--true-model`` a third time, calibrated under the true vehicle and track (what a perfect
+estimate of the properties would give). Printed:
 the calibration against the truth, and per survey, over the 200 m segments past the
 reference: the D1 standard deviation's bias and its mean absolute error, how low the D1
 peaks read on average and at worst, and the intervention (or worse) segments found, missed
-and falsely flagged.
+and falsely flagged, each such segment's D1 peak read and actual.
 """
 from __future__ import annotations
 
@@ -95,12 +97,12 @@ def truth_at(recording, sim) -> np.ndarray:
 
 def survey(recording, truth, store: Path, settings: LineSettings, workers: int, past: float):
     """The line's whole 200 m segments (nine tenths inferred at least) starting at or after ``past`` (m, the line's
-    x)."""
+    x; 1 m before it too, for the odometer's adjustment)."""
     run = infer_line(recording, store, settings=settings, workers=workers, truth=truth)
     assert run.ok, run.failed
     segments = survey_segments(line_profile(open_line(store)))
     length = segments["segment_end"].values - segments["segment_start"].values
-    keep = ((segments["segment_start"].values >= past - 1e-6) & (length >= 0.99 * segments.attrs.get(
+    keep = ((segments["segment_start"].values >= past - 1.0) & (length >= 0.99 * segments.attrs.get(
         "limit_std_segment_length", 200.0)) & (segments["inferred_fraction"].values >= 0.9))
     return segments.isel(segment=np.flatnonzero(keep))
 
@@ -115,6 +117,10 @@ def describe(name: str, segments) -> None:
           f"{np.mean(np.abs(std - actual)):.3f} mm); D1 peaks low by {np.mean(low):+.3f} mm on average "
           f"({np.max(low):+.3f} at worst); intervention or worse: {int((truly & read).sum())} of {int(truly.sum())} "
           f"found, {int((read & ~truly).sum())} false alarm(s)", flush=True)
+    for k in np.flatnonzero(truly | read):
+        print(f"{'':>14}{segments['segment_start'].values[k]:7.1f}-{segments['segment_end'].values[k]:7.1f} m: D1 max "
+              f"{peak[k]:.2f} mm read, {actual_peak[k]:.2f} mm actual; class {segments['limit_class'].values[k]} "
+              f"read, {segments['actual_limit_class'].values[k]} actual")
 
 
 def main() -> None:
@@ -128,6 +134,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--vehicle-seed", type=int, default=2)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--true-model", action="store_true",
+                        help="survey the calibrated recording under the true vehicle and track as well (the bound)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     args.dips = ",".join(d for d in args.dips.split(",") if float(d.split(":")[0]) < args.length - 20.0)
@@ -173,9 +181,16 @@ def main() -> None:
                        LineSettings(vehicle=calibration.vehicle, track=calibration.track), args.workers,
                        past + args.chainage_shift)
         print(f"surveyed calibrated in {time.perf_counter() - t0:.0f} s", flush=True)
+        bound = None
+        if args.true_model:
+            vehicle, track, _ = railmc.perturb(uncertainty=0.05, seed=args.vehicle_seed)
+            bound = survey(applied, truth, Path(tmp) / "bound.zarr", LineSettings(vehicle=vehicle, track=track),
+                           args.workers, past + args.chainage_shift)
     print(f"the survey past the reference's {args.reference:g} m, {args.length:g} m of FRA class 5 at 110-150 km/h:")
     describe("as read", before)
     describe("calibrated", after)
+    if bound is not None:
+        describe("true model", bound)
 
 
 if __name__ == "__main__":
