@@ -1,7 +1,8 @@
 """Calibration on a reference section: a line surveyed under every real condition at once, before and after.
 
-Run: ``python benchmarks/calibration.py [--length 2000] [--reference 600] [--workers 2]``
-(``--length 1200`` for a shorter run).
+Run: ``python benchmarks/calibration.py [--length 2000] [--reference 600] [--workers 2]
+[--true-model]``: 8 minutes on two cores (the calibration 28 s, each survey 3-4 minutes), 11 with
+``--true-model``; ``--length 800 --reference 400`` in about 3.
 
 FRA class 5 at 110-150 km/h (a speed profile, knots every 500 m) over ``--length`` m plus
 60 m before and after, with ``--dips`` (8 m cosine dips, depth mm, at positions along the
