@@ -80,6 +80,15 @@ def test_calibrate_recovers_the_gain_bias_odometer_and_property_put_in(calibrate
     assert cal.priors["kpw"] == (railmc.VehicleParams().kpw, 0.1)
 
 
+def test_the_default_properties_are_chosen_by_sensitivity(calibrated, line):
+    from railmc.inference.calibration import CANDIDATE_PROPERTIES
+
+    recording, _ = calibrated
+    cal = calibrate(recording, reference_of(line), max_iterations=1)  # chosen in the first iteration
+    assert "kpw" in cal.properties and set(cal.properties) <= set(CANDIDATE_PROPERTIES)
+    assert not cal.converged and cal.iterations == 1
+
+
 def test_the_posterior_std_matches_the_scatter_over_noise_seeds(line, tmp_path):
     # under the true vehicle, so that the residual is the noise alone (a model's error is the same in every draw)
     reference = reference_of(line)
