@@ -229,6 +229,9 @@ class Calibration:
 
         if not isinstance(recording, xr.Dataset) or "x" not in recording.coords:
             raise TypeError("apply() takes a recording (railmc.read_recording's Dataset)")
+        if "calibration" in recording.attrs:
+            raise ValueError("the recording is calibrated already (its 'calibration' attribute): apply a calibration "
+                             "to the recording as read")
         held = recording_channels(recording)
         missing = [c for c in self.channels if c not in held]
         if missing:

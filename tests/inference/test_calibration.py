@@ -157,6 +157,8 @@ def test_apply_removes_the_gain_and_bias_and_maps_the_positions():
     np.testing.assert_array_equal(rec["bogie_acceleration"].values, np.linspace(-1.0, 2.0, n))  # not changed
     with pytest.raises(ValueError, match="lacks the calibrated channel"):
         cal.apply(rec.drop_vars("axle_box_acceleration_1"))
+    with pytest.raises(ValueError, match="calibrated already"):
+        cal.apply(out)
 
 
 def test_the_sleeper_passing_line_reads_the_odometer_scale(line):
