@@ -40,6 +40,7 @@ _LAYERS = {
         "perturb": "inference.uncertainty",
         "ssd_error": "inference.metrics", "profile_errors": "inference.metrics",
         "double_integration": "inference.double_integration", "observability": "inference.observability",
+        "calibrate": "inference.calibration", "Calibration": "inference.calibration", "read_reference": "io",
     },
     "quality": {
         "track_quality": "quality.profile", "quality_limits": "quality.limits",
