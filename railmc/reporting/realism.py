@@ -26,9 +26,11 @@ REALISM_FILES = ("realism.csv", "realism.md")
 #: The bands (m) of the RMS errors: D1 and D2 (the longer waves a bias and drift reach first).
 D1_BAND, D2_BAND = (3.0, 25.0), (25.0, 70.0)
 _MM = 1e3
+#: How far before ``score_from`` (m) a scored segment may start.
+SCORE_SLACK = 1.0
 
 
-def realism_scores(line, limits=None) -> dict:
+def realism_scores(line, limits=None, score_from: float = 0.0) -> dict:
     """One surveyed line's scores against its truth (lengths in mm).
 
     Parameters
@@ -37,6 +39,10 @@ def realism_scores(line, limits=None) -> dict:
         A line with an ``actual_profile`` (:func:`railmc.line_profile` of a line study's store).
     limits : QualityLimits, optional
         As for :func:`railmc.reporting.survey.survey_segments`.
+    score_from : float
+        Where the scores start (m along the line): the samples past it, the segments that
+        start there or later (less 1 m: a calibrated line's chainage starts a little off its
+        recorded position).
 
     Returns
     -------
@@ -48,10 +54,11 @@ def realism_scores(line, limits=None) -> dict:
         ``_hits``, ``_misses``, ``_false_alarms``.
     """
     segments = survey_segments(line, limits=limits)
+    segments = segments.isel(segment=np.flatnonzero(segments["segment_start"].values >= score_from - SCORE_SLACK))
     inferred = np.asarray(line["inferred_profile"].values, dtype=float)
     actual = np.asarray(line["actual_profile"].values, dtype=float)
     x = np.asarray(line["x"].values, dtype=float)
-    inside = np.isfinite(inferred)
+    inside = np.isfinite(inferred) & (x >= score_from - SCORE_SLACK)
     error = band_pass(inferred[inside] - actual[inside], float(x[1] - x[0]), D1_BAND)
     error_d2 = band_pass(inferred[inside] - actual[inside], float(x[1] - x[0]), D2_BAND)
     std_error = np.asarray(segments["D1_std"].values - segments["actual_D1_std"].values, dtype=float)
@@ -66,15 +73,25 @@ def realism_scores(line, limits=None) -> dict:
     return out
 
 
-def realism_table(stores: dict) -> pd.DataFrame:
+def realism_table(stores: dict, score_from: float = 0.0) -> pd.DataFrame:
     """Every run's :func:`realism_scores`: one row per (condition, treatment) of ``stores``
-    (``{(condition, treatment): line store path}``), in that order."""
+    (``{(condition, treatment): line store path}``), in that order; a calibrated run's
+    calibration (``gain``, ``bias`` of the bounce, ``odometer_scale``, ``odometer_offset``) beside it."""
+    import json
+
     from ..studies.line import line_profile, open_line
 
     rows = []
     for (condition, treatment), store in stores.items():
-        rows.append({"condition": condition, "treatment": treatment,
-                     **realism_scores(line_profile(open_line(store)))})
+        ds = open_line(store)
+        row = {"condition": condition, "treatment": treatment,
+               **realism_scores(line_profile(ds), score_from=score_from)}
+        if "recording_calibration" in ds.attrs:
+            cal = json.loads(ds.attrs["recording_calibration"])
+            row.update(gain=cal["gain"].get("bogie_acceleration", np.nan),
+                       bias=cal["bias"].get("bogie_acceleration", np.nan), odometer_scale=cal["odometer_scale"],
+                       odometer_offset=cal["odometer_offset"])
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
@@ -111,8 +128,11 @@ def _blocks(study, table: pd.DataFrame) -> list:
             ("list", given),
             ("p", "Treatments: uncorrected, the recording states nothing and is inferred as it is; corrected, the "
                   "recording states its logger (the condition's filter, or none) with the drift high-pass of data "
-                  "and model (railmc.LoggerParams), which the survey's model follows. Neither corrects a gain, an "
-                  "odometer's scale or a vehicle not as believed: that is a calibration's job."),
+                  "and model (railmc.LoggerParams), which the survey's model follows, but neither corrects a gain, "
+                  "an odometer's scale or a vehicle not as believed; calibrated, corrected and first calibrated "
+                  f"(railmc.calibrate) on the line's first {study.reference_length:g} m, their true geometry the "
+                  "reference, the survey then believing the calibrated vehicle and track. "
+                  f"Every run is scored from {study.scored_from:g} m on."),
             ("h2", "Errors against the truth"),
             ("p", "D1 (3-25 m) and D2 (25-70 m) RMS error of the stitched profile over its inferred samples; the "
                   "mean of the inferred minus the actual D1 standard deviation per segment; the mean and the largest "
@@ -123,7 +143,21 @@ def _blocks(study, table: pd.DataFrame) -> list:
             ("p", "Per class (EN 13848-5 limits for the line's speed): segments at or above it by both the actual "
                   "and the inferred profile, of those by the actual one, and false alarms (by the inferred only)."),
             ("table", detection, False),
+            *_calibration_blocks(table),
             ("p", "Every number: [realism.csv](realism.csv).")]
+
+
+def _calibration_blocks(table: pd.DataFrame) -> list:
+    if "gain" not in table:
+        return []
+    rows = table.dropna(subset=["gain"])[["condition", "treatment", "gain", "bias", "odometer_scale",
+                                          "odometer_offset"]]
+    rename = {"condition": "condition", "treatment": "treatment", "gain": "gain (bounce)",
+              "bias": "bias (m s-2)", "odometer_scale": "odometer scale", "odometer_offset": "odometer offset (m)"}
+    return [("h2", "Calibrations"),
+            ("p", "What each calibrated run's calibration found (railmc.calibrate): the bounce's gain and bias, the "
+                  "odometer's scale and offset (chainage = offset + scale x recorded position)."),
+            ("table", mm_table(rows, rename), False)]
 
 
 def write_realism_report(study, stores: dict, out, *, overwrite: bool = False) -> dict:
@@ -133,7 +167,7 @@ def write_realism_report(study, stores: dict, out, *, overwrite: bool = False) -
     with ``merge=True``); an existing report is replaced only with ``overwrite``.
     """
     check_report_target(out, overwrite=overwrite)
-    table = realism_table(stores)
+    table = realism_table(stores, score_from=study.scored_from)
     out = Path(out)
     with atomic_output(out, merge=True) as target:
         table.to_csv(target / "realism.csv", index=False, float_format="%.4f")

@@ -93,6 +93,10 @@ class SurveySpec(_Strict):
                                           "model then passes its channels through (railmc.LoggerParams fields; "
                                           "default none stated: the channels inferred as they are)")
 
+    reference_length: float | None = Field(None, gt=0, description="calibrate the recording (railmc.calibrate: "
+                                           "gain, bias, odometer, sensitive properties) on the line's first metres, "
+                                           "their true geometry the reference (default none: the survey as read)")
+
     _logger = field_validator("logger")(lambda cls, v: v if v is None else overrides_of(LoggerParams)(v))
 
     @field_validator("channels")
@@ -224,6 +228,8 @@ def line_profile_with_defects(spec: LineSpec) -> tuple[xr.DataArray, list[dict]]
     return profile.copy(data=values), defects
 
 
+#: The spacing (m) of the reference a calibrated line study gives railmc.calibrate: its true profile's samples.
+REFERENCE_SPACING = 0.05
 #: Offsets of the line study's seed for the draws of the truth's sensor and odometer (beside the noise's, the seed).
 SENSOR_SEED_OFFSET, ODOMETER_SEED_OFFSET = 101, 202
 
@@ -289,14 +295,25 @@ def run_line_study(study: LineStudy, *, client=None, scheduler=None, workers=Non
     # odometer's own position there
     recording = read_recording(recording_path, start_chainage=None if odometer is None
                                else float(odometer_positions(0.0, odometer)))
-    if odometer is None:
+    vehicle, track = VehicleParams(), TrackParams()  # what the survey believes: railmc's, or the calibration's
+    if s.reference_length is not None:  # calibrated on the line's first metres, their geometry known
+        from ..inference.calibration import calibrate
+
+        x0 = float(sim["x"].values[0])
+        x_ref = np.arange(0.0, s.reference_length + 1e-9, REFERENCE_SPACING)
+        reference = (x_ref, np.interp(x_ref + x0, sim["x"].values, sim["profile"].values))
+        calibration = calibrate(recording, reference, reference_name=f"the line's first {s.reference_length:g} m")
+        recording = calibration.apply(recording)
+        vehicle, track = calibration.vehicle, calibration.track
+    if odometer is None and s.reference_length is None:
         truth = np.interp(recording["x"].values + float(sim["x"].values[0]), sim["x"].values, sim["profile"].values)
-    else:  # under the wheel at each sample's time: the recorded positions are the odometer's, not the chainage
+    else:  # under the wheel at each sample's time: the positions are the odometer's (or the calibration's)
         at = np.interp(recording["time"].values, sim["time"].values, sim["x"].values)
         truth = np.interp(at, sim["x"].values, sim["profile"].values)
     frame = [dict(d, start=d["start"] - float(sim["x"].values[0])) for d in defects]
     settings = LineSettings(segment_length=s.segment_length, settling=s.settling, overlap=s.overlap, seed=study.seed,
-                            start=s.start, channels=None if s.channels is None else tuple(s.channels))
+                            start=s.start, channels=None if s.channels is None else tuple(s.channels),
+                            vehicle=vehicle, track=track)
     out.parent.mkdir(parents=True, exist_ok=True)
     return infer_line(recording, out, settings=settings, client=client, scheduler=scheduler, workers=workers,
                       resume=resume, overwrite=overwrite, progress=progress, on_start=on_start,

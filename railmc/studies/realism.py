@@ -11,7 +11,14 @@ under every ``treatments`` entry:
 - ``"corrected"``: the recording states its logger (the truth's ``[truth.logger]``, or no
   filter where the condition has none) with its drift treatment (a high-pass of data and
   model, :class:`railmc.LoggerParams`), so that the survey models the filter and takes out
-  the bias and slow drift.
+  the bias and slow drift;
+- ``"calibrated"``: corrected, and first calibrated (:func:`railmc.calibrate`: the sensor's
+  gain and bias, the odometer's scale and offset, the sensitive properties) on the line's
+  first ``reference_length`` metres, whose true geometry is the reference a track recording
+  car would give; the survey then believes the calibrated vehicle and track.
+
+Every run is scored from ``score_from`` (default the reference's end when a treatment is
+calibrated, else the line's start): the rest of the line, where no run knew the geometry.
 
 Each (condition, treatment) is a line study of its own, its store at
 ``<output>/<condition>/<treatment>/line.zarr`` (resumed as a line's), all on one cluster; the
@@ -43,7 +50,7 @@ __all__ = ["TRUTH_TABLES", "TREATMENTS", "RealismStudy", "realism_study_from_dic
 TruthTable = Literal["vehicle", "track", "sensor", "logger", "odometer"]
 TRUTH_TABLES: tuple[TruthTable, ...] = get_args(TruthTable)
 #: How a condition's recording is surveyed (see the module), in the order the report lists them.
-Treatment = Literal["uncorrected", "corrected"]
+Treatment = Literal["uncorrected", "corrected", "calibrated"]
 TREATMENTS: tuple[Treatment, ...] = get_args(Treatment)
 
 
@@ -63,6 +70,17 @@ class RealismStudy(BaseModel):
                                                     "it applies (an empty list: the ideal recording)")
     treatments: list[Treatment] = Field(default_factory=lambda: list(TREATMENTS), min_length=1,
                                         description="how each condition's recording is surveyed")
+    reference_length: float = Field(600.0, gt=0, description="the calibrated treatment's reference: the line's "
+                                    "first metres, their geometry known (m)")
+    score_from: float | None = Field(None, ge=0, description="where the scores start (m along the line; default "
+                                     "reference_length with a calibrated treatment, else 0)")
+
+    @property
+    def scored_from(self) -> float:
+        """Where every run's scores start (m)."""
+        if self.score_from is not None:
+            return self.score_from
+        return self.reference_length if "calibrated" in self.treatments else 0.0
 
     @field_validator("conditions")
     @classmethod
@@ -88,6 +106,12 @@ class RealismStudy(BaseModel):
                                  f"{', '.join(f'[truth.{t}]' for t in missing)}")
         if self.survey.logger is not None:
             raise ValueError("survey.logger: a realism study states the logger by its treatments, not in [survey]")
+        if self.survey.reference_length is not None:
+            raise ValueError("survey.reference_length: a realism study calibrates by its treatments (give "
+                             "reference_length at the top level)")
+        if "calibrated" in self.treatments and self.reference_length >= self.line.length:
+            raise ValueError(f"reference_length {self.reference_length:g} m leaves nothing of the "
+                             f"{self.line.length:g} m line to survey")
         return self
 
 
@@ -145,7 +169,9 @@ def realism_runs(study: RealismStudy) -> dict[tuple[str, str], LineStudy]:
         truth = LineTruthSpec(**{t: getattr(study.truth, t) for t in tables})
         for treatment in study.treatments:
             where = out / condition / treatment
-            survey = study.survey.model_copy(update={"logger": _stated_logger(study, tables, treatment)})
+            survey = study.survey.model_copy(update={
+                "logger": _stated_logger(study, tables, treatment),
+                "reference_length": study.reference_length if treatment == "calibrated" else None})
             runs[condition, treatment] = LineStudy(
                 kind="line", name=f"{study.name}-{condition}-{treatment}", seed=study.seed,
                 output=(where / "line.zarr").as_posix(), recording=(where / "recording.parquet").as_posix(),

@@ -23,7 +23,7 @@ TRUTH = {"sensor": {"gain": 1.02, "bias": 0.02}, "logger": {"order": 2, "cutoff_
 
 
 def study(**changes):
-    data = {"kind": "realism", "name": "r", "output": "out", "line": LINE, "truth": TRUTH,
+    data = {"kind": "realism", "name": "r", "output": "out", "line": {**LINE, "length": 800.0}, "truth": TRUTH,
             "conditions": {"ideal": [], "sensor": ["sensor"], "all": ["sensor", "logger", "odometer", "vehicle"]}}
     data.update(changes)
     return data
@@ -33,7 +33,9 @@ def study(**changes):
     (study(truth={"sensor": {"gain": 1.02}}, conditions={"all": ["sensor", "logger"]}),
      r"conditions.all applies \['logger'\], which \[truth\] does not give: add \[truth.logger\]"),
     (study(conditions={"all": ["gyro"]}), "conditions.all.0"),
-    (study(treatments=["calibrated"]), "treatments.0"),
+    (study(treatments=["tamped"]), "treatments.0"),
+    (study(reference_length=850.0), "reference_length 850 m leaves nothing of the 800 m line"),
+    (study(survey={"reference_length": 50.0}), "survey.reference_length: a realism study calibrates by its"),
     (study(treatments=["corrected", "corrected"]), "treatments must not repeat"),
     (study(conditions={"a/b": []}), "a condition's name must be letters"),
     (study(truth={"sensor": {"gian": 1.0}}), r"truth.sensor: unknown field\(s\) \['gian'\]"),
@@ -54,6 +56,9 @@ def test_each_condition_runs_with_its_tables_alone_under_each_treatment():
     assert sensor.truth.sensor == TRUTH["sensor"] and not sensor.truth.logger and sensor.survey.logger is None
     assert every.truth == LineTruthSpec(**TRUTH) and every.survey.logger == TRUTH["logger"]
     assert every.output == "out/all/corrected/line.zarr" and every.recording == "out/all/corrected/recording.parquet"
+    calibrated = runs["sensor", "calibrated"]
+    assert calibrated.survey.reference_length == 600.0 and calibrated.survey.logger == {"filter": "none"}
+    assert every.survey.reference_length is None and s.scored_from == 600.0
     assert len({r.output for r in runs.values()}) == len(runs)
 
 
@@ -110,7 +115,7 @@ def test_a_small_realism_study_runs_and_reports(tmp_path, dask_client, monkeypat
     import tomli_w
 
     monkeypatch.chdir(tmp_path)
-    data = study(conditions={"ideal": [], "sensor": ["sensor"]}, treatments=["uncorrected"], output="res")
+    data = study(conditions={"ideal": [], "sensor": ["sensor"]}, treatments=["uncorrected"], output="res", line=LINE)
     (tmp_path / "r.toml").write_text(tomli_w.dumps(data), encoding="utf-8")
     address = ["--scheduler", dask_client.scheduler.address]
     assert main(["run", "r.toml", *address]) == 0
