@@ -189,8 +189,10 @@ def run_realism_study(study: RealismStudy, *, scheduler=None, workers=None, resu
     scheduler, workers, connect_timeout
         The cluster, as for :func:`railmc.run_study`.
     resume, overwrite
-        As for a line study, for each run's store and recording; the report's files are
-        replaced only with ``overwrite`` or ``resume`` (a resumed study rewrites its report).
+        As for a line study, for each run's store and recording (resumed, a run not yet
+        stored starts, replacing a recording of its own left by a stopped run); the report's
+        files are replaced only with ``overwrite`` or ``resume`` (a resumed study rewrites its
+        report).
     progress_for : callable(condition, treatment, k, n), optional
         Called as run ``k`` of ``n`` starts: a context manager that gives the run's segment
         progress (:func:`railmc.studies.line.infer_line`'s ``progress``) and closes it after.
@@ -211,9 +213,12 @@ def run_realism_study(study: RealismStudy, *, scheduler=None, workers=None, resu
         for k, ((condition, treatment), line_study) in enumerate(runs.items()):
             context = (contextlib.nullcontext() if progress_for is None
                        else progress_for(condition, treatment, k, len(runs)))
+            # resumed: a run with a store continues it, one without starts (its recording, this study's, replaced)
+            stored = Path(line_study.output).exists()
             with context as progress:
-                results[condition, treatment] = run_line_study(line_study, client=client, resume=resume,
-                                                               overwrite=overwrite, progress=progress)
+                results[condition, treatment] = run_line_study(
+                    line_study, client=client, resume=resume and stored,
+                    overwrite=overwrite or (resume and not stored), progress=progress)
     stores = {key: Path(s.output) for key, s in runs.items()}
     results["report"] = write_realism_report(study, stores, out, overwrite=overwrite or resume)
     return results
