@@ -14,12 +14,13 @@ import numpy as np
 import pandas as pd
 
 from ..io import atomic_output
+from ..provenance import git_commit
 from ..quality.filters import band_pass
 from .document import render_markdown
 from .survey import DETECTION_CLASSES, detection_table, mm_table, survey_segments
 
-__all__ = ["REALISM_FILES", "D1_BAND", "D2_BAND", "realism_scores", "realism_table", "check_report_target",
-           "write_realism_report"]
+__all__ = ["REALISM_FILES", "D1_BAND", "D2_BAND", "realism_scores", "stores_commits", "realism_table",
+           "check_report_target", "write_realism_report"]
 
 #: The report's files in the study's output directory.
 REALISM_FILES = ("realism.csv", "realism.md")
@@ -73,6 +74,20 @@ def realism_scores(line, limits=None, score_from: float = 0.0) -> dict:
     return out
 
 
+def stores_commits(stores: dict) -> list[str]:
+    """The commits of railmc that made the stores (their ``provenance``), each once, in the stores' order."""
+    import json
+
+    from ..studies.line import open_line
+
+    commits: list[str] = []
+    for store in stores.values():
+        commit = json.loads(open_line(store).attrs.get("provenance", "{}")).get("git_commit") or "unknown"
+        if commit not in commits:
+            commits.append(commit)
+    return commits
+
+
 def realism_table(stores: dict, score_from: float = 0.0) -> pd.DataFrame:
     """Every run's :func:`realism_scores`: one row per (condition, treatment) of ``stores``
     (``{(condition, treatment): line store path}``), in that order; a calibrated run's
@@ -105,7 +120,7 @@ def check_report_target(out, *, overwrite: bool) -> None:
                          "continue the study with --resume)")
 
 
-def _blocks(study, table: pd.DataFrame) -> list:
+def _blocks(study, table: pd.DataFrame, commits=()) -> list:
     conditions = ", ".join(f"{name} ({' + '.join(tables) or 'none'})" for name, tables in study.conditions.items())
     t = study.truth
     given = [f"[truth.{name}] " + ", ".join(f"{k} = {v}" for k, v in getattr(t, name).items())
@@ -126,6 +141,8 @@ def _blocks(study, table: pd.DataFrame) -> list:
                   "white sensor noise, surveyed in segments of "
                   f"{study.survey.segment_length:g} m with an open start at each. Conditions: {conditions}."),
             ("list", given),
+            ("p", f"Surveys made by railmc at commit {', '.join(f'`{c}`' for c in commits)}; this report at "
+                  f"commit `{git_commit() or 'unknown'}`."),
             ("p", "Treatments: uncorrected, the recording states nothing and is inferred as it is; corrected, the "
                   "recording states its logger (the condition's filter, or none) with the drift high-pass of data "
                   "and model (railmc.LoggerParams), which the survey's model follows, but neither corrects a gain, "
@@ -168,8 +185,9 @@ def write_realism_report(study, stores: dict, out, *, overwrite: bool = False) -
     """
     check_report_target(out, overwrite=overwrite)
     table = realism_table(stores, score_from=study.scored_from)
+    commits = stores_commits(stores)
     out = Path(out)
     with atomic_output(out, merge=True) as target:
         table.to_csv(target / "realism.csv", index=False, float_format="%.4f")
-        (target / "realism.md").write_text(render_markdown(_blocks(study, table)), encoding="utf-8")
+        (target / "realism.md").write_text(render_markdown(_blocks(study, table, commits)), encoding="utf-8")
     return {name: out / name for name in REALISM_FILES}
