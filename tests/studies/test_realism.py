@@ -128,6 +128,7 @@ def test_a_small_realism_study_runs_and_reports(tmp_path, dask_client, monkeypat
         assert (tmp_path / "res" / condition / "uncorrected" / "line.zarr").is_dir()
     md = (tmp_path / "res" / "realism.md").read_text()
     assert "| sensor | uncorrected |" in md and "[truth.sensor] gain = 1.02, bias = 0.02" in md
+    assert "Surveys made by railmc at commit" in md
     before = (tmp_path / "res" / "realism.csv").read_bytes()
     assert main(["run", "r.toml", *address]) == 2
     one_line_error(capsys, r"^railmc run: error: .*exists: .*--overwrite")
