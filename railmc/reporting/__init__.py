@@ -28,9 +28,17 @@ Modules:
 - :mod:`~railmc.reporting.survey_report`: the line's strip map, and
   :func:`~railmc.reporting.survey_report.write_survey`, which writes the survey into a
   directory;
+- :mod:`~railmc.reporting.survey_blocks`: the text of ``survey.md``;
 - :mod:`~railmc.reporting.survey_html`: ``survey.html``, the survey as one self-contained
   page to zoom into (Bokeh, no server), and
-  :func:`~railmc.reporting.survey_html.write_survey_html`, which writes it alone;
+  :func:`~railmc.reporting.survey_html.write_survey_html`, which writes it alone, from
+  :mod:`~railmc.reporting.survey_html_data` (the profile binned to its extremes, the
+  segments' columns);
+- :mod:`~railmc.reporting.repeatability`: the repeatability section of a survey of repeated
+  passes;
+- :mod:`~railmc.reporting.trends`: ``trends.csv`` and the figure of a history's trends;
+- :mod:`~railmc.reporting.realism`: the report of a realism study (``realism.csv``,
+  ``realism.md``);
 - :mod:`~railmc.reporting.survey_model`: the vehicle and track a surveyed line was
   inferred with, as ``survey.md`` names them;
 - :mod:`~railmc.reporting.strip_profile`: the strip map's profile panel, sample by sample
