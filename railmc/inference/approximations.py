@@ -35,7 +35,7 @@ from ..kernels.normal import phase_matvec, phase_normal_band, phase_rmatvec
 from .response import RecordResponse
 
 __all__ = ["band_matvec", "upper_banded_t_matvec", "BandedFactor", "DenseFactor", "SearchProblem", "DenseProblem",
-           "StationaryModel", "WheelModel", "SolveInfo"]
+           "StationaryModel", "WheelModel", "SolveInfo", "batched_cg"]
 
 
 def band_matvec(band: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -224,6 +224,38 @@ class SolveInfo:
         return self.iterations >= self.max_iterations and self.relative_residual > self.tolerance
 
 
+def batched_cg(normal, precondition, rhs: np.ndarray, tolerance: float, max_iterations: int):
+    """Preconditioned conjugate gradients for right sides ``rhs`` (batch, n) at once: ``(x, SolveInfo)``.
+
+    ``normal`` and ``precondition`` act on rows (the batch); every row iterates until all of
+    them are within ``tolerance`` of their right side's norm, or ``max_iterations``. The
+    stationary model's solve and the joint model of repeated passes
+    (:mod:`railmc.inference.passes`) both run it.
+    """
+    x = precondition(rhs)
+    r = rhs - normal(x)
+    z = precondition(r)
+    p = z.copy()
+    rz = np.sum(r * z, axis=-1)
+    target = tolerance * np.linalg.norm(rhs, axis=-1)
+    iterations = max_iterations
+    for it in range(max_iterations):
+        if np.all(np.linalg.norm(r, axis=-1) <= target):
+            iterations = it
+            break
+        Ap = normal(p)
+        alpha = rz / np.sum(p * Ap, axis=-1)
+        x += alpha[:, None] * p
+        r -= alpha[:, None] * Ap
+        z = precondition(r)
+        rz_new = np.sum(r * z, axis=-1)
+        p = z + (rz_new / rz)[:, None] * p
+        rz = rz_new
+    norm = np.linalg.norm(rhs, axis=-1)
+    relative = np.linalg.norm(r, axis=-1) / np.where(norm > 0, norm, 1.0)
+    return x, SolveInfo(iterations, max_iterations, float(relative.max()), tolerance)
+
+
 class StationaryModel:
     """``G_s^T W^2 G_s + lam Q`` with G_s Toeplitz: one long kernel per channel, applied by FFT.
 
@@ -399,30 +431,8 @@ class StationaryModel:
         if self._dense is not None:
             x = sla.cho_solve(self._dense, rhs.T, check_finite=False).T
             return (x, SolveInfo(0, max_iterations, 0.0, tolerance)) if full_output else x
-        x = self._precondition(rhs)
-        r = rhs - self.normal(x)
-        z = self._precondition(r)
-        p = z.copy()
-        rz = np.sum(r * z, axis=-1)
-        target = tolerance * np.linalg.norm(rhs, axis=-1)
-        iterations = max_iterations
-        for it in range(max_iterations):
-            if np.all(np.linalg.norm(r, axis=-1) <= target):
-                iterations = it
-                break
-            Ap = self.normal(p)
-            alpha = rz / np.sum(p * Ap, axis=-1)
-            x += alpha[:, None] * p
-            r -= alpha[:, None] * Ap
-            z = self._precondition(r)
-            rz_new = np.sum(r * z, axis=-1)
-            p = z + (rz_new / rz)[:, None] * p
-            rz = rz_new
-        if not full_output:
-            return x
-        norm = np.linalg.norm(rhs, axis=-1)
-        relative = np.linalg.norm(r, axis=-1) / np.where(norm > 0, norm, 1.0)
-        return x, SolveInfo(iterations, max_iterations, float(relative.max()), tolerance)
+        x, info = batched_cg(self.normal, self._precondition, rhs, tolerance, max_iterations)
+        return (x, info) if full_output else x
 
     #: Relative residual at which the draws' solve stops. Conjugate gradients reach the directions of
     #: least precision, which hold most of the posterior variance, last: a draw stopped early has too

@@ -84,7 +84,7 @@ from .response import RecordResponse, fra_prior_band, second_difference_band
 
 __all__ = ["LeastSquaresResult", "SolveState", "PosteriorDraws", "DRAW_TOLERANCE", "posterior_draws", "least_squares",
            "check_regularisation", "prior_precision", "search_problem",
-           "largest_matrix", "uses_wheel_model", "WHEEL_BAND_LAGS"]
+           "largest_matrix", "uses_wheel_model", "WHEEL_BAND_LAGS", "flexible_cg"]
 
 
 @dataclass
@@ -291,6 +291,35 @@ def _discrepancy_edge(problem, grid: np.ndarray, at, above: np.ndarray, decades:
             f"{target:.6g}, still {side} it; the noise level given may be {cause} than the data's")
 
 
+def flexible_cg(normal, precondition, c: np.ndarray, tolerance: float, max_iterations: int):
+    """Flexible (Polak-Ribiere) preconditioned conjugate gradients for ``normal(x) = c``: the preconditioner may be an
+    inexact solve (itself iterative). Stops once ``|r| <= tolerance |c|`` or after ``max_iterations``.
+
+    Returns ``(x, iterations, |r|)``. Least squares' solve (:func:`_pcg`) and the joint solve of repeated
+    passes (:func:`railmc.inference.passes.joint_least_squares`) both run it.
+    """
+    x = precondition(c)
+    r = c - normal(x)
+    target = tolerance * float(np.linalg.norm(c))
+    z = precondition(r)
+    p = z.copy()
+    rz = float(r @ z)
+    iterations = max_iterations
+    for it in range(max_iterations):
+        if float(np.linalg.norm(r)) <= target:
+            iterations = it
+            break
+        Np = normal(p)
+        alpha = rz / float(p @ Np)
+        x += alpha * p
+        r_new = r - alpha * Np
+        z_new = precondition(r_new)
+        beta = float(r_new @ (z_new - z)) / rz
+        p = z_new + beta * p
+        r, z, rz = r_new, z_new, float(r_new @ z_new)
+    return x, iterations, float(np.linalg.norm(r))
+
+
 def _pcg(response: RecordResponse, c: np.ndarray, weights: np.ndarray, Q: np.ndarray, lam: float,
          settings: LSParams, preconditioner: StationaryModel) -> tuple[np.ndarray, int, list[str]]:
     """Conjugate gradients on the exact normal equations, preconditioned by the stationary model's solve.
@@ -309,30 +338,12 @@ def _pcg(response: RecordResponse, c: np.ndarray, weights: np.ndarray, Q: np.nda
         inner.append(info)
         return z[0]
 
-    x = precondition(c)
-    r = c - normal(x)
     varies = response.model.layout.varies
     tolerance = settings.varying_tolerance if varies else settings.tolerance
-    target = tolerance * float(np.linalg.norm(c))
-    z = precondition(r)
-    p = z.copy()
-    rz = float(r @ z)
-    iterations = settings.max_iterations
-    for it in range(settings.max_iterations):
-        if float(np.linalg.norm(r)) <= target:
-            iterations = it
-            break
-        Np = normal(p)
-        alpha = rz / float(p @ Np)
-        x += alpha * p
-        r_new = r - alpha * Np
-        z_new = precondition(r_new)
-        beta = float(r_new @ (z_new - z)) / rz
-        p = z_new + beta * p
-        r, z, rz = r_new, z_new, float(r_new @ z_new)
+    x, iterations, residual = flexible_cg(normal, precondition, c, tolerance, settings.max_iterations)
     notes = []
-    if float(np.linalg.norm(r)) > target:
-        relative = float(np.linalg.norm(r)) / float(np.linalg.norm(c))
+    if residual > tolerance * float(np.linalg.norm(c)):
+        relative = residual / float(np.linalg.norm(c))
         name = "LSParams.varying_tolerance" if varies else "LSParams.tolerance"
         notes.append(f"conjugate gradients stopped at LSParams.max_iterations = {settings.max_iterations} with a "
                      f"relative residual of {relative:.2g} (target {name} = {tolerance:.2g})")

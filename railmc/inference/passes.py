@@ -67,8 +67,8 @@ import xarray as xr
 from ..errors import ConvergenceWarning
 from ..params import LS_SOLVERS, LSParams, TrackParams, VehicleParams
 from ..quality.filters import LEVEL_BANDS, band_pass
-from .approximations import SolveInfo, StationaryModel, band_matvec, upper_banded_t_matvec
-from .least_squares import LeastSquaresResult, least_squares, prior_precision
+from .approximations import SolveInfo, StationaryModel, band_matvec, batched_cg, upper_banded_t_matvec
+from .least_squares import LeastSquaresResult, flexible_cg, least_squares, prior_precision
 from .recording_problem import (
     MIN_INFERRED_LENGTH,
     check_recording,
@@ -561,28 +561,7 @@ class _JointStationaryModel:
         rhs = np.atleast_2d(rhs)
         if self._dense is not None:
             return sla.cho_solve(self._dense, rhs.T, check_finite=False).T, SolveInfo(0, max_iterations, 0.0, tolerance)
-        x = self.precondition(rhs)
-        r = rhs - self.normal(x)
-        z = self.precondition(r)
-        p = z.copy()
-        rz = np.sum(r * z, axis=-1)
-        target = tolerance * np.linalg.norm(rhs, axis=-1)
-        iterations = max_iterations
-        for it in range(max_iterations):
-            if np.all(np.linalg.norm(r, axis=-1) <= target):
-                iterations = it
-                break
-            Ap = self.normal(p)
-            alpha = rz / np.sum(p * Ap, axis=-1)
-            x += alpha[:, None] * p
-            r -= alpha[:, None] * Ap
-            z = self.precondition(r)
-            rz_new = np.sum(r * z, axis=-1)
-            p = z + (rz_new / rz)[:, None] * p
-            rz = rz_new
-        norm = np.linalg.norm(rhs, axis=-1)
-        relative = float(np.max(np.linalg.norm(r, axis=-1) / np.where(norm > 0, norm, 1.0)))
-        return x, SolveInfo(iterations, max_iterations, relative, tolerance)
+        return batched_cg(self.normal, self.precondition, rhs, tolerance, max_iterations)
 
     def posterior_samples(self, n_samples: int, rng: np.random.Generator, tolerance: float):
         """Draws from ``N(0, model^-1)`` (perturb, then solve), as :meth:`StationaryModel.posterior_samples`."""
@@ -675,29 +654,11 @@ def joint_least_squares(passes: Sequence[PassData], shifts: Sequence[sparse.spma
 
     varies = any(p.response.model.layout.varies for p in passes)
     tolerance = settings.varying_tolerance if varies else settings.tolerance
-    x = precondition(c)
-    r = c - normal(x)
-    target = tolerance * float(np.linalg.norm(c))
-    z = precondition(r)
-    d = z.copy()
-    rz = float(r @ z)
-    iterations = settings.max_iterations
-    for it in range(settings.max_iterations):
-        if float(np.linalg.norm(r)) <= target:
-            iterations = it
-            break
-        Nd = normal(d)
-        alpha = rz / float(d @ Nd)
-        x += alpha * d
-        r_new = r - alpha * Nd
-        z_new = precondition(r_new)
-        beta = float(r_new @ (z_new - z)) / rz  # flexible (Polak-Ribiere): the preconditioner is an inexact solve
-        d = z_new + beta * d
-        r, z, rz = r_new, z_new, float(r_new @ z_new)
+    x, iterations, residual = flexible_cg(normal, precondition, c, tolerance, settings.max_iterations)
     notes = []
-    if float(np.linalg.norm(r)) > target:
+    if residual > tolerance * float(np.linalg.norm(c)):
         notes.append(f"the joint conjugate gradients stopped at LSParams.max_iterations = {settings.max_iterations} "
-                     f"with a relative residual of {float(np.linalg.norm(r)) / float(np.linalg.norm(c)):.2g} "
+                     f"with a relative residual of {residual / float(np.linalg.norm(c)):.2g} "
                      f"(target {tolerance:.2g})")
     capped = [info for info in inner if info.capped]
     if capped:
