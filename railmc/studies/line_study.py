@@ -33,7 +33,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["DEFECT_KINDS", "DefectSpec", "LineTruthSpec", "LineStudy", "is_line_study", "load_line_study",
-           "line_study_from_dict", "line_profile_with_defects", "recorded_by", "run_line_study"]
+           "line_study_from_dict", "validation_message", "read_study_toml", "line_profile_with_defects", "recorded_by",
+           "run_line_study"]
 
 #: Isolated defects a line study may add: a dip, a hump (raised cosines over their length), a rail-joint dip.
 DEFECT_KINDS = ("dip", "hump", "joint")
@@ -173,8 +174,10 @@ class LineStudy(_Strict):
         return v
 
 
-def _format(exc: ValidationError, source: str) -> str:
-    lines = [f"{source}: invalid line study"]
+def validation_message(exc: ValidationError, source: str, kind: str = "line study") -> str:
+    """A study file's validation errors as railmc words them: ``<source>: invalid <kind>`` then one line per field
+    (``loc: message``; an unknown key as such). Shared by the line and the realism study files."""
+    lines = [f"{source}: invalid {kind}"]
     for err in exc.errors():
         loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
         msg = err["msg"].removeprefix("Value error, ")
@@ -188,10 +191,11 @@ def line_study_from_dict(data: dict, source: str = "line study") -> LineStudy:
     try:
         return LineStudy.model_validate(data)
     except ValidationError as exc:
-        raise StudyError(_format(exc, source)) from None
+        raise StudyError(validation_message(exc, source)) from None
 
 
-def _read_toml(path) -> dict:
+def read_study_toml(path) -> dict:
+    """A study file's TOML as a dict: a missing file or bad TOML refused as a :class:`railmc.StudyError` naming it."""
     path = Path(path)
     if not path.is_file():
         raise StudyError(f"no such study file: {str(path)!r}")
@@ -204,13 +208,13 @@ def _read_toml(path) -> dict:
 def is_line_study(path) -> bool:
     """Whether a study file is a line study (``kind = "line"``)."""
     try:
-        return _read_toml(path).get("kind") == "line"
+        return read_study_toml(path).get("kind") == "line"
     except StudyError:
         return False
 
 
 def load_line_study(path) -> LineStudy:
-    return line_study_from_dict(_read_toml(path), str(path))
+    return line_study_from_dict(read_study_toml(path), str(path))
 
 
 def line_profile_with_defects(spec: LineSpec) -> tuple[xr.DataArray, list[dict]]:

@@ -28,20 +28,21 @@ scores of every run against its truth are then written as ``<output>/realism.csv
 from __future__ import annotations
 
 import contextlib
-import sys
 from pathlib import Path
 from typing import Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ..errors import StudyError
-from ..io import read_utf8
-from .line_study import LineSpec, LineStudy, LineTruthSpec, SurveySpec, run_line_study
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from .line_study import (
+    LineSpec,
+    LineStudy,
+    LineTruthSpec,
+    SurveySpec,
+    read_study_toml,
+    run_line_study,
+    validation_message,
+)
 
 __all__ = ["TRUTH_TABLES", "TREATMENTS", "RealismStudy", "realism_study_from_dict", "load_realism_study",
            "is_realism_study", "realism_runs", "run_realism_study"]
@@ -115,44 +116,23 @@ class RealismStudy(BaseModel):
         return self
 
 
-def _format(exc: ValidationError, source: str) -> str:
-    lines = [f"{source}: invalid realism study"]
-    for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
-        msg = err["msg"].removeprefix("Value error, ")
-        if err["type"] == "extra_forbidden":
-            msg = "unknown key"
-        lines.append(f"  {loc}: {msg}")
-    return "\n".join(lines)
-
-
 def realism_study_from_dict(data: dict, source: str = "realism study") -> RealismStudy:
     try:
         return RealismStudy.model_validate(data)
     except ValidationError as exc:
-        raise StudyError(_format(exc, source)) from None
-
-
-def _read_toml(path) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise StudyError(f"no such study file: {str(path)!r}")
-    try:
-        return tomllib.loads(read_utf8(path, StudyError))
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{path}: not valid TOML: {exc}") from None
+        raise StudyError(validation_message(exc, source, "realism study")) from None
 
 
 def is_realism_study(path) -> bool:
     """Whether a study file is a realism study (``kind = "realism"``)."""
     try:
-        return _read_toml(path).get("kind") == "realism"
+        return read_study_toml(path).get("kind") == "realism"
     except StudyError:
         return False
 
 
 def load_realism_study(path) -> RealismStudy:
-    return realism_study_from_dict(_read_toml(path), str(path))
+    return realism_study_from_dict(read_study_toml(path), str(path))
 
 
 def _stated_logger(study: RealismStudy, tables, treatment: str) -> dict | None:
