@@ -21,7 +21,8 @@ import xarray as xr
 from .errors import DataFileError
 
 __all__ = ["SUFFIXES", "ZARR_FORMAT", "check_output_path", "atomic_output", "write_dataset", "read_dataset",
-           "read_utf8", "read_profile_csv", "read_reference", "REFERENCE_UNITS", "read_params", "params_toml"]
+           "read_utf8", "read_toml", "read_profile_csv", "read_reference", "REFERENCE_UNITS", "read_params",
+           "params_toml"]
 
 SUFFIXES = (".nc", ".zarr")
 #: Zarr format written: version 2 has a stable specification for fixed-width strings.
@@ -266,13 +267,9 @@ def read_reference(path) -> tuple[np.ndarray, np.ndarray]:
     return data[:, 0].copy(), e.copy()
 
 
-def read_params(path, cls):
-    """A parameter set (:mod:`railmc.params`) from a TOML file: its fields, flat or in one table.
-
-    The file holds the fields of ``cls`` at its top level (``kpw = 4.8e6``), or in a table
-    named after the set (``[vehicle]``, ``[track]``, ``[contact]``, ``[simulation]``); fields it
-    leaves out keep their defaults. Unknown fields and bad values are refused by name.
-    """
+def read_toml(path) -> dict:
+    """A TOML file as a dict: a missing file refused (FileNotFoundError), bad UTF-8 or TOML as
+    :class:`railmc.DataFileError`, each naming the file. Parameter sets and calibrations are read by it."""
     import sys
 
     if sys.version_info >= (3, 11):
@@ -284,9 +281,20 @@ def read_params(path, cls):
     if not path.is_file():
         raise FileNotFoundError(f"no such file: {str(path)!r}")
     try:
-        data = tomllib.loads(read_utf8(path, DataFileError))
+        return tomllib.loads(read_utf8(path, DataFileError))
     except tomllib.TOMLDecodeError as exc:
         raise DataFileError(f"{path}: not valid TOML: {exc}") from None
+
+
+def read_params(path, cls):
+    """A parameter set (:mod:`railmc.params`) from a TOML file: its fields, flat or in one table.
+
+    The file holds the fields of ``cls`` at its top level (``kpw = 4.8e6``), or in a table
+    named after the set (``[vehicle]``, ``[track]``, ``[contact]``, ``[simulation]``); fields it
+    leaves out keep their defaults. Unknown fields and bad values are refused by name.
+    """
+    path = Path(path)
+    data = read_toml(path)
     table = _params_table(cls)
     if set(data) == {table} and isinstance(data[table], dict):
         data = data[table]

@@ -379,22 +379,10 @@ class Calibration:
     @classmethod
     def from_toml(cls, path) -> Calibration:
         """A calibration from :meth:`to_toml`'s file; a missing or bad field refused in one line naming it."""
-        import sys
-
-        if sys.version_info >= (3, 11):
-            import tomllib
-        else:  # pragma: no cover
-            import tomli as tomllib
-
-        from ..io import read_utf8
+        from ..io import read_toml
 
         path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"no such file: {str(path)!r}")
-        try:
-            data = tomllib.loads(read_utf8(path, DataFileError))
-        except tomllib.TOMLDecodeError as exc:
-            raise DataFileError(f"{path}: not valid TOML: {exc}") from None
+        data = read_toml(path)
 
         def get(table: str, key: str, where=None):
             holder = data if where is None else where
