@@ -41,6 +41,7 @@ from _odometer import held_odometer
 import railmc
 from railmc import LoggerParams
 from railmc.params import GRAVITY, SimulationParams, SpeedProfile
+from railmc.recording import pink_noise
 from railmc.reporting.survey import survey_segments
 from railmc.studies.line import LineSettings, infer_line, line_profile, open_line
 
@@ -48,16 +49,6 @@ MARGIN = 60.0
 LOGGER = LoggerParams(order=2, cutoff_hz=110.0, quantisation_step=2 * 2 * GRAVITY / 2**16)
 GAIN, BIAS, PINK, ODOMETER_LONG = 1.02, 0.02, 0.01, 1.005
 WORST = ("intervention", "immediate_action")
-
-
-def pink_noise(n: int, dt: float, std: float, rng) -> np.ndarray:
-    """1/f noise of standard deviation ``std`` over ``n`` samples ``dt`` apart (as benchmarks/logger.py)."""
-    f = np.fft.rfftfreq(n, dt)
-    spectrum = rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size)
-    spectrum[1:] /= np.sqrt(f[1:])
-    spectrum[0] = 0.0
-    out = np.fft.irfft(spectrum, n)
-    return std * out / out.std()
 
 
 def make_line(args):

@@ -41,6 +41,7 @@ import railmc
 from railmc import LoggerParams
 from railmc.params import GRAVITY
 from railmc.quality.filters import band_pass
+from railmc.recording import pink_noise
 
 SPEED_KMH = 130.0
 MARGIN = 60.0  # m simulated before the recording's first sample and after its last
@@ -48,16 +49,6 @@ SETTLING = 30.0  # m: railmc's default settling of an open start (not scored)
 #: The logger of the measurement: a 2 ms delay (7.4 cm at 130 km/h) and 16 bits over +-2 g.
 LOGGER = LoggerParams(order=2, cutoff_hz=110.0, quantisation_step=2 * 2 * GRAVITY / 2**16)
 GAIN, BIAS = 1.02, 0.02
-
-
-def pink_noise(n: int, dt: float, std: float, rng) -> np.ndarray:
-    """1/f noise of standard deviation ``std`` over ``n`` samples ``dt`` apart (spectrum shaped by FFT)."""
-    f = np.fft.rfftfreq(n, dt)
-    spectrum = rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size)
-    spectrum[1:] /= np.sqrt(f[1:])
-    spectrum[0] = 0.0
-    out = np.fft.irfft(spectrum, n)
-    return std * out / out.std()
 
 
 def shift_cm(inferred: np.ndarray, actual: np.ndarray, dx: float) -> float:
